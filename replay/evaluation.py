@@ -7,11 +7,10 @@ way Fig. 6-10 of the self-supervised paper sweep the "unclassified" threshold.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
-from sklearn.metrics import balanced_accuracy_score, confusion_matrix, roc_auc_score, roc_curve
+from sklearn.metrics import confusion_matrix, roc_auc_score, roc_curve
 
 from classifiers.persistence import atomic_path
 
@@ -62,7 +61,7 @@ def classification_metrics(y_true_idx, proba, classes, predicted_idx=None) -> di
         "n": int(y.size),
         "classes": classes,
         "accuracy": float(np.mean(pred == y)),
-        "balanced_accuracy": float(balanced_accuracy_score(y, np.where(known, pred, k))) if len(present) else math.nan,
+        "balanced_accuracy": float(np.mean([conf[i, i] / conf[i].sum() for i in present])),
         "confusion": conf[:k, :k].tolist(),
         "unknown_per_class": conf[:k, k].tolist(),
         "coverage": float(known.mean()),
