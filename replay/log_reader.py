@@ -1,0 +1,376 @@
+"""Reading traverse logs lazily, with validation that names the file, the line and the field.
+
+``TraverseLog.open`` checks the structure (manifest, files, headers, FLAC rate, channels and
+length, frame table) up front; values are checked as they stream, so a 35 m traverse is never
+loaded whole and a bad row is reported the moment it is reached.
+"""
+
+from __future__ import annotations
+
+import csv
+import heapq
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+import soundfile as sf
+
+from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Tilt, VibrationChunk, WheelEncoders
+from replay.log_manifest import LogFormatError, read_manifest
+from replay.log_writer import (
+    DEPTH_FRAME_COLUMNS, FIX_COLUMNS, GROUND_TRUTH_COLUMNS, STEREO_FRAME_COLUMNS, telemetry_columns,
+)
+
+__all__ = ["TraverseLog", "FrameRecord", "LogFormatError", "is_log"]
+
+# Order of streams at equal timestamps: state before the measurements that use it.
+_PRIORITY = {"telemetry": 0, "fixes": 1, "vibration": 2, "frames": 3}
+
+
+def is_log(path) -> bool:
+    """Whether ``path`` looks like a traverse log folder (holds a manifest)."""
+    return (Path(path) / "manifest.json").is_file()
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One row of ``frames.csv``: paths are relative to the log folder."""
+
+    index: int
+    t_s: float
+    colour: str
+    depth: str  # "" for a stereo log
+    labels: str
+    right: str = ""  # the right image of a stereo pair; "" for a depth log
+
+
+def _read_header(path: Path, expected: tuple[str, ...], *, prefix_only=False) -> list[str]:
+    if not path.is_file():
+        raise LogFormatError(f"{path}: missing")
+    with open(path, newline="") as f:
+        header = f.readline().strip().split(",")
+    if header != list(expected):
+        raise LogFormatError(f"{path}: line 1: header must be {','.join(expected)}; got {','.join(header)}")
+    return header
+
+
+def _stream_csv(path: Path, columns: tuple[str, ...], int_columns=()) -> Iterator[tuple[int, list[float]]]:
+    """Yield (line number, values) from a numeric CSV, checking width, numbers, NaN and time order."""
+    last_t = -math.inf
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        next(reader, None)
+        for lineno, row in enumerate(reader, start=2):
+            if not row:
+                continue
+            if len(row) != len(columns):
+                raise LogFormatError(f"{path}: line {lineno}: expected {len(columns)} fields ({','.join(columns)}); got {len(row)}")
+            values = []
+            for name, text in zip(columns, row):
+                try:
+                    v = float(text)
+                except ValueError:
+                    raise LogFormatError(f"{path}: line {lineno}: field '{name}' must be a number; got {text!r}") from None
+                if not math.isfinite(v):
+                    raise LogFormatError(f"{path}: line {lineno}: field '{name}' is {text} (values must be finite)")
+                values.append(v)
+            if values[0] < last_t:
+                raise LogFormatError(
+                    f"{path}: line {lineno}: field 't_s' goes backwards ({values[0]} after {last_t})"
+                )
+            last_t = values[0]
+            yield lineno, values
+
+
+class TraverseLog:
+    """A traverse log folder opened for reading (format v1, see ``docs/log-format.md``)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise LogFormatError(f"{self.path}: not a traverse log folder (no such directory)")
+        self.manifest, self.rover, self.camera = read_manifest(self.path)
+        self.terrain_names = list(self.manifest["terrain_names"])
+        vib = self.manifest["vibration"]
+        self.vibration_fs_hz = float(vib["fs_hz"])
+        self.vibration_channels = tuple(vib["channels"])
+        self._vib_path = self.path / vib["file"]
+        self._vib_t0 = float(vib["t0_s"])
+        self._vib_scale = float(vib["scale"])
+        self.n_vibration_samples = int(vib["n_samples"])
+        self._check_vibration()
+        self._telemetry_columns = telemetry_columns(self.rover)
+        _read_header(self.path / "telemetry.csv", self._telemetry_columns)
+        _read_header(self.path / "fixes.csv", FIX_COLUMNS)
+        self.frames = self._read_frames()
+        self._frames_by_index = {r.index: r for r in self.frames}
+        gt = self.path / "ground_truth.csv"
+        self.has_ground_truth = gt.is_file()
+        if self.has_ground_truth:
+            _read_header(gt, GROUND_TRUTH_COLUMNS)
+
+    @classmethod
+    def open(cls, path) -> "TraverseLog":
+        return cls(path)
+
+    def __repr__(self) -> str:
+        return (f"TraverseLog({str(self.path)!r}: {self.duration_s:.1f} s, {len(self.frames)} frames, "
+                f"terrains {self.terrain_names})")
+
+    # -- vibration -------------------------------------------------------------------------
+    def _check_vibration(self) -> None:
+        p = self._vib_path
+        if not p.is_file():
+            raise LogFormatError(f"{p}: missing (named by manifest.json field 'vibration.file')")
+        try:
+            info = sf.info(str(p))
+        except (sf.LibsndfileError, RuntimeError) as exc:
+            raise LogFormatError(f"{p}: not a readable FLAC file ({exc})") from exc
+        if info.samplerate != int(round(self.vibration_fs_hz)):
+            raise LogFormatError(
+                f"{p}: sample rate is {info.samplerate} Hz; manifest.json field 'vibration.fs_hz' says {self.vibration_fs_hz:g}"
+            )
+        if info.channels != len(self.vibration_channels):
+            raise LogFormatError(
+                f"{p}: has {info.channels} channel(s); manifest.json field 'vibration.channels' names {len(self.vibration_channels)}"
+            )
+        if info.frames != self.n_vibration_samples:
+            raise LogFormatError(
+                f"{p}: holds {info.frames} samples; manifest.json field 'vibration.n_samples' says {self.n_vibration_samples} (truncated?)"
+            )
+        if info.frames:
+            try:  # a truncated FLAC still reports the full length in its header: read its end
+                with sf.SoundFile(str(p)) as f:
+                    f.seek(max(info.frames - 4096, 0))
+                    tail = f.read(4096, dtype="float32", always_2d=True)
+            except (sf.LibsndfileError, RuntimeError) as exc:
+                raise LogFormatError(f"{p}: cannot be read to its end ({exc}); the file is truncated or corrupt") from exc
+            if tail.shape[0] != min(4096, info.frames):
+                raise LogFormatError(f"{p}: ends early ({tail.shape[0]} of the last {min(4096, info.frames)} samples read); truncated")
+
+    @property
+    def duration_s(self) -> float:
+        return self.n_vibration_samples / self.vibration_fs_hz
+
+    def vibration(self, start_s: float, end_s: float) -> tuple[float, np.ndarray]:
+        """Samples from ``start_s`` to ``end_s`` (clipped to the recording): (t of first, (n, ch))."""
+        i0 = max(int(math.ceil((start_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), 0)
+        i1 = min(int(math.ceil((end_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), self.n_vibration_samples)
+        if i1 <= i0:
+            return self._vib_t0 + i0 / self.vibration_fs_hz, np.zeros((0, len(self.vibration_channels)), np.float32)
+        with sf.SoundFile(str(self._vib_path)) as f:
+            f.seek(i0)
+            x = f.read(i1 - i0, dtype="float32", always_2d=True)
+        return self._vib_t0 + i0 / self.vibration_fs_hz, x * np.float32(self._vib_scale)
+
+    def _vibration_events(self, chunk_s: float, start_s, end_s) -> Iterator[VibrationChunk]:
+        fs = self.vibration_fs_hz
+        n_chunk = max(int(round(chunk_s * fs)), 1)
+        i0 = 0 if start_s is None else max(int(math.ceil((start_s - self._vib_t0) * fs - 1e-9)), 0)
+        i_end = self.n_vibration_samples if end_s is None else min(
+            int(math.ceil((end_s - self._vib_t0) * fs - 1e-9)), self.n_vibration_samples)
+        scale = np.float32(self._vib_scale)
+        with sf.SoundFile(str(self._vib_path)) as f:
+            f.seek(i0)
+            i = i0
+            while i < i_end:
+                n = min(n_chunk, i_end - i)
+                try:
+                    x = f.read(n, dtype="float32", always_2d=True)
+                except (sf.LibsndfileError, RuntimeError) as exc:
+                    raise LogFormatError(f"{self._vib_path}: read failed at sample {i} ({exc})") from exc
+                if x.shape[0] == 0:
+                    raise LogFormatError(f"{self._vib_path}: ends at sample {i}; expected {i_end}")
+                if not np.all(np.isfinite(x)):
+                    raise LogFormatError(f"{self._vib_path}: non-finite samples near sample {i}")
+                yield VibrationChunk(t=self._vib_t0 + i / fs, fs_hz=fs, samples=x * scale, channels=self.vibration_channels)
+                i += x.shape[0]
+
+    # -- telemetry -------------------------------------------------------------------------
+    def _telemetry_events(self) -> Iterator[SensorEvent]:
+        path = self.path / "telemetry.csv"
+        for _, v in _stream_csv(path, self._telemetry_columns):
+            t = v[0]
+            yield Tilt(t=t, pitch_rad=v[1], roll_rad=v[2])
+            yield HeadingRate(t=t, yaw_rate_rad_s=v[3])
+            yield WheelEncoders(t=t, omega_rad_s=tuple(v[4:]))
+
+    def _fix_events(self) -> Iterator[PositionFix]:
+        path = self.path / "fixes.csv"
+        for lineno, v in _stream_csv(path, FIX_COLUMNS):
+            if v[4] <= 0:
+                raise LogFormatError(f"{path}: line {lineno}: field 'sigma_m' must be positive; got {v[4]}")
+            yield PositionFix(t=v[0], x_m=v[1], y_m=v[2], z_m=v[3], sigma_m=v[4])
+
+    # -- frames ----------------------------------------------------------------------------
+    def _read_frames(self) -> list[FrameRecord]:
+        path = self.path / "frames.csv"
+        if not path.is_file():
+            raise LogFormatError(f"{path}: missing")
+        with open(path, newline="") as f:
+            header = f.readline().strip().split(",")
+        if header == list(DEPTH_FRAME_COLUMNS):
+            self.is_stereo = False
+        elif header == list(STEREO_FRAME_COLUMNS):
+            self.is_stereo = True
+            if self.camera.baseline_m is None:
+                raise LogFormatError(f"{self.path / 'manifest.json'}: field 'camera.baseline_m' is needed for stereo-pair frames")
+        else:
+            raise LogFormatError(
+                f"{path}: line 1: header must be {','.join(DEPTH_FRAME_COLUMNS)} or {','.join(STEREO_FRAME_COLUMNS)}; "
+                f"got {','.join(header)}"
+            )
+        records, seen, last_t = [], set(), -math.inf
+        with open(path, newline="") as f:
+            reader = csv.reader(f)
+            next(reader)
+            for lineno, row in enumerate(reader, start=2):
+                if not row:
+                    continue
+                if len(row) != 5:
+                    raise LogFormatError(f"{path}: line {lineno}: expected 5 fields ({','.join(header)}); got {len(row)}")
+                try:
+                    index, t = int(row[0]), float(row[1])
+                except ValueError:
+                    raise LogFormatError(f"{path}: line {lineno}: fields 'index' and 't_s' must be numbers; got {row[:2]}") from None
+                if not math.isfinite(t):
+                    raise LogFormatError(f"{path}: line {lineno}: field 't_s' is {row[1]} (must be finite)")
+                if t < last_t:
+                    raise LogFormatError(f"{path}: line {lineno}: field 't_s' goes backwards ({t} after {last_t})")
+                if index in seen:
+                    raise LogFormatError(f"{path}: line {lineno}: frame index {index} appears twice")
+                for name, rel in zip(header[2:], row[2:]):
+                    if rel and not (self.path / rel).is_file():
+                        raise LogFormatError(f"{path}: line {lineno}: field '{name}' names {rel}, which is missing")
+                    if not rel and name != "labels":
+                        raise LogFormatError(f"{path}: line {lineno}: field '{name}' is empty")
+                seen.add(index)
+                last_t = t
+                if self.is_stereo:
+                    records.append(FrameRecord(index, t, row[2], "", row[4], right=row[3]))
+                else:
+                    records.append(FrameRecord(index, t, row[2], row[3], row[4]))
+        return records
+
+    def _record(self, index: int) -> FrameRecord:
+        try:
+            return self._frames_by_index[int(index)]
+        except KeyError:
+            raise KeyError(f"{self.path}: no frame with index {index}") from None
+
+    def _read_png(self, rel: str, flags, what: str) -> np.ndarray:
+        path = self.path / rel
+        image = cv2.imread(str(path), flags)
+        if image is None:
+            raise LogFormatError(f"{path}: not a readable PNG ({what})")
+        want = (self.camera.height_px, self.camera.width_px)
+        if image.shape[:2] != want:
+            raise LogFormatError(
+                f"{path}: {what} is {image.shape[1]}x{image.shape[0]}; the manifest camera is {want[1]}x{want[0]}"
+            )
+        return image
+
+    def _colour(self, rel: str, what: str) -> np.ndarray:
+        bgr = self._read_png(rel, cv2.IMREAD_COLOR, what)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+    def frame(self, index: int) -> StereoFrame:
+        """The stereo frame with this index: colour and z-depth in metres (NaN = no range)."""
+        rec = self._record(index)
+        colour = self._colour(rec.colour, "colour image")
+        if self.is_stereo:
+            from replay.stereo import depth_from_rectified_pair
+
+            right = self._colour(rec.right, "right image")
+            depth = depth_from_rectified_pair(
+                colour, right, self.camera.fx_px, self.camera.baseline_m, self.manifest.get("stereo")
+            )
+        else:
+            raw = self._read_png(rec.depth, cv2.IMREAD_UNCHANGED, "depth image")
+            if raw.dtype != np.uint16 or raw.ndim != 2:
+                raise LogFormatError(
+                    f"{self.path / rec.depth}: depth must be a single-channel 16-bit PNG in millimetres; "
+                    f"got {raw.dtype} with shape {raw.shape}"
+                )
+            depth = np.where(raw > 0, raw.astype(np.float32) * np.float32(0.001), np.float32(np.nan))
+        return StereoFrame(t=rec.t_s, index=rec.index, colour_rgb=colour, depth_m=depth)
+
+    def labels(self, index: int) -> np.ndarray | None:
+        """Per-pixel class indices of a frame (255 = unlabelled), or None if it has none."""
+        rec = self._record(index)
+        if not rec.labels:
+            return None
+        lab = self._read_png(rec.labels, cv2.IMREAD_UNCHANGED, "label image")
+        if lab.ndim != 2 or lab.dtype != np.uint8:
+            raise LogFormatError(f"{self.path / rec.labels}: labels must be a single-channel 8-bit PNG; got {lab.dtype} {lab.shape}")
+        bad = (lab != 255) & (lab >= len(self.terrain_names))
+        if bad.any():
+            raise LogFormatError(
+                f"{self.path / rec.labels}: holds class {int(lab[bad][0])}; manifest terrain_names has {len(self.terrain_names)} classes"
+            )
+        return lab
+
+    def _frame_events(self, start_s, end_s) -> Iterator[StereoFrame]:
+        for rec in self.frames:
+            if (start_s is None or rec.t_s >= start_s) and (end_s is None or rec.t_s < end_s):
+                yield self.frame(rec.index)
+
+    # -- everything, in time order ---------------------------------------------------------
+    def events(self, vibration_chunk_s: float = 1.0, start_s: float | None = None,
+               end_s: float | None = None) -> Iterator[SensorEvent]:
+        """All sensor events in time order (ties: telemetry, fixes, vibration, frames)."""
+        if vibration_chunk_s <= 0:
+            raise ValueError(f"vibration_chunk_s must be positive; got {vibration_chunk_s}")
+
+        def window(events):
+            for e in events:
+                if start_s is not None and e.t < start_s:
+                    continue
+                if end_s is not None and e.t >= end_s:
+                    return
+                yield e
+
+        def keyed(name, events):
+            p = _PRIORITY[name]
+            for seq, e in enumerate(events):
+                yield (e.t, p, seq, e)
+
+        streams = [
+            keyed("telemetry", window(self._telemetry_events())),
+            keyed("fixes", window(self._fix_events())),
+            keyed("vibration", self._vibration_events(vibration_chunk_s, start_s, end_s)),
+            keyed("frames", self._frame_events(start_s, end_s)),
+        ]
+        for _, _, _, e in heapq.merge(*streams):
+            yield e
+
+    # -- ground truth ----------------------------------------------------------------------
+    def ground_truth(self) -> dict | None:
+        """Ground-truth columns as arrays (``terrain`` as int), or None when the log has none."""
+        if not self.has_ground_truth:
+            return None
+        path = self.path / "ground_truth.csv"
+        rows = [v for _, v in _stream_csv(path, GROUND_TRUTH_COLUMNS)]
+        a = np.array(rows, dtype=float).reshape(-1, len(GROUND_TRUTH_COLUMNS))
+        out = {name: a[:, i] for i, name in enumerate(GROUND_TRUTH_COLUMNS)}
+        terrain = out["terrain"]
+        if terrain.size and (np.any(terrain != np.round(terrain)) or terrain.min() < 0 or terrain.max() >= len(self.terrain_names)):
+            raise LogFormatError(f"{path}: field 'terrain' must hold class indices 0..{len(self.terrain_names) - 1}")
+        out["terrain"] = terrain.astype(int)
+        return out
+
+    def terrain_map(self) -> dict | None:
+        """The ground-truth terrain class map and heightmap, or None when the log has none."""
+        path = self.path / "ground_truth" / "terrain_map.npz"
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                out = {k: z[k] for k in ("class_map", "height_m", "origin_xy_m", "resolution_m")}
+        except (KeyError, ValueError, OSError) as exc:
+            raise LogFormatError(f"{path}: not a valid terrain map ({exc})") from exc
+        out["resolution_m"] = float(out["resolution_m"])
+        return out
