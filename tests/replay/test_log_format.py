@@ -1,0 +1,258 @@
+"""The traverse log format: round trips, atomic writes, bit-identical output and clear errors."""
+
+import filecmp
+import json
+import os
+import tracemalloc
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import soundfile as sf
+
+from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
+from agent.rover import TORTOISE, CameraModel
+from replay.log_reader import LogFormatError, TraverseLog, is_log
+from replay.log_writer import LogWriter
+
+CAM = CameraModel(width_px=32, height_px=24, fx_px=30.0, fy_px=30.0, cx_px=16.0, cy_px=12.0)
+FS = 2000.0
+
+
+def write_log(path, seed=0, duration_s=4.0, fs=FS, n_frames=2, fail_after=False, overwrite=False):
+    """A small synthetic log; returns what was written so tests can compare."""
+    rng = np.random.default_rng(seed)
+    vib = rng.uniform(-0.4, 0.4, size=(int(duration_s * fs), 2))
+    t = np.arange(0.0, duration_s, 0.04)
+    tele = rng.normal(size=(len(t), 3)) * 0.1
+    omega = 0.3 + 0.01 * rng.normal(size=(len(t), 4))
+    fix_t = np.arange(0.0, duration_s, 1.0)
+    fix_xyz = rng.normal(size=(len(fix_t), 3))
+    frames = []
+    with LogWriter(path, rover=TORTOISE, camera=CAM, terrain_names=["sand", "rock", "grass"],
+                   vibration_fs_hz=fs, vibration_channels=("ax", "az"), vibration_scale=2.0,
+                   provenance={"source": "test", "seed": seed}, overwrite=overwrite) as w:
+        w.write_vibration(vib[: len(vib) // 2])
+        w.write_vibration(vib[len(vib) // 2:])
+        w.write_telemetry(t, tele[:, 0], tele[:, 1], tele[:, 2], omega)
+        w.write_fixes(fix_t, fix_xyz, np.full(len(fix_t), 0.05))
+        for i in range(n_frames):
+            colour = rng.integers(0, 256, size=(24, 32, 3), dtype=np.uint8)
+            depth = rng.uniform(0.5, 8.0, size=(24, 32))
+            depth[0, :5] = np.nan
+            labels = rng.integers(0, 3, size=(24, 32)).astype(np.uint8)
+            labels[0, 0] = 255
+            w.write_frame(i, 2.0 * i, colour, depth, labels)
+            frames.append((colour, depth, labels))
+        w.write_ground_truth(t, np.zeros((len(t), 3)), np.zeros((len(t), 3)), np.full(len(t), 0.03),
+                             np.full(len(t), 0.1), np.zeros(len(t)), (t > 2).astype(int))
+        w.write_terrain_map(np.ones((4, 5)), np.zeros((4, 5)), (0.0, -1.0), 0.2)
+        if fail_after:
+            raise RuntimeError("simulated crash")
+    return {"vib": vib, "t": t, "tele": tele, "omega": omega, "fix_t": fix_t, "fix_xyz": fix_xyz, "frames": frames}
+
+
+@pytest.fixture
+def log_and_data(tmp_path):
+    path = tmp_path / "log"
+    return path, write_log(path)
+
+
+def test_round_trip_gives_back_every_value(log_and_data):
+    path, data = log_and_data
+    assert is_log(path)
+    log = TraverseLog.open(path)
+    events = list(log.events(vibration_chunk_s=0.5))
+    ts = [e.t for e in events]
+    assert ts == sorted(ts)
+
+    chunks = [e for e in events if isinstance(e, VibrationChunk)]
+    vib = np.concatenate([c.samples for c in chunks])
+    assert vib.shape == data["vib"].shape
+    np.testing.assert_allclose(vib, data["vib"], atol=2.0 * 2.0**-22)  # PCM_24 with scale 2
+    assert chunks[1].t == pytest.approx(0.5) and chunks[0].channels == ("ax", "az")
+
+    tilts = [e for e in events if isinstance(e, Tilt)]
+    np.testing.assert_allclose([e.pitch_rad for e in tilts], data["tele"][:, 0], rtol=1e-8, atol=1e-12)
+    rates = [e for e in events if isinstance(e, HeadingRate)]
+    np.testing.assert_allclose([e.yaw_rate_rad_s for e in rates], data["tele"][:, 2], rtol=1e-8, atol=1e-12)
+    wheels = [e for e in events if isinstance(e, WheelEncoders)]
+    np.testing.assert_allclose(np.array([e.omega_rad_s for e in wheels]), data["omega"], rtol=1e-8)
+    fixes = [e for e in events if isinstance(e, PositionFix)]
+    np.testing.assert_allclose([[f.x_m, f.y_m, f.z_m] for f in fixes], data["fix_xyz"], rtol=1e-8)
+
+    frames = [e for e in events if isinstance(e, StereoFrame)]
+    assert [f.index for f in frames] == [0, 1]
+    colour, depth, labels = data["frames"][1]
+    np.testing.assert_array_equal(frames[1].colour_rgb, colour)
+    np.testing.assert_allclose(frames[1].depth_m, depth, atol=0.0005 + 1e-6)
+    assert np.isnan(frames[1].depth_m[0, :5]).all()
+    np.testing.assert_array_equal(log.labels(1), labels)
+
+    gt = log.ground_truth()
+    assert gt["terrain"].dtype.kind == "i" and gt["terrain"][-1] == 1
+    tm = log.terrain_map()
+    assert tm["class_map"].shape == (4, 5) and tm["resolution_m"] == 0.2
+
+
+def test_events_can_be_windowed_in_time(log_and_data):
+    path, _ = log_and_data
+    log = TraverseLog.open(path)
+    events = list(log.events(start_s=1.0, end_s=2.5))
+    assert events and all(1.0 <= e.t < 2.5 for e in events)
+    chunks = [e for e in events if isinstance(e, VibrationChunk)]
+    assert sum(c.samples.shape[0] for c in chunks) == int(1.5 * FS)
+    assert [e.index for e in events if isinstance(e, StereoFrame)] == [1]
+    t0, x = log.vibration(1.0, 1.25)
+    assert t0 == pytest.approx(1.0) and x.shape == (500, 2)
+
+
+def test_events_are_read_only(log_and_data):
+    path, _ = log_and_data
+    frame = TraverseLog.open(path).frame(0)
+    with pytest.raises(ValueError):
+        frame.depth_m[0, 0] = 1.0
+
+
+def test_same_inputs_give_identical_files(tmp_path):
+    write_log(tmp_path / "a", seed=3)
+    write_log(tmp_path / "b", seed=3)
+    write_log(tmp_path / "c", seed=4)
+    a_files = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
+    b_files = sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
+    assert a_files == b_files
+    match, mismatch, errors = filecmp.cmpfiles(tmp_path / "a", tmp_path / "b", [str(p) for p in a_files], shallow=False)
+    assert not mismatch and not errors
+    assert not filecmp.cmp(tmp_path / "a" / "vibration.flac", tmp_path / "c" / "vibration.flac", shallow=False)
+
+
+def test_failed_write_leaves_nothing_and_keeps_an_existing_log(tmp_path):
+    path = tmp_path / "log"
+    with pytest.raises(RuntimeError):
+        write_log(path, fail_after=True)
+    assert not path.exists()
+    assert list(tmp_path.iterdir()) == []
+
+    write_log(path, seed=1)
+    before = (path / "vibration.flac").read_bytes()
+    with pytest.raises(FileExistsError, match="already exists"):
+        write_log(path, seed=2)
+    with pytest.raises(RuntimeError):
+        write_log(path, seed=2, fail_after=True, overwrite=True)
+    assert (path / "vibration.flac").read_bytes() == before
+    write_log(path, seed=2, overwrite=True)
+    assert (path / "vibration.flac").read_bytes() != before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log"]
+
+
+def test_writer_rejects_bad_values(tmp_path):
+    with pytest.raises(ValueError, match="goes backwards"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS) as w:
+            w.write_fixes([1.0, 0.5], np.zeros((2, 3)), [0.1, 0.1])
+    with pytest.raises(ValueError, match="vibration_scale"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS) as w:
+            w.write_vibration(np.full(10, 3.0))
+    with pytest.raises(ValueError, match="finite"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS) as w:
+            w.write_fixes([0.0], [[np.nan, 0, 0]], [0.1])
+    with pytest.raises(ValueError, match=r"shape \(24, 32, 3\)"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS) as w:
+            w.write_frame(0, 0.0, np.zeros((10, 10, 3)), np.zeros((10, 10)))
+    assert not (tmp_path / "x").exists()
+
+
+# -- bad logs on disk: each gets an error naming the file and what is wrong -------------------
+
+def _edit_manifest(path, fn):
+    m = json.loads((path / "manifest.json").read_text())
+    fn(m)
+    (path / "manifest.json").write_text(json.dumps(m))
+
+
+def _rewrite_line(file, lineno, fn):
+    lines = file.read_text().splitlines()
+    lines[lineno - 1] = fn(lines[lineno - 1])
+    file.write_text("\n".join(lines) + "\n")
+
+
+def _read_everything(path):
+    log = TraverseLog.open(path)
+    for e in log.events():
+        pass
+    for r in log.frames:
+        log.labels(r.index)
+    log.ground_truth()
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda p: (p / "manifest.json").unlink(), r"manifest\.json: missing"),
+        (lambda p: (p / "manifest.json").write_text("{\n  'bad': 1\n}"), r"manifest\.json: line 2: not valid JSON"),
+        (lambda p: _edit_manifest(p, lambda m: m.update(format_version=7)), r"'format_version' is 7; this reader supports 1"),
+        (lambda p: _edit_manifest(p, lambda m: m["vibration"].pop("fs_hz")), r"'vibration\.fs_hz' is missing"),
+        (lambda p: _edit_manifest(p, lambda m: m.update(terrain_names="sand")), r"'terrain_names' must be a list"),
+        (lambda p: _edit_manifest(p, lambda m: m["camera"].pop("fx_px")), r"field 'camera' is invalid"),
+        (lambda p: (p / "telemetry.csv").unlink(), r"telemetry\.csv: missing"),
+        (lambda p: _rewrite_line(p / "telemetry.csv", 1, lambda s: s.replace("pitch_rad", "pitch")),
+         r"telemetry\.csv: line 1: header must be t_s,pitch_rad"),
+        (lambda p: _rewrite_line(p / "telemetry.csv", 5, lambda s: "0.0" + s[s.index(","):]),
+         r"telemetry\.csv: line 5: field 't_s' goes backwards"),
+        (lambda p: _rewrite_line(p / "fixes.csv", 3, lambda s: s.rsplit(",", 1)[0] + ",nan"),
+         r"fixes\.csv: line 3: field 'sigma_m' is nan"),
+        (lambda p: _rewrite_line(p / "fixes.csv", 2, lambda s: s + ",1"), r"fixes\.csv: line 2: expected 5 fields"),
+        (lambda p: _rewrite_line(p / "ground_truth.csv", 4, lambda s: s.replace(",", ",x", 1)),
+         r"ground_truth\.csv: line 4: field 'x_m' must be a number"),
+        (lambda p: _rewrite_line(p / "frames.csv", 3, lambda s: s.replace("2.000000", "1.000000").replace("1,", "0,", 1)),
+         r"frames\.csv: line 3: frame index 0 appears twice"),
+        (lambda p: (p / "frames" / "000001_depth.png").unlink(), r"frames\.csv: line 3: field 'depth' names frames/000001_depth\.png, which is missing"),
+        (lambda p: cv2.imwrite(str(p / "frames" / "000000_depth.png"), np.zeros((10, 12), np.uint16)),
+         r"000000_depth\.png: depth image is 12x10; the manifest camera is 32x24"),
+        (lambda p: cv2.imwrite(str(p / "frames" / "000000_depth.png"), np.zeros((24, 32), np.uint8)),
+         r"000000_depth\.png: depth must be a single-channel 16-bit PNG"),
+        (lambda p: cv2.imwrite(str(p / "frames" / "000000_labels.png"), np.full((24, 32), 7, np.uint8)),
+         r"000000_labels\.png: holds class 7"),
+        (lambda p: (p / "vibration.flac").unlink(), r"vibration\.flac: missing"),
+        (lambda p: (p / "vibration.flac").write_bytes((p / "vibration.flac").read_bytes()[: 3000]),
+         r"vibration\.flac: .*truncated"),
+        (lambda p: sf.write(p / "vibration.flac", np.zeros((8000, 2)), 1000, format="FLAC"),
+         r"vibration\.flac: sample rate is 1000 Hz; manifest\.json field 'vibration\.fs_hz' says 2000"),
+        (lambda p: sf.write(p / "vibration.flac", np.zeros(8000), 2000, format="FLAC"),
+         r"vibration\.flac: has 1 channel\(s\); manifest\.json field 'vibration\.channels' names 2"),
+    ],
+)
+def test_bad_logs_get_clear_errors(tmp_path, damage, message):
+    path = tmp_path / "log"
+    write_log(path)
+    damage(path)
+    with pytest.raises(LogFormatError, match=message):
+        _read_everything(path)
+
+
+def test_not_a_folder(tmp_path):
+    with pytest.raises(LogFormatError, match="no such directory"):
+        TraverseLog.open(tmp_path / "nope")
+
+
+def test_reading_a_long_log_keeps_memory_bounded(tmp_path):
+    fs = 44100.0
+    duration_s = 120.0
+    path = tmp_path / "long"
+    with LogWriter(path, rover=TORTOISE, camera=CAM, terrain_names=["sand"], vibration_fs_hz=fs) as w:
+        rng = np.random.default_rng(0)
+        for _ in range(int(duration_s / 10)):
+            w.write_vibration(rng.uniform(-0.5, 0.5, int(10 * fs)))
+        t = np.arange(0, duration_s, 0.04)
+        w.write_telemetry(t, t * 0, t * 0, t * 0, np.zeros((len(t), 4)))
+    whole_mb = duration_s * fs * 4 / 1e6
+    log = TraverseLog.open(path)
+    tracemalloc.start()
+    n = 0
+    for e in log.events(vibration_chunk_s=1.0):
+        if isinstance(e, VibrationChunk):
+            n += e.samples.shape[0]
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert n == int(duration_s * fs)
+    assert peak / 1e6 < whole_mb / 10, f"peak {peak / 1e6:.1f} MB while the whole signal is {whole_mb:.1f} MB"
