@@ -1,0 +1,155 @@
+"""LibsvmClassifier: probabilities equal LIBSVM's own, seeded determinism, persistence, errors."""
+
+import pickle
+
+import numpy as np
+import pytest
+
+from classifiers.svm import (
+    LibsvmClassifier,
+    NotFittedError,
+    class_pairs,
+    pairwise_coupling,
+    pairwise_probabilities,
+)
+
+
+def blobs(k, n_per=60, d=8, seed=0, spread=0.8):
+    rng = np.random.default_rng(seed)
+    X = np.concatenate([rng.normal(i * spread, 1.0, (n_per, d)) for i in range(k)])
+    y = np.repeat([f"class{i}" for i in range(k)], n_per)
+    perm = rng.permutation(len(y))
+    return X[perm] * 3.0 + 5.0, y[perm]
+
+
+@pytest.mark.parametrize("k", [2, 3, 5])
+@pytest.mark.parametrize("kernel", ["poly", "linear"])
+def test_probabilities_equal_libsvm_and_sum_to_one(k, kernel):
+    X, y = blobs(k)
+    model = LibsvmClassifier(kernel=kernel, C=2.0, random_state=3).fit(X, y)
+    Xt, _ = blobs(k, n_per=25, seed=9)
+    ours = model.predict_proba(Xt)
+    ref = model.predict_proba_libsvm(Xt)
+    assert ours.shape == (Xt.shape[0], k)
+    np.testing.assert_allclose(ours, ref, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(ours.sum(axis=1), 1.0, atol=1e-12)
+    assert list(model.classes_) == sorted(set(y))
+    assert set(model.predict(Xt)) <= set(model.classes_)
+
+
+def test_probability_is_informative():
+    X, y = blobs(3, spread=3.0)
+    model = LibsvmClassifier(random_state=0).fit(X, y)
+    Xt, yt = blobs(3, n_per=30, seed=5, spread=3.0)
+    assert (model.predict(Xt) == yt).mean() > 0.9
+
+
+def test_decision_function_is_kernel_expansion_in_pair_order():
+    X, y = blobs(4)
+    model = LibsvmClassifier(kernel="poly", degree=2, coef0=1.0, random_state=0).fit(X, y)
+    Xt = X[:7]
+    Xs = (Xt - model.mean_) / model.scale_
+    K = (model.gamma_ * Xs @ model.support_vectors_.T + model.coef0) ** model.degree
+    expected = K @ model.pair_weights() - model.intercept_
+    np.testing.assert_allclose(model.decision_function(Xt), expected, rtol=1e-12, atol=1e-12)
+    assert model.pairs_ == class_pairs(4) == [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    assert model.dual_coef_.shape == (3, model.support_vectors_.shape[0])
+    assert model.n_support_.sum() == model.support_vectors_.shape[0]
+    # support_ points into the caller's rows: support vectors are standardised training rows
+    np.testing.assert_allclose(model.support_vectors_, (X[model.support_] - model.mean_) / model.scale_)
+
+
+def test_same_seed_same_model_other_seed_other_probability_model():
+    X, y = blobs(3)
+    a = LibsvmClassifier(random_state=11).fit(X, y)
+    b = LibsvmClassifier(random_state=11).fit(X, y)
+    c = LibsvmClassifier(random_state=12).fit(X, y)
+    assert np.array_equal(a.probA_, b.probA_) and np.array_equal(a.probB_, b.probB_)
+    assert np.array_equal(a.dual_coef_, b.dual_coef_)
+    assert np.array_equal(a.predict_proba(X), b.predict_proba(X))
+    # the seed drives LIBSVM's probability cross-validation folds
+    assert not np.array_equal(a.probA_, c.probA_)
+
+
+def test_save_load_gives_identical_predictions(tmp_path):
+    X, y = blobs(3)
+    model = LibsvmClassifier(C=0.5, random_state=0).fit(X, y)
+    path = tmp_path / "m.pkl"
+    model.save(path)
+    loaded = LibsvmClassifier.load(path)
+    assert np.array_equal(loaded.predict_proba(X), model.predict_proba(X))
+    # the rebuilt LIBSVM model agrees with the trained one exactly
+    assert np.array_equal(loaded.predict_proba_libsvm(X), model.predict_proba_libsvm(X))
+    assert list(loaded.classes_) == list(model.classes_)
+    again = pickle.loads(pickle.dumps(model))
+    assert np.array_equal(again.predict_proba(X), model.predict_proba(X))
+
+
+def test_integer_and_unsortable_labels():
+    X, y = blobs(3)
+    yi = np.array([int(s[-1]) * 10 for s in y])
+    model = LibsvmClassifier(random_state=0).fit(X, yi)
+    assert model.classes_.tolist() == [0, 10, 20]
+    assert model.predict(X[:3]).dtype.kind == "i"
+    mixed = np.empty(len(y), dtype=object)
+    mixed[:] = [("t", 1) if s == "class0" else 7 if s == "class1" else "x" for s in y]
+    m2 = LibsvmClassifier(random_state=0).fit(X, mixed)
+    assert len(m2.classes_) == 3
+
+
+def test_pure_functions_match_definitions():
+    rng = np.random.default_rng(0)
+    dec = rng.normal(0, 3, (50, 3))
+    A, B = np.array([-2.0, -1.0, -0.5]), np.array([0.1, -0.2, 0.0])
+    r = pairwise_probabilities(dec, A, B)
+    np.testing.assert_allclose(r, np.clip(1 / (1 + np.exp(dec * A + B)), 1e-7, 1 - 1e-7), rtol=1e-12)
+    p = pairwise_coupling(r, 3)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-12)
+    # consistent pairwise probabilities are recovered exactly by the coupling
+    true_p = rng.dirichlet(np.ones(4), size=20)
+    pairs = class_pairs(4)
+    rr = np.column_stack([true_p[:, i] / (true_p[:, i] + true_p[:, j]) for i, j in pairs])
+    np.testing.assert_allclose(pairwise_coupling(rr, 4), true_p, atol=5e-3)
+    two = pairwise_coupling(np.array([[0.3]]), 2)
+    np.testing.assert_allclose(two, [[0.3, 0.7]])
+    # extreme decisions do not overflow (warnings are errors in this suite)
+    assert np.isfinite(pairwise_probabilities(np.array([[1e6, -1e6, 0]]), A, B)).all()
+
+
+@pytest.mark.parametrize(
+    "params, fragment",
+    [
+        ({"C": -1.0}, "'C' parameter"),
+        ({"kernel": "cubic"}, "'kernel' parameter"),
+        ({"degree": 0}, "'degree' parameter"),
+        ({"gamma": "auto"}, "'gamma' parameter"),
+        ({"gamma": -2.0}, "'gamma' parameter"),
+        ({"random_state": -1}, "'random_state' parameter"),
+        ({"coef0": float("nan")}, "'coef0' parameter"),
+    ],
+)
+def test_bad_parameters_are_named(params, fragment):
+    X, y = blobs(2, n_per=10)
+    with pytest.raises(ValueError, match=fragment):
+        LibsvmClassifier(**params).fit(X, y)
+
+
+def test_bad_input_errors():
+    X, y = blobs(2, n_per=10)
+    with pytest.raises(NotFittedError, match="not fitted"):
+        LibsvmClassifier().predict_proba(X)
+    with pytest.raises(ValueError, match="0 samples"):
+        LibsvmClassifier().fit(np.empty((0, 3)), [])
+    Xn = X.copy()
+    Xn[3, 2] = np.nan
+    with pytest.raises(ValueError, match="NaN.*row 3, column 2"):
+        LibsvmClassifier().fit(Xn, y)
+    with pytest.raises(ValueError, match="at least 2 classes"):
+        LibsvmClassifier().fit(X, ["a"] * len(y))
+    with pytest.raises(ValueError, match="one label per row"):
+        LibsvmClassifier().fit(X, y[:-1])
+    model = LibsvmClassifier(random_state=0).fit(X, y)
+    with pytest.raises(ValueError, match="X has 3 features, but LibsvmClassifier is expecting 8"):
+        model.predict_proba(X[:, :3])
+    with pytest.raises(ValueError, match="not a readable|no such model"):
+        LibsvmClassifier.load("/nonexistent/model.pkl")
