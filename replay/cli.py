@@ -11,7 +11,7 @@ import argparse
 import importlib
 import sys
 
-COMMAND_MODULES = ["demo", "simulate", "vibration", "visual", "importing", "bench"]
+COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench"]
 
 
 def build_parser() -> argparse.ArgumentParser:
