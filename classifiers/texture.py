@@ -1,0 +1,103 @@
+"""Texture features per pixel: undecimated Haar wavelet magnitudes, window-averaged.
+
+Section II.C of the reference paper: Haar wavelets at scales 2, 4 and 8 px, horizontal,
+vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 11 wavelets:
+9 values per pixel. The exact definition used here (also in ``docs/visual.md``):
+
+* intensity ``g`` = OpenCV's RGB->gray (0.299 R + 0.587 G + 0.114 B), scaled to [0, 1];
+* for a scale ``s`` (even, in px) let ``h = s / 2``. The wavelet at pixel (y, x) covers rows
+  ``y-h .. y+h-1`` and columns ``x-h .. x+h-1``; its quadrant means are A (top-left),
+  B (top-right), C (bottom-left), D (bottom-right), each the mean of ``g`` over an h x h block
+  (the image is extended by reflection without repeating the edge, OpenCV's
+  ``BORDER_REFLECT_101``);
+* coefficients: horizontal ``H = (A + B - C - D) / 2`` (responds to horizontal edges, i.e.
+  intensity changing down the image), vertical ``V = (A - B + C - D) / 2``, diagonal
+  ``D = (A - B - C + D) / 2``. This is the undecimated (stationary) Haar transform: at level
+  j = log2(s) the ``pywt.swt2(g, "haar")`` detail coefficients equal ``2**(j-1)`` times these
+  (up to sign and a shift of the grid), i.e. here every scale is normalised to mean differences;
+* feature = mean of ``|coefficient|`` over a square window of ``n`` px centred on the pixel
+  (``n`` = 7, 9, 11 for s = 2, 4, 8: in the undecimated transform there is one wavelet per
+  pixel, so a window of n wavelets is n px wide), again with ``BORDER_REFLECT_101``.
+
+Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``. Everything is box filters
+(``cv2.boxFilter``), so the cost is O(1) per pixel per feature, independent of the scale.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["DEFAULT_SCALES_PX", "DEFAULT_WINDOWS_PX", "texture_feature_names", "gray_intensity", "haar_features"]
+
+DEFAULT_SCALES_PX = (2, 4, 8)
+DEFAULT_WINDOWS_PX = (7, 9, 11)
+
+
+def texture_feature_names(scales_px=DEFAULT_SCALES_PX) -> tuple[str, ...]:
+    return tuple(f"haar_{d}{s}" for s in scales_px for d in ("h", "v", "d"))
+
+
+def gray_intensity(image: np.ndarray) -> np.ndarray:
+    """(H, W) float32 intensity in [0, 1] from an (H, W, 3) RGB or (H, W) gray image."""
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] == 3:
+        if image.dtype == np.uint8:
+            return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32) * np.float32(1.0 / 255.0)
+        rgb = image.astype(np.float32)
+        if image.dtype == np.uint16:
+            rgb *= np.float32(1.0 / 65535.0)
+        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    if image.ndim == 2:
+        if image.dtype == np.uint8:
+            return image.astype(np.float32) * np.float32(1.0 / 255.0)
+        if image.dtype == np.uint16:
+            return image.astype(np.float32) * np.float32(1.0 / 65535.0)
+        if np.issubdtype(image.dtype, np.floating):
+            return np.ascontiguousarray(image, dtype=np.float32)
+    raise ValueError(
+        f"image must be (H, W) gray or (H, W, 3) RGB of dtype uint8, uint16 or float; "
+        f"got shape {image.shape} dtype {image.dtype}"
+    )
+
+
+def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEFAULT_WINDOWS_PX) -> np.ndarray:
+    """(H, W, 3 * len(scales_px)) float32 window-averaged Haar magnitudes (see module docstring)."""
+    g = gray_intensity(image)
+    height, width = g.shape
+    if height == 0 or width == 0:
+        raise ValueError(f"image must be non-empty; got shape {np.shape(image)}")
+    if len(scales_px) != len(windows_px) or len(scales_px) == 0:
+        raise ValueError(f"scales_px and windows_px must be non-empty and of equal length; got {scales_px} and {windows_px}")
+    g_half = g * np.float32(0.5)  # the 1/2 of every coefficient, applied once
+    channels = []
+    for s, n in zip(scales_px, windows_px):
+        s, n = int(s), int(n)
+        if s < 2 or s % 2:
+            raise ValueError(f"Haar scales must be even and >= 2 px; got {s}")
+        if n < 1:
+            raise ValueError(f"averaging windows must be >= 1 px; got {n}")
+        h = s // 2
+        if h > min(height, width) - 1:
+            raise ValueError(f"Haar scale {s} px is too large for a {height}x{width} image")
+        padded = cv2.copyMakeBorder(g_half, h, h, h, h, cv2.BORDER_REFLECT_101)
+        if h == 1:
+            mean = padded
+        else:  # mean[r, c] = mean of padded[r:r+h, c:c+h]
+            mean = cv2.boxFilter(padded, cv2.CV_32F, (h, h), anchor=(0, 0), normalize=True,
+                                 borderType=cv2.BORDER_REFLECT_101)
+        a = mean[0:height, 0:width]
+        b = mean[0:height, h:h + width]
+        c = mean[h:h + height, 0:width]
+        d = mean[h:h + height, h:h + width]
+        ad = cv2.subtract(a, d)
+        bc = cv2.subtract(b, c)
+        magnitudes = (
+            cv2.absdiff(ad, cv2.multiply(bc, -1.0)),  # |H| = |A + B - C - D| / 2
+            cv2.absdiff(ad, bc),  # |V| = |A - B + C - D| / 2
+            cv2.absdiff(cv2.add(a, d), cv2.add(b, c)),  # |D| = |A - B - C + D| / 2
+        )
+        for m in magnitudes:
+            channels.append(cv2.boxFilter(m, cv2.CV_32F, (n, n), normalize=True, borderType=cv2.BORDER_REFLECT_101))
+    out = cv2.merge(channels)
+    return out.reshape(height, width, len(channels))
