@@ -206,6 +206,10 @@ class LibsvmClassifier:
         Stopping tolerance of the solver (LIBSVM ``-e``).
     cache_size_mb : float
         Kernel cache of the solver (LIBSVM ``-m``).
+    probability : bool
+        Train LIBSVM's probability model (``-b 1``, the default). False is ~5x faster to train
+        (no internal cross-validation) and predicts by one-vs-one voting; used for cheap
+        hyper-parameter searches.
     random_state : int or None
         Seed of LIBSVM's probability cross-validation shuffle. Pass an int for reproducible
         output across multiple function calls; None draws a fresh seed.
@@ -221,6 +225,7 @@ class LibsvmClassifier:
         standardize=True,
         tol=1e-3,
         cache_size_mb=200.0,
+        probability=True,
         random_state=None,
     ):
         self.kernel = kernel
@@ -231,6 +236,7 @@ class LibsvmClassifier:
         self.standardize = standardize
         self.tol = tol
         self.cache_size_mb = cache_size_mb
+        self.probability = probability
         self.random_state = random_state
 
     # -- scikit-learn plumbing -----------------------------------------------------------------
@@ -245,6 +251,7 @@ class LibsvmClassifier:
             "standardize": self.standardize,
             "tol": self.tol,
             "cache_size_mb": self.cache_size_mb,
+            "probability": self.probability,
             "random_state": self.random_state,
         }
 
@@ -282,6 +289,8 @@ class LibsvmClassifier:
             bad("coef0", "a finite float")
         if not isinstance(self.standardize, (bool, np.bool_)):
             bad("standardize", "an instance of 'bool'")
+        if not isinstance(self.probability, (bool, np.bool_)):
+            bad("probability", "an instance of 'bool'")
         if not _is_real(self.tol) or not (0 < self.tol < np.inf):
             bad("tol", "a float in the range (0, inf)")
         if not _is_real(self.cache_size_mb) or not (0 < self.cache_size_mb < np.inf):
@@ -370,7 +379,7 @@ class LibsvmClassifier:
         options = (
             f"-s 0 -t {_KERNEL_CODES[self.kernel]} -d {int(self.degree)} -g {gamma!r} "
             f"-r {float(self.coef0)!r} -c {float(self.C)!r} -e {float(self.tol)!r} "
-            f"-m {float(self.cache_size_mb)!r} -b 1 -q"
+            f"-m {float(self.cache_size_mb)!r} -b {int(bool(self.probability))} -q"
         )
         param = svmutil.svm_parameter(options)
         prob = svmutil.svm_problem(y_sorted, sparse.csr_matrix(Xs_sorted))
@@ -397,8 +406,11 @@ class LibsvmClassifier:
         self.n_support_ = np.array([model.nSV[c] for c in range(k)], dtype=np.int64)
         self.dual_coef_ = np.array([np.ctypeslib.as_array(model.sv_coef[c], shape=(n_sv,)) for c in range(k - 1)])
         self.intercept_ = np.ctypeslib.as_array(model.rho, shape=(n_pairs,)).copy()
-        self.probA_ = np.ctypeslib.as_array(model.probA, shape=(n_pairs,)).copy()
-        self.probB_ = np.ctypeslib.as_array(model.probB, shape=(n_pairs,)).copy()
+        if self.probability:
+            self.probA_ = np.ctypeslib.as_array(model.probA, shape=(n_pairs,)).copy()
+            self.probB_ = np.ctypeslib.as_array(model.probB, shape=(n_pairs,)).copy()
+        else:
+            self.probA_ = self.probB_ = None
         self.seed_ = seed
         self._libsvm_model = model
         self._libsvm_problem = prob  # the model's SVs point into this problem's memory
@@ -446,25 +458,60 @@ class LibsvmClassifier:
         Xs = self.standardise(X)
         return self.kernel_matrix(Xs) @ self._W - self.intercept_
 
+    def _check_probability(self) -> None:
+        self._check_fitted()
+        if self.probA_ is None:
+            raise NotFittedError(
+                "This LibsvmClassifier was fitted with probability=False; refit with "
+                "probability=True to use predict_proba."
+            )
+
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (n, k), columns in ``classes_`` order; equals LIBSVM's ``-b 1``."""
+        self._check_probability()
         r = pairwise_probabilities(self.decision_function(X), self.probA_, self.probB_)
         return pairwise_coupling(r, self.classes_.shape[0])
 
     def predict(self, X) -> np.ndarray:
-        """Most probable class per sample (LIBSVM's ``-b 1`` label: argmax of the probabilities)."""
-        return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        """Class per sample, as LIBSVM's ``svm_predict``: with probability=True the ``-b 1``
+        label (argmax of the probabilities), otherwise one-vs-one voting (ties to the lower
+        class index)."""
+        if self.probA_ is not None:
+            return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
+        return self.classes_[self.vote(self.decision_function(X))]
+
+    def vote(self, decision) -> np.ndarray:
+        """LIBSVM's one-vs-one vote: class index per row of a (n, n_pairs) decision array."""
+        decision = np.asarray(decision)
+        k = self.classes_.shape[0]
+        votes = np.zeros((decision.shape[0], k), dtype=np.int64)
+        rows = np.arange(decision.shape[0])
+        for p, (i, j) in enumerate(self.pairs_):
+            winner = np.where(decision[:, p] > 0, i, j)
+            np.add.at(votes, (rows, winner), 1)
+        return np.argmax(votes, axis=1)
 
     def predict_proba_libsvm(self, X) -> np.ndarray:
         """Reference path: probabilities from LIBSVM's own ``svm_predict(..., '-b 1')``."""
         from libsvm import svmutil
 
+        self._check_probability()
         Xs = self.standardise(X)
         model = self.libsvm_model()
         _, _, values = svmutil.svm_predict(np.zeros(Xs.shape[0]), sparse.csr_matrix(Xs), model, "-b 1 -q")
         values = np.asarray(values, dtype=np.float64).reshape(Xs.shape[0], -1)
         order = np.argsort(np.array(model.get_labels()))
         return values[:, order]
+
+    def predict_libsvm(self, X) -> np.ndarray:
+        """Reference path: labels from LIBSVM's own ``svm_predict`` (``-b 1`` when trained with
+        probabilities, voting otherwise)."""
+        from libsvm import svmutil
+
+        Xs = self.standardise(X)
+        options = "-b 1 -q" if self.probA_ is not None else "-q"
+        labels, _, _ = svmutil.svm_predict(np.zeros(Xs.shape[0]), sparse.csr_matrix(Xs), self.libsvm_model(), options)
+        return self.classes_[np.asarray(labels, dtype=np.int64)]
 
     def libsvm_model(self):
         """The LIBSVM ``svm_model`` (rebuilt from the stored arrays after loading)."""
@@ -495,8 +542,13 @@ class LibsvmClassifier:
             f"total_sv {self.support_vectors_.shape[0]}",
             "rho " + " ".join(repr(float(v)) for v in self.intercept_),
             "label " + " ".join(str(c) for c in range(k)),
-            "probA " + " ".join(repr(float(v)) for v in self.probA_),
-            "probB " + " ".join(repr(float(v)) for v in self.probB_),
+        ]
+        if self.probA_ is not None:
+            lines += [
+                "probA " + " ".join(repr(float(v)) for v in self.probA_),
+                "probB " + " ".join(repr(float(v)) for v in self.probB_),
+            ]
+        lines += [
             "nr_sv " + " ".join(str(int(v)) for v in self.n_support_),
             "SV",
         ]
@@ -536,8 +588,8 @@ class LibsvmClassifier:
             "n_support": self.n_support_.copy(),
             "dual_coef": self.dual_coef_.copy(),
             "intercept": self.intercept_.copy(),
-            "probA": self.probA_.copy(),
-            "probB": self.probB_.copy(),
+            "probA": None if self.probA_ is None else self.probA_.copy(),
+            "probB": None if self.probB_ is None else self.probB_.copy(),
             "seed": int(self.seed_),
         }
 
@@ -567,8 +619,8 @@ class LibsvmClassifier:
         model.n_support_ = np.asarray(state["n_support"], dtype=np.int64)
         model.dual_coef_ = np.asarray(state["dual_coef"], dtype=np.float64)
         model.intercept_ = np.asarray(state["intercept"], dtype=np.float64)
-        model.probA_ = np.asarray(state["probA"], dtype=np.float64)
-        model.probB_ = np.asarray(state["probB"], dtype=np.float64)
+        model.probA_ = None if state["probA"] is None else np.asarray(state["probA"], dtype=np.float64)
+        model.probB_ = None if state["probB"] is None else np.asarray(state["probB"], dtype=np.float64)
         model.seed_ = int(state["seed"])
         model._libsvm_model = None
         model._refresh_derived()

@@ -153,3 +153,15 @@ def test_bad_input_errors():
         model.predict_proba(X[:, :3])
     with pytest.raises(ValueError, match="not a readable|no such model"):
         LibsvmClassifier.load("/nonexistent/model.pkl")
+
+
+def test_without_probability_votes_like_libsvm(tmp_path):
+    X, y = blobs(4, spread=0.5)
+    model = LibsvmClassifier(probability=False, random_state=0).fit(X, y)
+    assert np.array_equal(model.predict(X), model.predict_libsvm(X))
+    with pytest.raises(NotFittedError, match="probability=False"):
+        model.predict_proba(X)
+    model.save(tmp_path / "m.pkl")
+    assert np.array_equal(LibsvmClassifier.load(tmp_path / "m.pkl").predict(X), model.predict(X))
+    prob_model = LibsvmClassifier(random_state=0).fit(X, y)
+    assert np.array_equal(prob_model.predict(X), prob_model.predict_libsvm(X))
