@@ -1,0 +1,90 @@
+"""Which pixels make up which patch: ground cells from 3-D points, or square image tiles.
+
+Pure geometry: points arrive in some ground frame (x, y horizontal, z up) and are binned into
+square cells of ``cell_m`` on a side (20 cm in the paper); an image without depth is cut into
+square tiles of ``patch_px`` pixels. Either way the result is a per-pixel patch index (-1 for
+pixels in no patch) and a description of each patch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index"]
+
+
+def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np.ndarray:
+    """(N, 2) int64 cell indices ``floor((xy - origin) / cell_m)``; cell (i, j) spans
+    ``[origin + i cell_m, origin + (i + 1) cell_m)`` in x and likewise in y."""
+    xy = np.asarray(points_xy_m, dtype=np.float64)
+    if xy.ndim != 2 or xy.shape[1] < 2:
+        raise ValueError(f"points_xy_m must be (N, 2) (or (N, 3), z ignored); got shape {xy.shape}")
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be > 0; got {cell_m}")
+    if not np.isfinite(xy[:, :2]).all():
+        raise ValueError("points_xy_m holds NaN or infinite coordinates; drop points without range first")
+    return np.floor((xy[:, :2] - np.asarray(origin_xy_m, dtype=np.float64)) / cell_m).astype(np.int64)
+
+
+def cell_patch_index(points_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)):
+    """Per-point patch index for points of any shape (..., 3), NaN points excluded.
+
+    Returns ``(patch_index, cells)``: ``patch_index`` has the points' leading shape, -1 where a
+    point has no finite coordinates, otherwise an index into ``cells`` (P, 2) int64 — the
+    distinct ground cells hit, sorted by (i, j).
+    """
+    pts = np.asarray(points_m, dtype=np.float64)
+    if pts.ndim < 2 or pts.shape[-1] != 3:
+        raise ValueError(f"points_m must be (..., 3); got shape {pts.shape}")
+    flat = pts.reshape(-1, 3)
+    x, y, z = (np.ascontiguousarray(flat[:, a]) for a in range(3))
+    valid = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    patch_index = np.full(flat.shape[0], -1, dtype=np.int64)
+    if not valid.any():
+        return patch_index.reshape(pts.shape[:-1]), np.zeros((0, 2), dtype=np.int64)
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be > 0; got {cell_m}")
+    ox, oy = (float(v) for v in origin_xy_m)
+    ci = np.floor((x[valid] - ox) / cell_m).astype(np.int64)
+    cj = np.floor((y[valid] - oy) / cell_m).astype(np.int64)
+    cells = np.stack([ci, cj], axis=1)
+    lo = (int(ci.min()), int(cj.min()))
+    span = (int(ci.max()) - lo[0] + 1, int(cj.max()) - lo[1] + 1)
+    if span[0] * span[1] <= 4 * ci.size + 1024:
+        # dense relabelling: key = row-major cell number inside the bounding box, O(N)
+        keys = (ci - lo[0]) * span[1] + (cj - lo[1])
+        hit = np.bincount(keys, minlength=int(span[0] * span[1])) > 0
+        label = np.cumsum(hit) - 1
+        inverse = label[keys]
+        first_keys = np.flatnonzero(hit)
+        cells_hit = np.stack([first_keys // span[1] + lo[0], first_keys % span[1] + lo[1]], axis=1)
+    else:  # sparse: sort the 64-bit keys
+        keys = ((ci - lo[0]) << 32) + (cj - lo[1])
+        _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        cells_hit = cells[first]
+    patch_index[valid] = inverse
+    return patch_index.reshape(pts.shape[:-1]), cells_hit.astype(np.int64)
+
+
+def tile_patch_index(height_px: int, width_px: int, patch_px: int, drop_partial: bool = False):
+    """Per-pixel tile index of an image cut into square ``patch_px`` tiles, row-major.
+
+    Returns ``(patch_index (H, W) int64, grid (n_rows, n_cols))``. Tiles at the right and
+    bottom edges are smaller when the size is not a multiple of ``patch_px``; with
+    ``drop_partial`` their pixels get -1 instead.
+    """
+    if int(patch_px) != patch_px or patch_px < 1:
+        raise ValueError(f"patch_px must be a positive integer; got {patch_px}")
+    if height_px < 1 or width_px < 1:
+        raise ValueError(f"image size must be positive; got {height_px}x{width_px}")
+    patch_px = int(patch_px)
+    if drop_partial:
+        n_rows, n_cols = height_px // patch_px, width_px // patch_px
+    else:
+        n_rows, n_cols = -(-height_px // patch_px), -(-width_px // patch_px)
+    rows = np.arange(height_px) // patch_px
+    cols = np.arange(width_px) // patch_px
+    index = rows[:, None] * n_cols + cols[None, :]
+    if drop_partial:
+        index[(rows >= n_rows)[:, None] | (cols >= n_cols)[None, :]] = -1
+    return index.astype(np.int64), (n_rows, n_cols)
