@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["COLOUR_FEATURE_NAMES", "hsv_features", "is_grayscale"]
+__all__ = ["COLOUR_FEATURE_NAMES", "INTENSITY_FEATURE_NAMES", "hsv_features", "intensity_features", "is_grayscale"]
 
 COLOUR_FEATURE_NAMES = ("sin_hue", "cos_hue", "saturation", "value")
 
@@ -54,3 +54,28 @@ def is_grayscale(image_rgb: np.ndarray) -> bool:
     """True when the three channels are equal everywhere (a grayscale image stored as RGB)."""
     image_rgb = _check_rgb(image_rgb)
     return bool(np.array_equal(image_rgb[..., 0], image_rgb[..., 1]) and np.array_equal(image_rgb[..., 0], image_rgb[..., 2]))
+
+
+INTENSITY_FEATURE_NAMES = ("intensity", "intensity_mean", "intensity_std")
+
+
+def intensity_features(image, window_px: int = 15) -> np.ndarray:
+    """(H, W, 3) float32 [g, local mean of g, local standard deviation of g].
+
+    For grayscale images, where the colour mode is unavailable, brightness is still
+    informative (sand is brighter than bedrock on most NAVCAM frames). ``g`` is the intensity
+    of :func:`classifiers.texture.gray_intensity` in [0, 1]; mean and standard deviation are
+    over a ``window_px`` square centred on the pixel (``cv2.BORDER_REFLECT_101``).
+    """
+    from classifiers.texture import gray_intensity
+
+    if int(window_px) != window_px or window_px < 1:
+        raise ValueError(f"window_px must be a positive integer; got {window_px}")
+    g = gray_intensity(image)
+    if g.size == 0:
+        raise ValueError(f"image must be non-empty; got shape {np.shape(image)}")
+    n = (int(window_px), int(window_px))
+    mean = cv2.boxFilter(g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
+    mean_sq = cv2.boxFilter(g * g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
+    std = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
+    return cv2.merge((g, mean, std)).reshape(g.shape + (3,))

@@ -1,0 +1,339 @@
+"""The visual terrain classifier: one probabilistic SVM per sensing mode, fused by naive Bayes.
+
+Modes (section II.C of the reference paper, plus ``intensity`` for grayscale cameras):
+
+========== ======= ================================================================
+mode       level   features
+========== ======= ================================================================
+colour     pixel   [sin h, cos h, s, v]                    (:mod:`classifiers.colour`)
+texture    pixel   9 window-averaged Haar magnitudes        (:mod:`classifiers.texture`)
+intensity  pixel   [g, local mean, local std]              (:func:`classifiers.colour.intensity_features`)
+geometry   patch   [slope, plane deviation, height var, range] (:mod:`classifiers.geometry`)
+========== ======= ================================================================
+
+Each mode has its own :class:`~classifiers.svm.LibsvmClassifier` (degree-2 polynomial kernel
+by default, LIBSVM ``-b 1`` probabilities). Pixel modes are evaluated on whole images through
+:class:`~classifiers.pixel_svm.PixelSVM`; a patch's likelihood for a pixel mode is the geometric
+mean of its pixels' likelihoods, and the fused patch probability is the normalised product over
+the modes available for that patch (:mod:`classifiers.fusion`). A mode trained on a subset of
+the classes gives the floor likelihood to the classes it never saw.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from classifiers.colour import hsv_features, intensity_features
+from classifiers.fusion import DEFAULT_FLOOR, fuse_log_likelihoods, log_likelihoods, patch_log_likelihoods
+from classifiers.geometry import patch_geometry_features
+from classifiers.persistence import load_state, save_state
+from classifiers.pixel_svm import PixelSVM
+from classifiers.svm import LibsvmClassifier, NotFittedError
+from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
+
+__all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "pixel_features"]
+
+_KIND = "VisualClassifier"
+_STATE_VERSION = 1
+PIXEL_MODES = ("colour", "texture", "intensity")
+PATCH_MODES = ("geometry",)
+MODES = ("colour", "texture", "geometry", "intensity")
+MODE_DIMENSIONS = {"colour": 4, "texture": 9, "intensity": 3, "geometry": 4}
+DEFAULT_FEATURE_PARAMS = {
+    "texture_scales_px": DEFAULT_SCALES_PX,
+    "texture_windows_px": DEFAULT_WINDOWS_PX,
+    "intensity_window_px": 15,
+}
+
+
+def pixel_features(image, modes, feature_params: dict | None = None) -> dict:
+    """{mode: (H, W, d) float32} for the pixel modes among ``modes`` of an RGB or gray image."""
+    params = dict(DEFAULT_FEATURE_PARAMS, **(feature_params or {}))
+    out = {}
+    for mode in modes:
+        if mode == "colour":
+            out[mode] = hsv_features(image)
+        elif mode == "texture":
+            out[mode] = haar_features(image, params["texture_scales_px"], params["texture_windows_px"])
+        elif mode == "intensity":
+            out[mode] = intensity_features(image, params["intensity_window_px"])
+        elif mode not in PATCH_MODES:
+            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+    return out
+
+
+def _check_modes(modes) -> tuple[str, ...]:
+    if isinstance(modes, str):
+        modes = tuple(m.strip() for m in modes.split(",") if m.strip())
+    modes = tuple(modes)
+    unknown = [m for m in modes if m not in MODES]
+    if not modes or unknown or len(set(modes)) != len(modes):
+        raise ValueError(f"modes must be distinct names among {MODES}; got {modes}")
+    return modes
+
+
+class VisualClassifier:
+    """Per-mode SVMs over colour, texture, intensity and geometry, fused per patch.
+
+    Parameters
+    ----------
+    classes : sequence of str
+        Terrain class names; class index i is ``classes[i]``.
+    modes : sequence of str
+        The modes to use, among ``MODES``. Default colour, texture, geometry (the paper's).
+    kernel, degree, C, gamma, coef0 :
+        Passed to every mode's :class:`~classifiers.svm.LibsvmClassifier` (linear or
+        degree-1/2 polynomial kernels, which :class:`PixelSVM` can compile). ``C`` may be a
+        dict {mode: C}.
+    floor : float
+        Likelihood floor of the log-space fusion.
+    feature_params : dict
+        Texture scales and windows and the intensity window (see ``DEFAULT_FEATURE_PARAMS``).
+    random_state : int or None
+        Seed of LIBSVM's probability cross-validation. Pass an int for reproducible output
+        across multiple function calls.
+    """
+
+    def __init__(self, classes, modes=("colour", "texture", "geometry"), kernel="poly", degree=2, C=1.0,
+                 gamma="scale", coef0=1.0, floor=DEFAULT_FLOOR, feature_params=None, random_state=None):
+        self.classes = classes
+        self.modes = modes
+        self.kernel = kernel
+        self.degree = degree
+        self.C = C
+        self.gamma = gamma
+        self.coef0 = coef0
+        self.floor = floor
+        self.feature_params = feature_params
+        self.random_state = random_state
+
+    def get_params(self) -> dict:
+        return {k: getattr(self, k) for k in ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor",
+                                              "feature_params", "random_state")}
+
+    # -- training ------------------------------------------------------------------------------
+
+    def _class_indices(self, y, mode) -> np.ndarray:
+        y = np.asarray(y)
+        k = len(self.classes_)
+        if y.dtype.kind in "iu":
+            if y.size and (y.min() < 0 or y.max() >= k):
+                bad = y[(y < 0) | (y >= k)][0]
+                raise ValueError(f"{mode} samples: class index {int(bad)} is not in 0..{k - 1} ({list(self.classes_)})")
+            return y.astype(np.int64)
+        lookup = {name: i for i, name in enumerate(self.classes_)}
+        unknown = sorted({str(v) for v in y.tolist()} - set(lookup))
+        if unknown:
+            raise ValueError(f"{mode} samples: unknown class {unknown[0]!r}; classes are {list(self.classes_)}")
+        return np.array([lookup[str(v)] for v in y.tolist()], dtype=np.int64)
+
+    def fit(self, samples: dict) -> "VisualClassifier":
+        """Train one SVM per mode from ``samples = {mode: (X (n, d), y (n,))}``.
+
+        ``y`` holds class indices into ``classes`` or class names. Modes of ``modes`` absent
+        from ``samples`` (or with fewer than two classes) are left untrained and skipped at
+        prediction; at least one mode must be trainable.
+        """
+        classes = [str(c) for c in self.classes]
+        if len(classes) < 2 or len(set(classes)) != len(classes):
+            raise ValueError(f"classes must be at least two distinct names; got {classes}")
+        modes = _check_modes(self.modes)
+        if not isinstance(samples, dict):
+            raise ValueError("samples must be a dict {mode: (X, y)}")
+        extra = [m for m in samples if m not in modes]
+        if extra:
+            raise ValueError(f"samples given for mode(s) {extra} not in this classifier's modes {modes}")
+        self.classes_ = np.array(classes)
+        self.modes_ = modes
+        self.feature_params_ = dict(DEFAULT_FEATURE_PARAMS, **(self.feature_params or {}))
+        self.svms_ = {}
+        self.mode_classes_ = {}
+        self.n_samples_ = {}
+        for mode in modes:
+            if mode not in samples:
+                continue
+            X, y = samples[mode]
+            X = np.asarray(X, dtype=np.float64)
+            if X.ndim != 2 or X.shape[1] != MODE_DIMENSIONS[mode]:
+                raise ValueError(f"{mode} samples: X must be (n, {MODE_DIMENSIONS[mode]}); got shape {X.shape}")
+            y_idx = self._class_indices(y, mode)
+            if y_idx.shape != (X.shape[0],):
+                raise ValueError(f"{mode} samples: y must have one label per row of X ({X.shape[0]}); got shape {y_idx.shape}")
+            finite = np.isfinite(X).all(axis=1)
+            X, y_idx = X[finite], y_idx[finite]
+            present = np.unique(y_idx)
+            if present.size < 2:
+                continue
+            C = self.C.get(mode, 1.0) if isinstance(self.C, dict) else self.C
+            svm = LibsvmClassifier(kernel=self.kernel, degree=self.degree, C=C, gamma=self.gamma,
+                                   coef0=self.coef0, random_state=self.random_state)
+            svm.fit(X, y_idx)
+            self.svms_[mode] = svm
+            self.mode_classes_[mode] = np.asarray(svm.classes_, dtype=np.int64)
+            self.n_samples_[mode] = {str(self.classes_[c]): int((y_idx == c).sum()) for c in present}
+        if not self.svms_:
+            raise ValueError(
+                f"no mode could be trained: every mode needs samples of at least two classes (modes {modes})"
+            )
+        self._compile()
+        return self
+
+    def _compile(self) -> None:
+        self._pixel_svms = {m: PixelSVM(s) for m, s in self.svms_.items() if m in PIXEL_MODES}
+
+    @property
+    def trained_modes_(self) -> tuple[str, ...]:
+        self._check_fitted()
+        return tuple(m for m in self.modes_ if m in self.svms_)
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "svms_"):
+            raise NotFittedError("This VisualClassifier instance is not fitted yet. Call 'fit' first.")
+
+    # -- prediction ----------------------------------------------------------------------------
+
+    def _expand(self, mode, proba) -> np.ndarray:
+        """Columns of a mode's SVM (the classes it saw) -> all classes (0 for the unseen)."""
+        k = len(self.classes_)
+        cols = self.mode_classes_[mode]
+        if cols.size == k:
+            return proba
+        full = np.zeros(proba.shape[:-1] + (k,))
+        full[..., cols] = proba
+        return full
+
+    def predict_proba_pixels(self, mode: str, features) -> np.ndarray:
+        """(H, W, k) or (n, k) per-pixel probabilities of a pixel mode."""
+        self._check_fitted()
+        if mode not in self._pixel_svms:
+            raise ValueError(f"mode {mode!r} is not a trained pixel mode of this classifier ({self.trained_modes_})")
+        features = np.asarray(features)
+        d = MODE_DIMENSIONS[mode]
+        if features.ndim not in (2, 3) or features.shape[-1] != d:
+            raise ValueError(f"{mode} features must be (H, W, {d}) or (n, {d}); got shape {features.shape}")
+        flat = features.reshape(-1, d)
+        proba = np.full((flat.shape[0], len(self.mode_classes_[mode])), np.nan)
+        finite = np.isfinite(flat).all(axis=1)
+        proba[finite] = self._pixel_svms[mode].predict_proba(flat[finite] if not finite.all() else flat)
+        return self._expand(mode, proba).reshape(features.shape[:-1] + (len(self.classes_),))
+
+    def predict_proba_samples(self, mode: str, X) -> np.ndarray:
+        """(n, k) probabilities of one mode for feature rows X (NaN rows for non-finite X)."""
+        self._check_fitted()
+        if mode not in self.svms_:
+            raise ValueError(f"mode {mode!r} is not trained in this classifier ({self.trained_modes_})")
+        X = np.asarray(X, dtype=np.float64)
+        d = MODE_DIMENSIONS[mode]
+        if X.ndim != 2 or X.shape[1] != d:
+            raise ValueError(f"{mode} features must be (n, {d}); got shape {X.shape}")
+        out = np.full((X.shape[0], len(self.mode_classes_[mode])), np.nan)
+        finite = np.isfinite(X).all(axis=1)
+        if finite.any():
+            if mode in self._pixel_svms:
+                out[finite] = self._pixel_svms[mode].predict_proba(X[finite])
+            else:
+                out[finite] = self.svms_[mode].predict_proba(X[finite])
+        return self._expand(mode, out)
+
+    def mode_log_likelihoods(self, patch_index, n_patches: int, pixel_features: dict | None = None,
+                             patch_features: dict | None = None) -> dict:
+        """{mode: (n_patches, k) log-likelihood} for every trained mode with input given.
+
+        ``pixel_features`` {mode: (H, W, d)} for pixel modes, with ``patch_index`` (H, W) the
+        patch of every pixel (-1 none); ``patch_features`` {mode: (n_patches, d)} for patch
+        modes (geometry; NaN rows where a patch has too few points).
+        """
+        self._check_fitted()
+        pixel_features = pixel_features or {}
+        patch_features = patch_features or {}
+        patch_index = np.asarray(patch_index)
+        out = {}
+        for mode in self.trained_modes_:
+            if mode in PIXEL_MODES and mode in pixel_features:
+                f = np.asarray(pixel_features[mode])
+                if f.shape[:-1] != patch_index.shape:
+                    raise ValueError(
+                        f"{mode} features {f.shape} do not match patch_index {patch_index.shape} (expected (H, W, d))"
+                    )
+                proba = self.predict_proba_pixels(mode, f)
+                out[mode], _ = patch_log_likelihoods(proba, patch_index, n_patches, self.floor)
+            elif mode in PATCH_MODES and mode in patch_features:
+                f = np.asarray(patch_features[mode], dtype=np.float64)
+                if f.shape[0] != n_patches:
+                    raise ValueError(f"{mode} patch features must have one row per patch ({n_patches}); got {f.shape}")
+                out[mode] = log_likelihoods(self.predict_proba_samples(mode, f), self.floor)
+        return out
+
+    def predict_proba_patches(self, patch_index, n_patches: int, pixel_features: dict | None = None,
+                              patch_features: dict | None = None, return_modes: bool = False):
+        """(n_patches, k) fused probabilities (NaN rows for patches no mode could see).
+
+        With ``return_modes`` also returns {mode: (n_patches, k) probabilities} per mode.
+        """
+        per_mode = self.mode_log_likelihoods(patch_index, n_patches, pixel_features, patch_features)
+        if not per_mode:
+            raise ValueError(
+                f"no input for any trained mode (trained: {self.trained_modes_}; given pixel features "
+                f"{sorted(pixel_features or {})}, patch features {sorted(patch_features or {})})"
+            )
+        fused = fuse_log_likelihoods(per_mode)
+        if not return_modes:
+            return fused
+        return fused, {m: fuse_log_likelihoods([ll]) for m, ll in per_mode.items()}
+
+    def predict_image(self, image, patch_index, n_patches: int, points_m=None, return_modes: bool = False):
+        """Fused patch probabilities for one image; geometry from ``points_m`` (H, W, 3), z up.
+
+        Feature extraction for every trained mode the input allows: pixel modes from the image,
+        geometry from the points (NaN = no range) grouped by ``patch_index``.
+        """
+        self._check_fitted()
+        pix = pixel_features(image, [m for m in self.trained_modes_ if m in PIXEL_MODES], self.feature_params_)
+        patch = {}
+        if points_m is not None and "geometry" in self.svms_:
+            pts = np.asarray(points_m, dtype=np.float64)
+            if pts.shape != tuple(np.shape(patch_index)) + (3,):
+                raise ValueError(f"points_m must be (H, W, 3) matching patch_index {np.shape(patch_index)}; got {pts.shape}")
+            patch["geometry"], _ = patch_geometry_features(pts.reshape(-1, 3), np.asarray(patch_index).reshape(-1), n_patches)
+        return self.predict_proba_patches(patch_index, n_patches, pix, patch, return_modes)
+
+    # -- persistence ---------------------------------------------------------------------------
+
+    def get_state(self) -> dict:
+        self._check_fitted()
+        params = self.get_params()
+        params["classes"] = list(self.classes_)
+        params["modes"] = list(self.modes_)
+        return {
+            "state_version": _STATE_VERSION,
+            "params": params,
+            "feature_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.feature_params_.items()},
+            "svms": {m: s.get_state() for m, s in self.svms_.items()},
+            "mode_classes": {m: c.tolist() for m, c in self.mode_classes_.items()},
+            "n_samples": self.n_samples_,
+        }
+
+    @classmethod
+    def from_state(cls, state: dict) -> "VisualClassifier":
+        if not isinstance(state, dict) or state.get("state_version") != _STATE_VERSION:
+            raise ValueError(f"VisualClassifier: unsupported saved state (expected state_version {_STATE_VERSION})")
+        model = cls(**state["params"])
+        model.classes_ = np.array(state["params"]["classes"])
+        model.modes_ = tuple(state["params"]["modes"])
+        fp = dict(state["feature_params"])
+        for key in ("texture_scales_px", "texture_windows_px"):
+            fp[key] = tuple(fp[key])
+        model.feature_params_ = fp
+        model.svms_ = {m: LibsvmClassifier.from_state(s) for m, s in state["svms"].items()}
+        model.mode_classes_ = {m: np.asarray(c, dtype=np.int64) for m, c in state["mode_classes"].items()}
+        model.n_samples_ = state["n_samples"]
+        model._compile()
+        return model
+
+    def save(self, path) -> None:
+        """Save to ``path`` (versioned pickle, written atomically)."""
+        save_state(path, _KIND, self.get_state())
+
+    @classmethod
+    def load(cls, path) -> "VisualClassifier":
+        return cls.from_state(load_state(path, _KIND))
