@@ -751,6 +751,14 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
                     _write_vibration(w, out, vib_scale, topic=vib.topic)
                     vib_samples += out.shape[0]
 
+            if vib_samples == 0:
+                # LogWriter writes an empty vibration.flac that libsndfile (and so the log reader)
+                # cannot open; refuse rather than leave an unreadable log
+                raise BagImportError(
+                    f"{tmap.source}: no vibration samples to write (key 'vibration' "
+                    + ("is not mapped" if vib is None else f"topic {vib.topic} gave none")
+                    + "); traverse logs need vibration"
+                )
             telemetry_rows = _write_telemetry(w, tmap, tilt, heading, wheels)
             if fix_t:
                 w.write_fixes(np.asarray(fix_t), np.asarray(fix_xyz), np.asarray(fix_sigma))

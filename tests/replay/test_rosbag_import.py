@@ -237,3 +237,477 @@ def imported(request, tmp_path_factory):
     out = tmp / "log"
     summary = import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), out, progress=False)
     return kind, bag, out, summary
+
+
+# -- round trip: the same sensor events come back --------------------------------------------
+
+
+def _events(out):
+    log = TraverseLog.open(out)
+    return log, list(log.events(vibration_chunk_s=0.5))
+
+
+def test_telemetry_round_trip(imported):
+    kind, bag, out, summary = imported
+    log, events = _events(out)
+    tilts = [e for e in events if isinstance(e, Tilt)]
+    heads = [e for e in events if isinstance(e, HeadingRate)]
+    wheels = [e for e in events if isinstance(e, WheelEncoders)]
+    # telemetry on t = k / 25 over the common span of IMU and joint states (header stamps)
+    t_expected = np.arange(51) / 25.0
+    for series in (tilts, heads, wheels):
+        np.testing.assert_allclose([e.t for e in series], t_expected, atol=1e-6)
+    truth = np.array([roll_pitch(t) for t in t_expected])
+    np.testing.assert_allclose([e.roll_rad for e in tilts], truth[:, 0], atol=1e-7)
+    np.testing.assert_allclose([e.pitch_rad for e in tilts], truth[:, 1], atol=1e-7)
+    np.testing.assert_allclose([e.yaw_rate_rad_s for e in heads], yaw_rate(t_expected), atol=1e-7)
+    # wheel rates in the rover's wheel order, mirrored right-side joints un-mirrored by the signs
+    np.testing.assert_allclose([e.omega_rad_s for e in wheels], [wheel_rates(t) for t in t_expected], atol=1e-7)
+    assert summary["telemetry_rows"] == 51
+
+
+def test_fixes_in_initial_heading_world_frame(imported):
+    _, _, out, _ = imported
+    _, events = _events(out)
+    fixes = [e for e in events if isinstance(e, PositionFix)]
+    t = np.arange(21) / 10.0
+    np.testing.assert_allclose([f.t for f in fixes], t, atol=1e-6)
+    # odometry drove along 30 deg from (5, -2): in the log's world frame that is +x from the origin
+    np.testing.assert_allclose([f.x_m for f in fixes], 0.03 * t, atol=1e-7)
+    np.testing.assert_allclose([f.y_m for f in fixes], 0.0, atol=1e-7)
+    np.testing.assert_allclose([f.z_m for f in fixes], 0.001 * t, atol=1e-7)
+    np.testing.assert_allclose([f.sigma_m for f in fixes], 0.02, rtol=1e-6)  # from the covariance
+
+
+def test_frames_round_trip(imported):
+    _, _, out, summary = imported
+    log, events = _events(out)
+    frames = [e for e in events if isinstance(e, StereoFrame)]
+    assert [f.index for f in frames] == list(range(5))
+    # header stamp of the colour image, not its record time (2 ms later)
+    np.testing.assert_allclose([f.t for f in frames], [0.1 + 0.4 * i for i in range(5)], atol=1e-6)
+    for i, f in enumerate(frames):
+        np.testing.assert_array_equal(f.colour_rgb, colour_image(i))
+        mm = depth_mm(i)
+        expected = np.where(mm > 0, mm / 1000.0, np.nan)
+        np.testing.assert_allclose(f.depth_m, expected, atol=1e-6)
+        assert np.isnan(f.depth_m[0, :4]).all()
+    cam = log.camera
+    assert (cam.width_px, cam.height_px, cam.fx_px, cam.cx_px) == (W, H, FX, W / 2 - 0.5)
+    # optical axis of the mount (pitched 20 deg down) in the body frame
+    np.testing.assert_allclose(cam.T_body_camera[:3, 2], [math.cos(math.radians(20)), 0, -math.sin(math.radians(20))], atol=1e-9)
+    np.testing.assert_allclose(cam.T_body_camera[:3, 3], [0.3, 0.0, 0.9])
+    assert summary["frames"] == 5 and summary["frames_unpaired"] == 0
+
+
+def test_vibration_round_trip(imported):
+    _, _, out, _ = imported
+    log, events = _events(out)
+    chunks = [e for e in events if isinstance(e, VibrationChunk)]
+    assert chunks and chunks[0].t == pytest.approx(0.0, abs=1e-9)
+    assert all(c.fs_hz == AUDIO_FS for c in chunks)
+    np.testing.assert_allclose([c.t for c in chunks], np.arange(len(chunks)) * 0.5, atol=1e-9)
+    samples = np.concatenate([c.samples[:, 0] for c in chunks])
+    n = int(DURATION_S * AUDIO_FS)
+    assert samples.size == n
+    np.testing.assert_allclose(samples, audio_signal(0, n) / 32768.0, atol=2.0**-22)
+
+
+def test_events_are_time_ordered_and_manifest_records_the_source(imported):
+    kind, bag, out, _ = imported
+    log, events = _events(out)
+    ts = [e.t for e in events]
+    assert ts == sorted(ts)
+    assert log.terrain_names == ["sand", "rock", "grass"]
+    prov = log.manifest["provenance"]
+    assert prov["source"] == "rosbag"
+    assert prov["bag_storage"] == {"ros1": "rosbag1", "sqlite3": "rosbag2 (sqlite3)", "mcap": "rosbag2 (mcap)"}[kind]
+    assert prov["time_origin_unix_ns"] == BASE_NS
+    assert prov["topics"]["imu"] == "/imu"
+
+
+def test_same_bag_gives_identical_logs(imported, tmp_path):
+    kind, bag, out, _ = imported
+    again = tmp_path / "again"
+    import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), again, progress=False)
+    for name in ("telemetry.csv", "fixes.csv", "frames.csv", "frames/000003_depth.png"):
+        assert (out / name).read_bytes() == (again / name).read_bytes()
+
+
+def test_bag_listing(imported):
+    kind, bag, _, _ = imported
+    info = bag_info(bag, scan=True)
+    topics = {t["topic"]: t for t in info["topics"]}
+    assert topics["/imu"]["type"] == "sensor_msgs/msg/Imu" and topics["/imu"]["count"] == 101
+    assert topics["/imu"]["rate_hz"] == pytest.approx(50.0)
+    assert topics["/audio"]["type"] == "audio_common_msgs/msg/AudioData"
+    assert topics["/joint_states"]["role"] == "joint_states"
+    assert info["message_count"] == sum(t["count"] for t in info["topics"])
+    assert info["duration_s"] == pytest.approx(2.002, abs=1e-6)
+
+
+# -- variants ---------------------------------------------------------------------------------
+
+
+def _import(tmp_path, messages, kind="sqlite3", **overrides):
+    bag = write_bag(bag_path(tmp_path, kind), kind, messages)
+    m = {**MAP, **overrides}
+    m = {k: v for k, v in m.items() if v is not None}
+    out = tmp_path / "log"
+    summary = import_rosbag(bag, parse_topic_map(m, "map.yaml"), out, progress=False)
+    return out, summary
+
+
+def test_frame_period_and_pairing_tolerance(tmp_path):
+    store = store_for("sqlite3")
+    out, summary = _import(tmp_path, traverse_messages(store), frames={"period_s": 0.8})
+    log = TraverseLog.open(out)
+    np.testing.assert_allclose([r.t_s for r in log.frames], [0.1, 0.9, 1.7], atol=1e-6)
+    assert summary["frames_skipped_by_period"] == 2
+    assert log.manifest["frame_period_s"] == 0.8
+    np.testing.assert_array_equal(log.frame(log.frames[1].index).colour_rgb, colour_image(2))
+    # depth is 3 ms after its colour image: a 1 ms tolerance pairs nothing
+    out2, summary2 = _import(tmp_path / "b", traverse_messages(store), frames={"pairing_tolerance_s": 0.001})
+    assert summary2["frames"] == 0 and summary2["frames_unpaired"] == 5
+    assert TraverseLog.open(out2).frames == []
+
+
+def test_receive_stamps_option(tmp_path):
+    out, _ = _import(tmp_path, traverse_messages(store_for("sqlite3")), stamps="receive")
+    log = TraverseLog.open(out)
+    # record times are 2 ms after the header stamps; the origin is the first record (audio at 0)
+    np.testing.assert_allclose([r.t_s for r in log.frames], [0.102 + 0.4 * i for i in range(5)], atol=1e-6)
+
+
+def test_vibration_from_high_rate_imu(tmp_path):
+    store = store_for("mcap")
+    fs = 400
+    msgs = []
+    for k in range(int(1.0 * fs) + 1):
+        t = k / fs
+        s = BASE_NS + round(t * 1e9)
+        m = imu_msg(store, s, t)
+        m.linear_acceleration.z = 9.81 + 0.5 * math.sin(2 * math.pi * 37 * t)
+        msgs.append(("/imu", "sensor_msgs/msg/Imu", s, m))
+    m = {"terrain_names": ["sand"], "imu": {"topic": "/imu", "roles": ["tilt", "heading", "vibration"]},
+         "vibration": {"sample_rate_hz": fs, "axes": ["linear_acceleration.z", "linear_acceleration.x"]},
+         "telemetry_fill": {"omega_rad_s": 0.0}}
+    bag = write_bag(bag_path(tmp_path, "mcap"), "mcap", msgs)
+    summary = import_rosbag(bag, parse_topic_map(m, "map.yaml"), tmp_path / "log", progress=False)
+    log = TraverseLog.open(tmp_path / "log")
+    assert log.vibration_channels == ("accel_z", "accel_x")
+    t0, x = log.vibration(0.0, 1.0 + 1.0 / fs)
+    t = np.arange(x.shape[0]) / fs
+    assert x.shape[0] == fs + 1 == summary["vibration_samples"]
+    np.testing.assert_allclose(x[:, 0], 9.81 + 0.5 * np.sin(2 * np.pi * 37 * t), atol=1e-4)
+    np.testing.assert_allclose(x[:, 1], 0.1 * t, atol=1e-4)
+    assert log.manifest["vibration"]["scale"] == 160.0
+
+
+def test_resampler_handles_jittered_stamps():
+    from replay.rosbag_import import _Resampler
+
+    rng = np.random.default_rng(0)
+    fs = 200.0
+    t = np.sort(np.arange(2000) / fs + rng.uniform(-1e-3, 1e-3, 2000))
+    r = _Resampler(float(t[0]), fs, "/imu", max_gap_s=0.1)
+    parts = [p for p in (r.add(ti, [3.0 * ti - 1.0]) for ti in t) if p is not None]
+    parts.append(r.finish())
+    y = np.concatenate(parts)[:, 0]
+    grid = t[0] + np.arange(y.size) / fs
+    assert grid[-1] <= t[-1] and grid[-1] + 1 / fs > t[-1]
+    np.testing.assert_allclose(y, 3.0 * grid - 1.0, atol=1e-9)  # linear signal: exact
+
+
+def test_wheel_rates_from_positions(tmp_path):
+    store = store_for("ros1")
+    msgs = []
+    rates = np.array([1.0, 2.0, 3.0, 4.0])
+    for k in range(26):
+        t = k / 25
+        s = BASE_NS + round(t * 1e9)
+        msgs.append(("/joint_states", "sensor_msgs/msg/JointState", s,
+                     joint_msg(store, s, t, with_velocity=False, positions=rates * t * np.array([1, -1, 1, -1]))))
+    msgs += [m for m in traverse_messages(store) if m[0] == "/audio"]
+    msgs.sort(key=lambda m: m[2])
+    m = {"terrain_names": ["sand"], "joint_states": {**MAP["joint_states"], "source": "auto"},
+         "vibration": MAP["vibration"], "telemetry_fill": {"pitch_rad": 0.0, "roll_rad": 0.0, "yaw_rate_rad_s": 0.0}}
+    bag = write_bag(bag_path(tmp_path, "ros1"), "ros1", msgs)
+    import_rosbag(bag, parse_topic_map(m, "map.yaml"), tmp_path / "log", progress=False)
+    wheels = [e for e in TraverseLog.open(tmp_path / "log").events() if isinstance(e, WheelEncoders)]
+    assert len(wheels) >= 23
+    np.testing.assert_allclose([e.omega_rad_s for e in wheels], np.tile(rates, (len(wheels), 1)), atol=1e-6)
+
+
+def test_late_audio_stays_aligned_with_telemetry(tmp_path):
+    """Audio that starts after the other topics keeps its place on the common clock."""
+    store = store_for("sqlite3")
+    late_ns = 200_000_000
+    msgs = [m for m in traverse_messages(store) if m[0] != "/audio"]
+    for c in range(int(1.6 * AUDIO_FS / AUDIO_CHUNK)):
+        msgs.append(("/audio", "audio_common_msgs/msg/AudioData",
+                     BASE_NS + late_ns + c * AUDIO_CHUNK * 10**9 // AUDIO_FS, audio_msg(store, c * AUDIO_CHUNK)))
+    msgs.sort(key=lambda m: m[2])
+    out, summary = _import(tmp_path, msgs)
+    log = TraverseLog.open(out)
+    events = list(log.events())
+    first_vib = next(e for e in events if isinstance(e, VibrationChunk))
+    # the tilt at the audio's start (absolute 0.2 s) must carry the same log time as the audio
+    tilt = next(e for e in events if isinstance(e, Tilt) and abs(e.roll_rad - roll_pitch(0.2)[0]) < 1e-7)
+    assert first_vib.t == pytest.approx(tilt.t, abs=1e-6)
+
+
+def test_stereo_pair_bag_gives_depth_through_the_reader(tmp_path):
+    """A bag with rectified left/right images writes a stereo log; the reader computes depth."""
+    import cv2
+
+    store = store_for("mcap")
+    w, h, fx, baseline, disp = 160, 96, 80.0, 0.2, 16
+    rng = np.random.default_rng(5)
+    base = cv2.GaussianBlur(rng.uniform(0, 255, (h, w + 32, 3)).astype(np.float32), (0, 0), 1.2)
+    base = ((base - base.min()) / np.ptp(base) * 255).astype(np.uint8)
+    left, right = base[:, :w].copy(), base[:, disp:disp + w].copy()
+    roi = store.types["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+
+    def info(s, tx):
+        P = np.array([fx, 0, w / 2, tx, 0, fx, h / 2, 0, 0, 0, 1, 0.0])
+        return _cap(store, "sensor_msgs/msg/CameraInfo", header=_header(store, s), height=h, width=w,
+                    distortion_model="plumb_bob", d=np.zeros(5), k=np.array([fx, 0, w / 2, 0, fx, h / 2, 0, 0, 1.0]),
+                    r=np.eye(3).reshape(-1), p=P, binning_x=0, binning_y=0, roi=roi)
+
+    msgs = []
+    for i in range(2):
+        s = BASE_NS + i * 500_000_000
+        msgs += [("/left", "sensor_msgs/msg/Image", s, image_msg(store, s, left, "rgb8")),
+                 ("/right", "sensor_msgs/msg/Image", s, image_msg(store, s, right[..., ::-1], "bgr8")),
+                 ("/left/info", "sensor_msgs/msg/CameraInfo", s, info(s, 0.0)),
+                 ("/right/info", "sensor_msgs/msg/CameraInfo", s, info(s, -fx * baseline))]
+    msgs += [m for m in traverse_messages(store) if m[0] == "/audio"]
+    msgs.sort(key=lambda m: m[2])
+    m = {"terrain_names": ["sand"], "colour": "/left", "right": "/right", "camera_info": "/left/info",
+         "right_camera_info": "/right/info", "camera": MAP["camera"], "stereo": {"numDisparities": 32},
+         "vibration": MAP["vibration"]}
+    bag = write_bag(bag_path(tmp_path, "mcap"), "mcap", msgs)
+    import_rosbag(bag, parse_topic_map(m, "map.yaml"), tmp_path / "log", progress=False)
+    log = TraverseLog.open(tmp_path / "log")
+    assert log.camera.baseline_m == pytest.approx(baseline)
+    assert log.manifest["stereo"] == {"numDisparities": 32}
+    header = (tmp_path / "log" / "frames.csv").read_text().splitlines()[0]
+    assert header == "index,t_s,left,right,labels"
+    frame = log.frame(1)
+    np.testing.assert_array_equal(frame.colour_rgb, left)
+    valid = np.isfinite(frame.depth_m[:, 40:])
+    assert valid.mean() > 0.8
+    assert np.median(frame.depth_m[:, 40:][valid]) == pytest.approx(fx * baseline / disp, rel=0.02)
+
+
+# -- decoding ---------------------------------------------------------------------------------
+
+
+def test_decode_image_encodings_and_compressed():
+    import cv2
+
+    from replay.rosbag_import import decode_colour, decode_depth
+
+    store = store_for("sqlite3")
+    rgb = colour_image(7)
+    assert np.array_equal(decode_colour(image_msg(store, BASE_NS, rgb[..., ::-1], "bgr8"), "/c"), rgb)
+    rgba = np.dstack([rgb, np.full(rgb.shape[:2], 9, np.uint8)])
+    assert np.array_equal(decode_colour(image_msg(store, BASE_NS, rgba, "rgba8"), "/c"), rgb)
+    grey = rgb[..., 0].copy()
+    assert np.array_equal(decode_colour(image_msg(store, BASE_NS, grey, "mono8"), "/c"), np.dstack([grey] * 3))
+    # rows padded to a step wider than the pixels
+    padded = np.zeros((H, W * 3 + 8), np.uint8)
+    padded[:, : W * 3] = rgb.reshape(H, -1)
+    msg = image_msg(store, BASE_NS, padded, "rgb8")
+    msg.width = W
+    assert np.array_equal(decode_colour(msg, "/c"), rgb)
+    ok, png = cv2.imencode(".png", rgb[..., ::-1])
+    cmsg = _cap(store, "sensor_msgs/msg/CompressedImage", header=_header(store, BASE_NS), format="png", data=png.reshape(-1))
+    assert np.array_equal(decode_colour(cmsg, "/c"), rgb)
+    # 32FC1 metres, NaN / 0 / negative = no range
+    d = np.array([[1.5, np.nan], [0.0, -1.0]], np.float32)
+    out = decode_depth(image_msg(store, BASE_NS, d, "32FC1"), "/d")
+    assert out[0, 0] == pytest.approx(1.5) and np.isnan(out[0, 1]) and np.isnan(out[1]).all()
+    with pytest.raises(BagImportError, match="topic /c: image encoding 'bayer_rggb8' is not supported"):
+        decode_colour(image_msg(store, BASE_NS, grey, "bayer_rggb8"), "/c")
+    with pytest.raises(BagImportError, match="topic /d: depth images must be 16UC1"):
+        decode_depth(image_msg(store, BASE_NS, rgb, "rgb8"), "/d")
+
+
+def test_quaternion_convention_matches_body_frame():
+    from agent.rover import rotation_rpy
+
+    store = store_for("sqlite3")
+    roll, pitch, yaw = 0.1, 0.25, -0.7
+    q = _quat(store, roll, pitch, yaw)
+    r, p = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
+    assert (r, p) == pytest.approx((roll, pitch))
+    # the quaternion's rotation matrix is rotation_rpy(roll, pitch nose-up, yaw)
+    x, y, z, w_ = q.x, q.y, q.z, q.w
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w_), 2 * (x * z + y * w_)],
+                  [2 * (x * y + z * w_), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w_)],
+                  [2 * (x * z - y * w_), 2 * (y * z + x * w_), 1 - 2 * (x * x + y * y)]])
+    np.testing.assert_allclose(R, rotation_rpy(roll, pitch, yaw), atol=1e-12)
+    # nose up: the body x axis points upward
+    assert R[2, 0] > 0
+
+
+# -- errors: clear, naming the topic, no partial log ---------------------------------------------
+
+
+def _no_log_left(out: Path):
+    assert not out.exists()
+    leftovers = [p.name for p in out.parent.iterdir() if p.name.startswith(f".{out.name}.")]
+    assert leftovers == []
+
+
+def _truncate(bag: Path, kind: str, keep: float):
+    target = bag if kind == "ros1" else next(p for p in bag.iterdir() if p.suffix in (".db3", ".mcap"))
+    data = target.read_bytes()
+    target.write_bytes(data[: int(len(data) * keep)])
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap"])
+@pytest.mark.parametrize("keep", [0.5, 0.97])
+def test_truncated_bag_clear_error_and_no_partial_log(tmp_path, kind, keep):
+    bag = write_bag(bag_path(tmp_path, kind), kind, traverse_messages(store_for(kind)))
+    _truncate(bag, kind, keep)
+    out = tmp_path / "log"
+    with pytest.raises(ValueError, match="corrupt or truncated|no messages|not in"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), out, progress=False)
+    _no_log_left(out)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3", "mcap"])
+def test_corrupt_bag_clear_error_and_no_partial_log(tmp_path, kind):
+    bag = write_bag(bag_path(tmp_path, kind), kind, traverse_messages(store_for(kind)))
+    target = bag if kind == "ros1" else next(p for p in bag.iterdir() if p.suffix in (".db3", ".mcap"))
+    data = bytearray(target.read_bytes())
+    rng = np.random.default_rng(1)
+    lo = len(data) // 3
+    data[lo: lo + 4096] = rng.integers(0, 256, 4096, dtype=np.uint8).tobytes()
+    target.write_bytes(bytes(data))
+    out = tmp_path / "log"
+    with pytest.raises(ValueError) as err:
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), out, progress=False)
+    assert str(bag) in str(err.value) or "topic /" in str(err.value)
+    _no_log_left(out)
+
+
+def test_failed_import_leaves_existing_log_untouched(tmp_path):
+    good, _ = _import(tmp_path, traverse_messages(store_for("sqlite3")))
+    before = (good / "telemetry.csv").read_bytes()
+    msgs = traverse_messages(store_for("ros1"))
+    i = next(k for k, m in enumerate(msgs) if m[0] == "/imu" and m[2] > BASE_NS + 1_500_000_000)
+    topic, msgtype, t_ns, msg = msgs[i]
+    msg.header.stamp.sec -= 1  # out of order
+    bag = write_bag(tmp_path / "bad.bag", "ros1", msgs)
+    with pytest.raises(BagImportError, match="topic /imu: message .* out of order"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), good, overwrite=True, progress=False)
+    assert (good / "telemetry.csv").read_bytes() == before
+    with pytest.raises(FileExistsError):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), good, progress=False)
+
+
+def test_unknown_or_wrong_type_names_the_topic(tmp_path):
+    from rosbags.typesys import get_types_from_msg
+
+    store = store_for("sqlite3")
+    store.register(get_types_from_msg("float64 rate\n", "my_msgs/msg/WheelTick"))
+    tick = store.types["my_msgs/msg/WheelTick"](rate=1.0)
+    msgs = traverse_messages(store_for("sqlite3")) + [("/ticks", "my_msgs/msg/WheelTick", BASE_NS + 5, tick)]
+    msgs.sort(key=lambda m: m[2])
+    from rosbags.rosbag2 import Writer
+
+    bag = tmp_path / "bag"
+    with Writer(bag, version=9) as wr:
+        conns = {}
+        for topic, msgtype, t_ns, msg in msgs:
+            if topic not in conns:
+                conns[topic] = wr.add_connection(topic, msgtype, typestore=store)
+            wr.write(conns[topic], t_ns, store.serialize_cdr(msg, msgtype))
+    bad = {**MAP, "joint_states": {**MAP["joint_states"], "topic": "/ticks"}}
+    with pytest.raises(BagImportError, match="topic /ticks: message type my_msgs/msg/WheelTick cannot be used as joint_states"):
+        import_rosbag(bag, parse_topic_map(bad, "map.yaml"), tmp_path / "log", progress=False)
+    bad = {**MAP, "colour": "/odom"}
+    with pytest.raises(BagImportError, match="topic /odom: message type nav_msgs/msg/Odometry cannot be used as colour"):
+        import_rosbag(bag, parse_topic_map(bad, "map.yaml"), tmp_path / "log", progress=False)
+    bad = {**MAP, "imu": "/imu_typo"}
+    with pytest.raises(BagImportError, match="topic /imu_typo is not in"):
+        import_rosbag(bag, parse_topic_map(bad, "map.yaml"), tmp_path / "log", progress=False)
+    _no_log_left(tmp_path / "log")
+
+
+def test_missing_calibration_names_the_topic(tmp_path):
+    msgs = [m for m in traverse_messages(store_for("mcap")) if m[0] != "/cam/left/camera_info"]
+    bag = write_bag(bag_path(tmp_path, "mcap"), "mcap", msgs)
+    with pytest.raises(BagImportError, match="topic /cam/left/camera_info is not in"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    # the topic exists but holds no message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    store = store_for("mcap")
+    bag2 = tmp_path / "bag2"
+    with Writer(bag2, version=9, storage_plugin=StoragePlugin.MCAP) as wr:
+        conns = {"/cam/left/camera_info": wr.add_connection("/cam/left/camera_info", "sensor_msgs/msg/CameraInfo", typestore=store)}
+        for topic, msgtype, t_ns, msg in msgs:
+            if topic not in conns:
+                conns[topic] = wr.add_connection(topic, msgtype, typestore=store)
+            wr.write(conns[topic], t_ns, store.serialize_cdr(msg, msgtype))
+    with pytest.raises(BagImportError, match="topic /cam/left/camera_info: missing calibration"):
+        import_rosbag(bag2, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    _no_log_left(tmp_path / "log")
+
+
+def test_imu_without_orientation_and_audio_gaps_are_errors(tmp_path):
+    store = store_for("sqlite3")
+    msgs = [m if m[0] != "/imu" else (m[0], m[1], m[2], imu_msg(store, m[2] - 2_000_000, (m[2] - BASE_NS - 2e6) / 1e9, orientation=False))
+            for m in traverse_messages(store)]
+    bag = write_bag(bag_path(tmp_path, "sqlite3"), "sqlite3", msgs)
+    with pytest.raises(BagImportError, match="topic /imu: no orientation"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    # drop 4 audio chunks (0.2 s) in the middle
+    msgs = traverse_messages(store)
+    audio = [k for k, m in enumerate(msgs) if m[0] == "/audio"]
+    for k in sorted(audio[10:14], reverse=True):
+        del msgs[k]
+    bag = write_bag(tmp_path / "gap_bag", "sqlite3", msgs)
+    with pytest.raises(BagImportError, match="topic /audio: the chunk at t = 0.700 s .* dropped chunks"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    _no_log_left(tmp_path / "log")
+
+
+def test_missing_bag_is_a_clear_error(tmp_path):
+    with pytest.raises(BagImportError, match="no such bag"):
+        import_rosbag(tmp_path / "nope.bag", parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+
+
+# -- command line -------------------------------------------------------------------------------
+
+
+def test_cli_list_and_import(tmp_path, capsys):
+    import yaml
+
+    from replay.cli import main
+
+    bag = write_bag(bag_path(tmp_path, "mcap"), "mcap", traverse_messages(store_for("mcap")))
+    assert main(["import", "rosbag", str(bag), "--list", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert {t["topic"] for t in info["topics"]} >= {"/imu", "/audio", "/odom"}
+    assert main(["import", "rosbag", str(bag), "--list"]) == 0
+    text = capsys.readouterr().out
+    assert "/joint_states" in text and "sensor_msgs/msg/JointState" in text
+    map_path = tmp_path / "map.yaml"
+    map_path.write_text(yaml.safe_dump(MAP))
+    out = tmp_path / "log"
+    assert main(["import", "rosbag", str(bag), "--topics", str(map_path), "--out", str(out), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["frames"] == 5 and TraverseLog.open(out).frames
+    # a second run refuses to overwrite; errors are one line, exit status 1
+    assert main(["import", "rosbag", str(bag), "--topics", str(map_path), "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("tortoise: error:") and "already exists" in err and err.count("\n") == 1
+    map_path.write_text(yaml.safe_dump({**MAP, "imu": {"topic": "/imu", "roles": ["tilt", "yaw"]}}))
+    assert main(["import", "rosbag", str(bag), "--topics", str(map_path), "--out", str(tmp_path / "x")]) == 1
+    assert "imu.roles" in capsys.readouterr().err
