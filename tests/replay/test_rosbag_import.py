@@ -574,7 +574,7 @@ def test_truncated_bag_clear_error_and_no_partial_log(tmp_path, kind, keep):
     bag = write_bag(bag_path(tmp_path, kind), kind, traverse_messages(store_for(kind)))
     _truncate(bag, kind, keep)
     out = tmp_path / "log"
-    with pytest.raises(ValueError, match="corrupt or truncated|no messages|not in"):
+    with pytest.raises(ValueError, match="corrupt or truncated"):
         import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), out, progress=False)
     _no_log_left(out)
 
