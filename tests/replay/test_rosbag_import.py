@@ -711,3 +711,43 @@ def test_cli_list_and_import(tmp_path, capsys):
     map_path.write_text(yaml.safe_dump({**MAP, "imu": {"topic": "/imu", "roles": ["tilt", "yaw"]}}))
     assert main(["import", "rosbag", str(bag), "--topics", str(map_path), "--out", str(tmp_path / "x")]) == 1
     assert "imu.roles" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_import_streams_instead_of_loading_the_bag(tmp_path):
+    """Peak memory does not grow with the number of images in the bag."""
+    import tracemalloc
+
+    store = store_for("sqlite3")
+    w, h = 320, 240
+    rng = np.random.default_rng(0)
+    col = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    dep = rng.integers(500, 9000, (h, w)).astype(np.uint16)
+    base = [m for m in traverse_messages(store) if m[0] in ("/audio", "/imu", "/joint_states", "/odom")]
+
+    def peak_for(n_frames, sub):
+        msgs = list(base)
+        for i in range(n_frames):
+            s = BASE_NS + i * (2_000_000_000 // n_frames)
+            info = camera_info_msg(store, s)
+            info.width, info.height = w, h
+            msgs += [("/cam/left/image_rect_color", "sensor_msgs/msg/Image", s, image_msg(store, s, col, "rgb8")),
+                     ("/cam/depth/image_rect", "sensor_msgs/msg/Image", s, image_msg(store, s, dep, "16UC1")),
+                     ("/cam/left/camera_info", "sensor_msgs/msg/CameraInfo", s, info)]
+        msgs.sort(key=lambda m: m[2])
+        (tmp_path / sub).mkdir()
+        bag = write_bag(tmp_path / sub / "bag", "sqlite3", msgs)
+        del msgs
+        tracemalloc.start()
+        try:
+            summary = import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / sub / "log", progress=False)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert summary["frames"] == n_frames
+        return peak
+
+    short, long_ = peak_for(10, "short"), peak_for(40, "long")
+    image_bytes_long = 40 * (col.nbytes + dep.nbytes)
+    assert long_ < 0.5 * image_bytes_long
+    assert long_ < 1.2 * short + 1_000_000
