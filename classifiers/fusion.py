@@ -66,8 +66,11 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     return out, counts
 
 
-def fuse_log_likelihoods(mode_log_likelihoods) -> np.ndarray:
+def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
     """Normalised product over modes of per-patch likelihoods given as logs.
+
+    ``class_prior`` (k,) multiplies the product when given (the naive-Bayes prior; the SVMs
+    are trained on balanced samples, so their likelihoods carry no class frequencies).
 
     ``mode_log_likelihoods`` is a sequence (or dict) of (n_patches, k) arrays, NaN rows where
     a mode has nothing for a patch. Returns (n_patches, k) probabilities; rows with no mode at
@@ -86,6 +89,11 @@ def fuse_log_likelihoods(mode_log_likelihoods) -> np.ndarray:
         present = np.isfinite(a).all(axis=1)
         total[present] += a[present]
         n_modes += present
+    if class_prior is not None:
+        prior = np.asarray(class_prior, dtype=np.float64)
+        if prior.shape != (shape[1],) or not np.all(prior > 0):
+            raise ValueError(f"class_prior must be {shape[1]} positive numbers; got {class_prior!r}")
+        total = total + np.log(prior / prior.sum())
     total -= total.max(axis=1, keepdims=True)
     fused = np.exp(total)
     fused /= fused.sum(axis=1, keepdims=True)
@@ -93,7 +101,7 @@ def fuse_log_likelihoods(mode_log_likelihoods) -> np.ndarray:
     return fused
 
 
-def fuse(mode_probabilities, floor: float = DEFAULT_FLOOR) -> np.ndarray:
+def fuse(mode_probabilities, floor: float = DEFAULT_FLOOR, class_prior=None) -> np.ndarray:
     """Naive-Bayes fusion of per-patch probabilities (n_patches, k) per mode (NaN = missing)."""
     arrays = list(mode_probabilities.values()) if isinstance(mode_probabilities, dict) else list(mode_probabilities)
-    return fuse_log_likelihoods([log_likelihoods(a, floor) for a in arrays])
+    return fuse_log_likelihoods([log_likelihoods(a, floor) for a in arrays], class_prior)

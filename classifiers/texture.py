@@ -12,7 +12,8 @@ vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 1
   ``BORDER_REFLECT_101``);
 * coefficients: horizontal ``H = (A + B - C - D) / 2`` (responds to horizontal edges, i.e.
   intensity changing down the image), vertical ``V = (A - B + C - D) / 2``, diagonal
-  ``D = (A - B - C + D) / 2``. This is the undecimated (stationary) Haar transform: at level
+  ``D = (A - B - C + D) / 2`` (so H is the mean of the top half minus the mean of the bottom
+  half, V left minus right). This is the undecimated (stationary) Haar transform: at level
   j = log2(s) the ``pywt.swt2(g, "haar")`` detail coefficients equal ``2**(j-1)`` times these
   (up to sign and a shift of the grid), i.e. here every scale is normalised to mean differences;
 * feature = mean of ``|coefficient|`` over a square window of ``n`` px centred on the pixel

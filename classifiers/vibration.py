@@ -38,7 +38,7 @@ from classifiers.vibration_features import (
     psd_features,
 )
 
-__all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "grouped_folds"]
+__all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "grouped_folds", "class_index"]
 
 UNKNOWN = "unknown"
 _KIND = "VibrationClassifier"
@@ -71,6 +71,19 @@ def grouped_folds(groups, n_folds: int, seed=0) -> list[np.ndarray]:
         sizes[f] += counts[g]
     fold_of_sample = fold_of_group[inverse]
     return [np.flatnonzero(fold_of_sample == f) for f in range(n_folds)]
+
+
+def class_index(classes, labels) -> np.ndarray:
+    """Indices into the sorted array ``classes`` of class names; :class:`UnknownClassError`
+    (a ValueError) naming the labels that are not classes."""
+    classes = np.asarray(classes)
+    names = np.array([str(v) for v in np.asarray(labels).tolist()])
+    idx = np.clip(np.searchsorted(classes, names), 0, classes.size - 1)
+    bad = classes[idx] != names
+    if bad.any():
+        unknown = sorted(set(names[bad].tolist()))
+        raise UnknownClassError(f"label(s) {unknown} not among the model's classes {classes.tolist()}")
+    return idx
 
 
 def _stratified_subsample(y_idx, max_n, rng) -> np.ndarray:
@@ -422,16 +435,7 @@ class VibrationClassifier:
     def class_index(self, labels) -> np.ndarray:
         """Indices into ``classes_`` of class names; :class:`UnknownClassError` for others."""
         self._check_fitted()
-        names = np.array([str(v) for v in np.asarray(labels).tolist()])
-        idx = np.searchsorted(self.classes_, names)
-        idx = np.clip(idx, 0, self.classes_.size - 1)
-        bad = self.classes_[idx] != names
-        if bad.any():
-            unknown = sorted(set(names[bad].tolist()))
-            raise UnknownClassError(
-                f"label(s) {unknown} not among the model's classes {self.classes_.tolist()}"
-            )
-        return idx
+        return class_index(self.classes_, labels)
 
     # -- persistence ---------------------------------------------------------------------------
 

@@ -89,13 +89,18 @@ class VisualClassifier:
         Likelihood floor of the log-space fusion.
     feature_params : dict
         Texture scales and windows and the intensity window (see ``DEFAULT_FEATURE_PARAMS``).
+    class_prior : sequence of float or None
+        Prior class probabilities multiplied into the fused likelihood (None: uniform, as in
+        the paper). Each mode's SVM is trained on (roughly) balanced samples, so this is where
+        known class frequencies enter.
     random_state : int or None
         Seed of LIBSVM's probability cross-validation. Pass an int for reproducible output
         across multiple function calls.
     """
 
     def __init__(self, classes, modes=("colour", "texture", "geometry"), kernel="poly", degree=2, C=1.0,
-                 gamma="scale", coef0=1.0, floor=DEFAULT_FLOOR, feature_params=None, random_state=None):
+                 gamma="scale", coef0=1.0, floor=DEFAULT_FLOOR, feature_params=None, class_prior=None,
+                 random_state=None):
         self.classes = classes
         self.modes = modes
         self.kernel = kernel
@@ -105,11 +110,12 @@ class VisualClassifier:
         self.coef0 = coef0
         self.floor = floor
         self.feature_params = feature_params
+        self.class_prior = class_prior
         self.random_state = random_state
 
     def get_params(self) -> dict:
         return {k: getattr(self, k) for k in ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor",
-                                              "feature_params", "random_state")}
+                                              "feature_params", "class_prior", "random_state")}
 
     # -- training ------------------------------------------------------------------------------
 
@@ -146,6 +152,12 @@ class VisualClassifier:
         self.classes_ = np.array(classes)
         self.modes_ = modes
         self.feature_params_ = dict(DEFAULT_FEATURE_PARAMS, **(self.feature_params or {}))
+        self.class_prior_ = None
+        if self.class_prior is not None:
+            prior = np.asarray(self.class_prior, dtype=np.float64)
+            if prior.shape != (len(classes),) or not np.all(prior > 0):
+                raise ValueError(f"class_prior must be {len(classes)} positive numbers; got {self.class_prior!r}")
+            self.class_prior_ = prior / prior.sum()
         self.svms_ = {}
         self.mode_classes_ = {}
         self.n_samples_ = {}
@@ -276,7 +288,7 @@ class VisualClassifier:
                 f"no input for any trained mode (trained: {self.trained_modes_}; given pixel features "
                 f"{sorted(pixel_features or {})}, patch features {sorted(patch_features or {})})"
             )
-        fused = fuse_log_likelihoods(per_mode)
+        fused = fuse_log_likelihoods(per_mode, self.class_prior_)
         if not return_modes:
             return fused
         return fused, {m: fuse_log_likelihoods([ll]) for m, ll in per_mode.items()}
@@ -304,6 +316,7 @@ class VisualClassifier:
         params = self.get_params()
         params["classes"] = list(self.classes_)
         params["modes"] = list(self.modes_)
+        params["class_prior"] = None if self.class_prior_ is None else self.class_prior_.tolist()
         return {
             "state_version": _STATE_VERSION,
             "params": params,
@@ -320,6 +333,8 @@ class VisualClassifier:
         model = cls(**state["params"])
         model.classes_ = np.array(state["params"]["classes"])
         model.modes_ = tuple(state["params"]["modes"])
+        prior = state["params"].get("class_prior")
+        model.class_prior_ = None if prior is None else np.asarray(prior, dtype=np.float64)
         fp = dict(state["feature_params"])
         for key in ("texture_scales_px", "texture_windows_px"):
             fp[key] = tuple(fp[key])

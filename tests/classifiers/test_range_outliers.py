@@ -1,0 +1,69 @@
+import numpy as np
+import pytest
+
+from classifiers.range_outliers import range_outlier_mask, reject_range_outliers
+
+
+def ground(h=40, w=6):
+    # range grows towards the top of the image (row 0 = far), 5 cm per row
+    return (10.0 - 0.05 * np.arange(h))[:, None].repeat(w, axis=1)
+
+
+def test_smooth_ground_is_kept():
+    assert range_outlier_mask(ground()).all()
+
+
+def test_point_much_closer_than_rows_below_is_rejected():
+    r = ground()
+    r[20, 2] -= 1.0  # 1 m closer than its neighbours below
+    r[22, 4] -= 0.3  # within 0.5 m: kept
+    keep = range_outlier_mask(r)
+    assert not keep[20, 2] and keep[22, 4]
+    assert keep.sum() == r.size - 1
+
+
+def test_point_much_farther_than_rows_above_is_rejected():
+    r = ground()
+    r[25, 1] += 3.0
+    keep = range_outlier_mask(r)
+    assert not keep[25, 1]
+    assert keep.sum() == r.size - 1
+
+
+def test_window_is_five_rows_and_rejected_points_do_not_vouch():
+    # a close blob five rows tall: each of its points is judged against accepted points only,
+    # so the whole blob goes
+    r = ground(60, 1)
+    r[20:25, 0] = 1.0
+    assert not range_outlier_mask(r)[20:25, 0].any()
+    assert range_outlier_mask(r)[np.r_[0:20, 25:60], 0].all()
+    # taller than the window: its lowest five rows go, then nothing accepted is left below
+    # the rest, which is kept (a limitation of the paper's loose rule)
+    r = ground(60, 1)
+    r[20:30, 0] = 1.0
+    keep = range_outlier_mask(r)[:, 0]
+    assert not keep[25:30].any() and keep[20:25].all()
+    # a lone close point above a hole of five rows has no accepted point below: kept
+    r = ground(60, 1)
+    r[31:36, 0] = np.nan
+    r[30, 0] = 1.0
+    assert range_outlier_mask(r)[30, 0]
+    r[35, 0] = 10.0 - 0.05 * 35  # ground back in row 35, inside the window -> rejected
+    assert not range_outlier_mask(r)[30, 0]
+
+
+def test_missing_range_is_never_accepted_and_input_unchanged():
+    r = ground()
+    r[3, 3] = np.nan
+    r[4, 4] = 0.0
+    before = r.copy()
+    out = reject_range_outliers(r)
+    np.testing.assert_array_equal(r, before)
+    assert np.isnan(out[3, 3]) and np.isnan(out[4, 4])
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="H, W"):
+        range_outlier_mask(np.zeros(5))
+    with pytest.raises(ValueError, match="jump_m"):
+        range_outlier_mask(ground(), jump_m=0)
