@@ -95,7 +95,7 @@ class VibrationSpec:
     channel_names: tuple[str, ...] | None = None
     axes: tuple[str, ...] = ("linear_acceleration.z",)
     scale: float | None = None  # full-scale physical value; None = 1.0 for audio, 160 for IMU
-    max_gap_s: float = 0.05  # audio: a larger hole between chunks is an error
+    max_gap_s: float = 0.25  # a larger hole in the vibration stream is an error
 
 
 @dataclass(frozen=True)
@@ -410,7 +410,7 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
                                     or len(set(names_v)) != len(names_v)):
             raise _err(src, "vibration.channel_names", "must be a list of distinct names", names_v)
         scale = _number(src, "vibration.scale", o.get("scale"), positive=True, allow_none=True)
-        gap = _number(src, "vibration.max_gap_s", o.get("max_gap_s", 0.05), positive=True)
+        gap = _number(src, "vibration.max_gap_s", o.get("max_gap_s", 0.25), positive=True)
         kw["vibration"] = VibrationSpec(topic, fs, channels, fmt, tuple(names_v) if names_v else None,
                                         tuple(axes), scale, gap)
 
