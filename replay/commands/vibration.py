@@ -7,6 +7,7 @@ DATA are traverse log folders (with ``manifest.json``; terrain from ``ground_tru
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import sys
@@ -69,15 +70,16 @@ def _add_training(p):
 
 def add_arguments(parser):
     sub = parser.add_subparsers(dest="vibration_command", metavar="ACTION", required=True)
+    fmt = {"formatter_class": argparse.ArgumentDefaultsHelpFormatter}
 
-    p = sub.add_parser("train", help="train a classifier on labelled DATA and save it",
+    p = sub.add_parser("train", **fmt, help="train a classifier on labelled DATA and save it",
                        description="Train on every labelled window of DATA; C and coef0 are chosen by run-grouped cross-validation.")
     _add_data(p)
     _add_training(p)
     p.add_argument("--out", required=True, metavar="MODEL", help="model file to write")
     p.add_argument("--json", action="store_true", help="print the training summary as one JSON object")
 
-    p = sub.add_parser("evaluate", help="score a saved model on labelled DATA",
+    p = sub.add_parser("evaluate", **fmt, help="score a saved model on labelled DATA",
                        description="Accuracy, balanced accuracy, confusion matrix and per-class ROC AUC of a saved model.")
     p.add_argument("--model", required=True, metavar="MODEL", help="model file written by 'train'")
     _add_data(p)
@@ -85,7 +87,7 @@ def add_arguments(parser):
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", metavar="DIR", help="write roc.png and confusion.png into DIR")
 
-    p = sub.add_parser("cv", help="cross-validate on labelled DATA with whole runs held out",
+    p = sub.add_parser("cv", **fmt, help="cross-validate on labelled DATA with whole runs held out",
                        description="K-fold cross-validation grouped by run (file or log); the hyper-parameter search runs inside each training fold (nested).")
     _add_data(p)
     _add_training(p)
@@ -93,7 +95,7 @@ def add_arguments(parser):
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", metavar="DIR", help="write roc.png and confusion.png into DIR")
 
-    p = sub.add_parser("predict", help="classify every window of DATA and write a CSV",
+    p = sub.add_parser("predict", **fmt, help="classify every window of DATA and write a CSV",
                        description="One row per window: source, t_start_s, t_end_s, true (when labelled), predicted ('unknown' below the threshold), confidence, p_<class>.")
     p.add_argument("--model", required=True, metavar="MODEL", help="model file written by 'train'")
     _add_data(p)
