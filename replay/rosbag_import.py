@@ -550,6 +550,7 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
                 first[topic] = (_stamp_ns(msg, rec_ns, tmap, topic), msg)
                 break
         origin_ns = min(first[c.topic][0] for c in stream_conns) if stream_conns else 0
+        _check_common_clock(b, {c.topic: first[c.topic][0] for c in stream_conns})
         warnings_: list[str] = []
 
         # -- camera
@@ -785,6 +786,23 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
             }
             provenance["import_summary"] = {k: v for k, v in summary.items() if k not in ("log", "bag")}
         return summary
+
+
+def _check_common_clock(bag: _Bag, first_ns: dict) -> None:
+    """Refuse topics whose stamps cannot share one clock (e.g. sim time next to wall time)."""
+    if len(first_ns) < 2:
+        return
+    lo = min(first_ns, key=first_ns.get)
+    hi = max(first_ns, key=first_ns.get)
+    spread_s = (first_ns[hi] - first_ns[lo]) * 1e-9
+    r = bag.reader
+    limit_s = (r.end_time - r.start_time) * 1e-9 + 60.0
+    if spread_s > limit_s:
+        raise BagImportError(
+            f"topic {hi} starts {spread_s:.1f} s after topic {lo}, more than the bag's record span allows: "
+            "their stamps are on different clocks (header stamps unset or in simulated time?); "
+            "use 'stamps: receive' in the topic map"
+        )
 
 
 def _camera_model(tmap: TopicMap, first: dict, warnings_: list) -> tuple[CameraModel, float | None]:

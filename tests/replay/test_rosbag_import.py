@@ -751,3 +751,72 @@ def test_import_streams_instead_of_loading_the_bag(tmp_path):
     image_bytes_long = 40 * (col.nbytes + dep.nbytes)
     assert long_ < 0.5 * image_bytes_long
     assert long_ < 1.2 * short + 1_000_000
+
+
+def test_topics_on_different_clocks_are_refused(tmp_path):
+    store = store_for("sqlite3")
+    msgs = traverse_messages(store)
+    for topic, _, _, msg in msgs:
+        if topic == "/odom":  # header stamps in simulated time, starting near zero
+            msg.header.stamp.sec -= 1_699_999_000
+    bag = write_bag(bag_path(tmp_path, "sqlite3"), "sqlite3", msgs)
+    with pytest.raises(BagImportError, match="different clocks.*stamps: receive"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    # record times are one clock: the same bag imports with stamps: receive
+    import_rosbag(bag, parse_topic_map({**MAP, "stamps": "receive"}, "map.yaml"), tmp_path / "log", progress=False)
+    assert len(TraverseLog.open(tmp_path / "log").frames) == 5
+
+
+def test_ros1_compressed_bag_stamped_audio_pose_and_compressed_images(tmp_path):
+    """bz2-compressed ROS 1 bag; AudioDataStamped (header time); PoseStamped; JPEG colour and
+    compressedDepth PNG depth."""
+    import cv2
+    from rosbags.rosbag1 import Writer
+
+    store = store_for("ros1")
+    msgs = []
+    for topic, msgtype, t_ns, msg in traverse_messages(store):
+        if topic == "/audio":
+            stamped = store.types["audio_common_msgs/msg/AudioDataStamped"](
+                header=_header(store, t_ns), audio=msg)
+            msgs.append(("/audio", "audio_common_msgs/msg/AudioDataStamped", t_ns + 7_000_000, stamped))
+        elif topic == "/odom":
+            ps = store.types["geometry_msgs/msg/PoseStamped"](header=msg.header, pose=msg.pose.pose)
+            msgs.append(("/pose", "geometry_msgs/msg/PoseStamped", t_ns, ps))
+        elif topic == "/cam/left/image_rect_color":
+            ok, jpg = cv2.imencode(".jpg", np.full((H, W, 3), (30, 120, 200), np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 95])
+            msgs.append((topic, "sensor_msgs/msg/CompressedImage", t_ns, _cap(
+                store, "sensor_msgs/msg/CompressedImage", header=msg.header, format="bgr8; jpeg compressed bgr8",
+                data=jpg.reshape(-1))))
+        elif topic == "/cam/depth/image_rect":
+            mm = np.full((H, W), 1234, np.uint16)
+            ok, png = cv2.imencode(".png", mm)
+            data = np.concatenate([np.zeros(12, np.uint8), png.reshape(-1)])
+            msgs.append((topic, "sensor_msgs/msg/CompressedImage", t_ns, _cap(
+                store, "sensor_msgs/msg/CompressedImage", header=msg.header, format="16UC1; compressedDepth png",
+                data=data)))
+        else:
+            msgs.append((topic, msgtype, t_ns, msg))
+    msgs.sort(key=lambda m: m[2])
+    bag = tmp_path / "c.bag"
+    writer = Writer(bag)
+    writer.set_compression(Writer.CompressionFormat.BZ2)
+    conns = {}
+    with writer:
+        for topic, msgtype, t_ns, msg in msgs:
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], t_ns, store.serialize_ros1(msg, msgtype))
+    m = {**{k: v for k, v in MAP.items() if k != "odometry"}, "pose": {"topic": "/pose", "sigma_m": 0.07}}
+    import_rosbag(bag, parse_topic_map(m, "map.yaml"), tmp_path / "log", progress=False)
+    log = TraverseLog.open(tmp_path / "log")
+    events = list(log.events())
+    # AudioDataStamped uses its header stamp (0), not its record time (7 ms later)
+    first_vib = next(e for e in events if isinstance(e, VibrationChunk))
+    assert first_vib.t == pytest.approx(0.0, abs=1e-9)
+    fixes = [e for e in events if isinstance(e, PositionFix)]
+    assert len(fixes) == 21 and all(f.sigma_m == pytest.approx(0.07) for f in fixes)
+    np.testing.assert_allclose([f.x_m for f in fixes], 0.03 * np.arange(21) / 10, atol=1e-7)
+    frame = log.frame(0)
+    assert np.abs(frame.colour_rgb.astype(int) - (200, 120, 30)).max() <= 3  # JPEG, BGR on the wire
+    np.testing.assert_allclose(frame.depth_m, 1.234, atol=1e-6)
