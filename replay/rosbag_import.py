@@ -522,270 +522,326 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
 
     Raises :class:`BagImportError` (a ``ValueError``) naming the topic for unreadable bags,
     unknown or wrong message types, missing calibration and messages out of order. On any error
-    no log is written (and an existing ``out_dir`` is left untouched).
+    no log is written (and an existing ``out_dir`` is left untouched). ``progress``: None shows
+    a progress bar on a terminal, False never.
     """
-    from tqdm import tqdm
-
-    from replay.log_writer import LogWriter
-
     out_dir = Path(out_dir)
     if out_dir.exists() and not overwrite:
         raise FileExistsError(f"{out_dir}: already exists (use --overwrite to replace it)")
     with _Bag(bag, tmap.typestore) as b:
-        roles = _check_topics(b, tmap)
-        role_of_topic: dict[str, list[str]] = {}
+        return _Importer(b, tmap).run(out_dir, overwrite=overwrite, progress=progress)
+
+
+class _Importer:
+    """One import: the plan (topics, time origin, calibration) and the streaming pass."""
+
+    def __init__(self, bag: _Bag, tmap: TopicMap):
+        self.bag, self.tmap = bag, tmap
+        self.warnings: list[str] = []
+        self.roles = _check_topics(bag, tmap)
+        self.role_of_topic: dict[str, list[str]] = {}
         for role, topic in tmap.topics().items():
-            role_of_topic.setdefault(topic, []).append(role)
-        streamed = [r for r in roles if r not in ("camera_info", "right_camera_info")]
-        stream_conns = [c for r in streamed for c in roles[r]]
-        stream_conns = list({id(c): c for c in stream_conns}.values())
+            self.role_of_topic.setdefault(topic, []).append(role)
+        streamed = [c for r, conns in self.roles.items() if not r.endswith("camera_info") for c in conns]
+        self.stream_conns = list({id(c): c for c in streamed}.values())
+        self.first = self._first_messages()
+        first_stream = {c.topic: self.first[c.topic][0] for c in self.stream_conns}
+        self.origin_ns = min(first_stream.values()) if first_stream else 0
+        _check_common_clock(bag, first_stream)
+        self.camera, _ = _camera_model(tmap, self.first, self.warnings)
+        self._plan_vibration()
 
-        # -- pre-pass: first message of every mapped topic (time origin, calibration)
-        first: dict[str, tuple[int, object]] = {}
-        for role, conns in roles.items():
+    # -- plan --------------------------------------------------------------------------------
+    def _first_messages(self) -> dict:
+        """{topic: (stamp_ns, message)} of the first message of every mapped topic."""
+        first = {}
+        for conns in self.roles.values():
             topic = conns[0].topic
-            if topic in first:
-                continue
-            for conn, rec_ns, msg in b.messages(conns):
-                first[topic] = (_stamp_ns(msg, rec_ns, tmap, topic), msg)
-                break
-        origin_ns = min(first[c.topic][0] for c in stream_conns) if stream_conns else 0
-        _check_common_clock(b, {c.topic: first[c.topic][0] for c in stream_conns})
-        warnings_: list[str] = []
+            if topic not in first:
+                for _, rec_ns, msg in self.bag.messages(conns):
+                    first[topic] = (_stamp_ns(msg, rec_ns, self.tmap, topic), msg)
+                    break
+        return first
 
-        # -- camera
-        camera, baseline = _camera_model(tmap, first, warnings_)
-        # -- vibration stream properties
-        vib = tmap.vibration
-        vib_kind = None
-        vib_channels, vib_scale, vib_fs = ("mic",), 1.0, 44100.0
-        vib_t0_ns = None
-        if vib is not None:
-            vib_kind = "imu" if roles["vibration"][0].msgtype == "sensor_msgs/msg/Imu" else "audio"
-            vib_fs = vib.sample_rate_hz
-            if vib_kind == "audio":
-                vib_channels = vib.channel_names or (("mic",) if vib.channels == 1 else tuple(f"mic{i}" for i in range(vib.channels)))
-                n_ch = vib.channels
-            else:
-                vib_channels = vib.channel_names or tuple(a.replace("linear_acceleration.", "accel_").replace("angular_velocity.", "gyro_") for a in vib.axes)
-                n_ch = len(vib.axes)
-            if len(vib_channels) != n_ch:
-                raise BagImportError(f"{tmap.source}: key 'vibration.channel_names' needs {n_ch} names; got {len(vib_channels)}")
-            vib_scale = vib.scale or (1.0 if vib_kind == "audio" else IMU_VIBRATION_SCALE)
-            vib_t0_ns = first[vib.topic][0]
-        supports_t0 = _writer_supports_vibration_t0()
-        dropped_before_ns = None
-        if vib_t0_ns is not None and vib_t0_ns > origin_ns and not supports_t0:
-            # LogWriter fixes vibration t0_s = 0: start the log where the vibration starts
-            dropped_before_ns = vib_t0_ns
-            warnings_.append(
-                f"messages before the first vibration sample ({(vib_t0_ns - origin_ns) * 1e-9:.3f} s after the first "
-                "message) are dropped: the log writer cannot yet record a vibration start time"
+    def _plan_vibration(self) -> None:
+        vib = self.tmap.vibration
+        self.vib_kind, self.vib_t0_ns, self.dropped_before_ns = None, None, None
+        self.vib_channels, self.vib_scale, self.vib_fs = ("mic",), 1.0, 44100.0
+        if vib is None:
+            return
+        self.vib_kind = "imu" if self.roles["vibration"][0].msgtype == "sensor_msgs/msg/Imu" else "audio"
+        self.vib_fs = vib.sample_rate_hz
+        if self.vib_kind == "audio":
+            n_ch = vib.channels
+            default = ("mic",) if n_ch == 1 else tuple(f"mic{i}" for i in range(n_ch))
+        else:
+            n_ch = len(vib.axes)
+            default = tuple(a.replace("linear_acceleration.", "accel_").replace("angular_velocity.", "gyro_") for a in vib.axes)
+        self.vib_channels = vib.channel_names or default
+        if len(self.vib_channels) != n_ch:
+            raise BagImportError(
+                f"{self.tmap.source}: key 'vibration.channel_names' needs {n_ch} names; got {len(self.vib_channels)}"
             )
-            origin_ns = vib_t0_ns
+        self.vib_scale = vib.scale or (1.0 if self.vib_kind == "audio" else IMU_VIBRATION_SCALE)
+        self.vib_t0_ns = self.first[vib.topic][0]
+        if self.vib_t0_ns > self.origin_ns and not _writer_supports_vibration_t0():
+            # LogWriter records vibration t0_s = 0: start the log where the vibration starts
+            self.warnings.append(
+                f"messages before the first vibration sample ({(self.vib_t0_ns - self.origin_ns) * 1e-9:.3f} s after "
+                "the first message) are dropped: the log writer cannot yet record a vibration start time"
+            )
+            self.dropped_before_ns = self.origin_ns = self.vib_t0_ns
 
-        def rel(t_ns):
-            return (t_ns - origin_ns) * 1e-9
+    def rel(self, t_ns: int) -> float:
+        return (t_ns - self.origin_ns) * 1e-9
 
+    def _writer_kwargs(self, overwrite: bool) -> dict:
+        tmap = self.tmap
         provenance = {
             "source": "rosbag",
-            "bag": str(Path(bag).resolve()),
-            "bag_storage": _storage_name(b.path),
+            "bag": str(self.bag.path.resolve()),
+            "bag_storage": _storage_name(self.bag.path),
             "topic_map": str(tmap.source),
             "topics": tmap.topics(),
             "stamps": tmap.stamps,
-            "time_origin_unix_ns": int(origin_ns),
+            "time_origin_unix_ns": int(self.origin_ns),
             "importer": "replay.rosbag_import",
-            **({"user": tmap.provenance} if tmap.provenance else {}),
         }
-        writer_kw = dict(
-            rover=tmap.rover, camera=camera, terrain_names=tmap.terrain_names, vibration_fs_hz=vib_fs,
-            vibration_channels=vib_channels, vibration_scale=vib_scale, telemetry_hz=tmap.telemetry_hz,
+        if tmap.provenance:
+            provenance["user"] = tmap.provenance
+        kw = dict(
+            rover=tmap.rover, camera=self.camera, terrain_names=tmap.terrain_names, vibration_fs_hz=self.vib_fs,
+            vibration_channels=self.vib_channels, vibration_scale=self.vib_scale, telemetry_hz=tmap.telemetry_hz,
             frame_period_s=tmap.frame_period_s or 1.0, provenance=provenance, overwrite=overwrite,
         )
         if tmap.right is not None:
             from replay.stereo import sgbm_params
 
             sgbm_params(tmap.stereo)  # validated before anything is written
-            writer_kw["stereo"] = dict(tmap.stereo or {})
-        if supports_t0 and vib_t0_ns is not None:
-            writer_kw["vibration_t0_s"] = rel(vib_t0_ns)
+            kw["stereo"] = dict(tmap.stereo or {})
+        if self.vib_t0_ns is not None and _writer_supports_vibration_t0():
+            kw["vibration_t0_s"] = self.rel(self.vib_t0_ns)
+        return kw
 
-        # -- state of the streaming pass
-        last_ns: dict[str, int] = {}
-        msg_index: dict[str, int] = {}
-        tilt, heading, wheels = _Series(), _Series(), _Series()
-        fix_t, fix_xyz, fix_sigma = [], [], []
-        fix_ref = None  # (p0, yaw0) for the initial-heading world frame
-        pairing = _Pairing(int(round(tmap.pairing_tolerance_s * 1e9))) if tmap.colour else None
-        partner_role = "depth" if tmap.depth else "right"
-        frame_index = 0
-        frame_times: list[float] = []
-        skipped_by_period = 0
-        far_depth_px = 0
-        vib_samples = 0
-        audio_first_ns = None
-        resampler = None
-        joint_cache: dict = {}
-        joint_prev = None
-        n_total = sum(c.msgcount for c in stream_conns)
+    # -- the streaming pass ------------------------------------------------------------------
+    def run(self, out_dir: Path, *, overwrite: bool, progress: bool | None) -> dict:
+        from tqdm import tqdm
 
-        summary: dict = {}
-        with LogWriter(out_dir, **writer_kw) as w:
-            def write_frames(pairs):
-                nonlocal frame_index, skipped_by_period, far_depth_px
-                for t_ns, cmsg, pmsg in pairs:
-                    t = rel(t_ns)
-                    if tmap.frame_period_s and frame_times and t - frame_times[-1] < tmap.frame_period_s - 1e-6:
-                        skipped_by_period += 1
+        from replay.log_writer import LogWriter
+
+        tmap = self.tmap
+        self.last_ns: dict[str, int] = {}
+        self.msg_index: dict[str, int] = {}
+        self.tilt, self.heading, self.wheels = _Series(), _Series(), _Series()
+        self.fix_t, self.fix_xyz, self.fix_sigma = [], [], []
+        self.fix_ref = None  # (p0, yaw0) of the initial-heading world frame
+        self.pairing = _Pairing(int(round(tmap.pairing_tolerance_s * 1e9))) if tmap.colour else None
+        self.frame_times: list[float] = []
+        self.skipped_by_period = self.far_depth_px = self.vib_samples = 0
+        self.audio_first_ns = None
+        self.resampler = None
+        self.joint_cache: dict = {}
+        self.joint_prev = None
+        handlers = {"colour": self._on_colour, "depth": self._on_partner, "right": self._on_partner,
+                    "imu": self._on_imu, "vibration": self._on_vibration, "odometry": self._on_fix,
+                    "pose": self._on_fix, "joint_states": self._on_joints}
+
+        with LogWriter(out_dir, **self._writer_kwargs(overwrite)) as w:
+            self.w = w
+            bar = tqdm(total=sum(c.msgcount for c in self.stream_conns), disable=True if progress is False else None,
+                       file=sys.stderr, unit="msg", desc="import")
+            try:
+                for conn, rec_ns, msg in self.bag.messages(self.stream_conns):
+                    bar.update(1)
+                    topic = conn.topic
+                    t_ns = self._stamp_in_order(msg, rec_ns, topic)
+                    if self.dropped_before_ns is not None and t_ns < self.dropped_before_ns:
                         continue
-                    colour = decode_colour(cmsg, tmap.colour.topic)
-                    _check_size(colour, camera, tmap.colour.topic)
-                    if partner_role == "depth":
-                        depth = decode_depth(pmsg, tmap.depth.topic, tmap.depth.options.get("scale_m"))
-                        _check_size(depth, camera, tmap.depth.topic)
-                        far = depth > MAX_DEPTH_M
-                        far_depth_px += int(far.sum())
-                        depth[far] = np.nan
-                        w.write_frame(frame_index, t, colour, depth)
-                    else:
-                        right = decode_colour(pmsg, tmap.right.topic)
-                        _check_size(right, camera, tmap.right.topic)
-                        w.write_stereo_pair(frame_index, t, colour, right)
-                    frame_times.append(t)
-                    frame_index += 1
-
-            bar = tqdm(total=n_total, disable=True if progress is False else None, file=sys.stderr,
-                       unit="msg", desc="import")
-            for conn, rec_ns, msg in b.messages(stream_conns):
-                bar.update(1)
-                topic = conn.topic
-                t_ns = _stamp_ns(msg, rec_ns, tmap, topic)
-                i = msg_index.get(topic, 0)
-                msg_index[topic] = i + 1
-                prev = last_ns.get(topic)
-                if prev is not None and t_ns < prev:
-                    raise BagImportError(
-                        f"topic {topic}: message {i} is stamped {rel(t_ns):.6f} s, before the previous one at "
-                        f"{rel(prev):.6f} s (messages out of order; 'stamps: receive' uses the record times instead)"
-                    )
-                last_ns[topic] = t_ns
-                if dropped_before_ns is not None and t_ns < dropped_before_ns:
-                    continue
-                t = rel(t_ns)
-                for role in role_of_topic[topic]:
-                    if role == "colour":
-                        write_frames(pairing.add_colour(t_ns, msg))
-                    elif role in ("depth", "right"):
-                        write_frames(pairing.add_partner(t_ns, msg))
-                    elif role == "imu":
-                        if "tilt" in tmap.imu.roles:
-                            oc = getattr(msg, "orientation_covariance", None)
-                            if oc is not None and len(oc) and oc[0] == -1:
-                                raise BagImportError(
-                                    f"topic {topic}: no orientation (orientation_covariance[0] = -1), so no tilt; "
-                                    "drop 'tilt' from imu.roles or map another IMU"
-                                )
-                            q = msg.orientation
-                            try:
-                                roll, pitch = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
-                            except ValueError:
-                                raise BagImportError(f"topic {topic}: message {i} has a zero orientation quaternion") from None
-                            tilt.t.append(t)
-                            tilt.v.append((pitch, roll))
-                        if "heading" in tmap.imu.roles:
-                            heading.t.append(t)
-                            heading.v.append((msg.angular_velocity.z,))
-                    elif role == "vibration":
-                        if vib_kind == "audio":
-                            x = _audio_samples(msg, vib, topic)
-                            if audio_first_ns is None:
-                                audio_first_ns = t_ns
-                            drift = (t_ns - audio_first_ns) * 1e-9 - vib_samples / vib_fs
-                            if abs(drift) > vib.max_gap_s:
-                                raise BagImportError(
-                                    f"topic {topic}: the chunk at t = {t:.3f} s starts {drift:+.3f} s away from the end "
-                                    f"of the audio so far (more than vibration.max_gap_s = {vib.max_gap_s} s): dropped "
-                                    "chunks, or a wrong vibration.sample_rate_hz?"
-                                )
-                            _write_vibration(w, x, vib_scale, topic)
-                            vib_samples += x.shape[0]
-                        else:
-                            if resampler is None:
-                                resampler = _Resampler(t, vib_fs, topic, vib.max_gap_s)
-                            values = [_imu_axis(msg, a) for a in vib.axes]
-                            out = resampler.add(t, values)
-                            if out is not None:
-                                _write_vibration(w, out, vib_scale, topic)
-                                vib_samples += out.shape[0]
-                    elif role in ("odometry", "pose"):
-                        pose = msg.pose.pose if role == "odometry" or hasattr(msg.pose, "pose") else msg.pose
-                        p = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
-                        cov = getattr(msg.pose, "covariance", None) if role == "odometry" or hasattr(msg.pose, "pose") else None
-                        sigma = _sigma(cov, tmap)
-                        if tmap.fixes_frame == "initial_heading":
-                            if fix_ref is None:
-                                fix_ref = (p.copy(), _yaw(pose.orientation))
-                            c, s = math.cos(-fix_ref[1]), math.sin(-fix_ref[1])
-                            d = p - fix_ref[0]
-                            p = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]])
-                        fix_t.append(t)
-                        fix_xyz.append(p)
-                        fix_sigma.append(sigma)
-                    elif role == "joint_states":
-                        omega = _wheel_rates(msg, tmap, topic, joint_cache)
-                        if omega is not None:
-                            wheels.t.append(t)
-                            wheels.v.append(omega)
-                        else:  # differentiate positions
-                            pos = _wheel_positions(msg, tmap, topic, joint_cache)
-                            if joint_prev is not None and t > joint_prev[0]:
-                                wheels.t.append(0.5 * (t + joint_prev[0]))
-                                wheels.v.append(tuple((pos - joint_prev[1]) / (t - joint_prev[0])))
-                            joint_prev = (t, pos)
-            bar.close()
-            if pairing is not None:
-                write_frames(pairing.finish())
-            if resampler is not None:
-                out = resampler.finish()
-                if out is not None:
-                    _write_vibration(w, out, vib_scale, topic=vib.topic)
-                    vib_samples += out.shape[0]
-
-            if vib_samples == 0:
-                # LogWriter writes an empty vibration.flac that libsndfile (and so the log reader)
-                # cannot open; refuse rather than leave an unreadable log
-                raise BagImportError(
-                    f"{tmap.source}: no vibration samples to write (key 'vibration' "
-                    + ("is not mapped" if vib is None else f"topic {vib.topic} gave none")
-                    + "); traverse logs need vibration"
-                )
-            telemetry_rows = _write_telemetry(w, tmap, tilt, heading, wheels)
-            if fix_t:
-                w.write_fixes(np.asarray(fix_t), np.asarray(fix_xyz), np.asarray(fix_sigma))
-            if tmap.frame_period_s is None and len(frame_times) >= 2:
-                w.frame_period_s = float(np.median(np.diff(frame_times)))
-            if camera.baseline_m is not None:
-                provenance["stereo_baseline_m"] = camera.baseline_m
-            summary = {
-                "log": str(out_dir),
-                "bag": str(b.path),
-                "storage": _storage_name(b.path),
-                "duration_s": rel(max(last_ns.values())) if last_ns else 0.0,
-                "frames": frame_index,
-                "frames_unpaired": pairing.unpaired if pairing else 0,
-                "frames_skipped_by_period": skipped_by_period,
-                "depth_pixels_beyond_65m": far_depth_px,
-                "telemetry_rows": telemetry_rows,
-                "fixes": len(fix_t),
-                "vibration_samples": vib_samples,
-                "vibration_s": vib_samples / vib_fs if vib is not None else 0.0,
-                "vibration_t0_s": rel(vib_t0_ns) if vib_t0_ns is not None else 0.0,
-                "messages": {k: v for k, v in sorted(msg_index.items())},
-                "warnings": warnings_,
-            }
-            provenance["import_summary"] = {k: v for k, v in summary.items() if k not in ("log", "bag")}
+                    for role in self.role_of_topic[topic]:
+                        handlers[role](msg, t_ns, topic)
+            finally:
+                bar.close()
+            self._finish()
+            summary = self._summary(out_dir)
+            if hasattr(w, "provenance"):
+                if self.camera.baseline_m is not None:
+                    w.provenance["stereo_baseline_m"] = self.camera.baseline_m
+                w.provenance["import_summary"] = {k: v for k, v in summary.items() if k not in ("log", "bag")}
         return summary
+
+    def _stamp_in_order(self, msg, rec_ns: int, topic: str) -> int:
+        t_ns = _stamp_ns(msg, rec_ns, self.tmap, topic)
+        i = self.msg_index.get(topic, 0)
+        self.msg_index[topic] = i + 1
+        prev = self.last_ns.get(topic)
+        if prev is not None and t_ns < prev:
+            raise BagImportError(
+                f"topic {topic}: message {i} is stamped {self.rel(t_ns):.6f} s, before the previous one at "
+                f"{self.rel(prev):.6f} s (messages out of order; 'stamps: receive' uses the record times instead)"
+            )
+        self.last_ns[topic] = t_ns
+        return t_ns
+
+    # frames
+    def _on_colour(self, msg, t_ns, topic):
+        self._write_frames(self.pairing.add_colour(t_ns, msg))
+
+    def _on_partner(self, msg, t_ns, topic):
+        self._write_frames(self.pairing.add_partner(t_ns, msg))
+
+    def _write_frames(self, pairs) -> None:
+        tmap, camera = self.tmap, self.camera
+        for t_ns, cmsg, pmsg in pairs:
+            t = self.rel(t_ns)
+            if tmap.frame_period_s and self.frame_times and t - self.frame_times[-1] < tmap.frame_period_s - 1e-6:
+                self.skipped_by_period += 1
+                continue
+            index = len(self.frame_times)
+            colour = decode_colour(cmsg, tmap.colour.topic)
+            _check_size(colour, camera, tmap.colour.topic)
+            if tmap.depth is not None:
+                depth = decode_depth(pmsg, tmap.depth.topic, tmap.depth.options.get("scale_m"))
+                _check_size(depth, camera, tmap.depth.topic)
+                far = depth > MAX_DEPTH_M
+                self.far_depth_px += int(far.sum())
+                depth[far] = np.nan
+                self.w.write_frame(index, t, colour, depth)
+            else:
+                right = decode_colour(pmsg, tmap.right.topic)
+                _check_size(right, camera, tmap.right.topic)
+                self.w.write_stereo_pair(index, t, colour, right)
+            self.frame_times.append(t)
+
+    # telemetry
+    def _on_imu(self, msg, t_ns, topic):
+        t = self.rel(t_ns)
+        roles = self.tmap.imu.roles
+        if "tilt" in roles:
+            oc = getattr(msg, "orientation_covariance", None)
+            if oc is not None and len(oc) and oc[0] == -1:
+                raise BagImportError(
+                    f"topic {topic}: no orientation (orientation_covariance[0] = -1), so no tilt; "
+                    "drop 'tilt' from imu.roles or map another IMU"
+                )
+            q = msg.orientation
+            try:
+                roll, pitch = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
+            except ValueError:
+                raise BagImportError(
+                    f"topic {topic}: message {self.msg_index[topic] - 1} has a zero orientation quaternion"
+                ) from None
+            self.tilt.t.append(t)
+            self.tilt.v.append((pitch, roll))
+        if "heading" in roles:
+            self.heading.t.append(t)
+            self.heading.v.append((msg.angular_velocity.z,))
+
+    def _on_joints(self, msg, t_ns, topic):
+        t = self.rel(t_ns)
+        omega = _wheel_rates(msg, self.tmap, topic, self.joint_cache)
+        if omega is not None:
+            self.wheels.t.append(t)
+            self.wheels.v.append(omega)
+            return
+        pos = _wheel_positions(msg, self.tmap, topic, self.joint_cache)  # differentiate positions
+        if self.joint_prev is not None and t > self.joint_prev[0]:
+            t_prev, pos_prev = self.joint_prev
+            self.wheels.t.append(0.5 * (t + t_prev))
+            self.wheels.v.append(tuple((pos - pos_prev) / (t - t_prev)))
+        self.joint_prev = (t, pos)
+
+    # vibration
+    def _on_vibration(self, msg, t_ns, topic):
+        vib = self.tmap.vibration
+        if self.vib_kind == "audio":
+            x = _audio_samples(msg, vib, topic)
+            if self.audio_first_ns is None:
+                self.audio_first_ns = t_ns
+            drift = (t_ns - self.audio_first_ns) * 1e-9 - self.vib_samples / self.vib_fs
+            if abs(drift) > vib.max_gap_s:
+                raise BagImportError(
+                    f"topic {topic}: the chunk at t = {self.rel(t_ns):.3f} s starts {drift:+.3f} s away from the end "
+                    f"of the audio so far (more than vibration.max_gap_s = {vib.max_gap_s} s): dropped "
+                    "chunks, or a wrong vibration.sample_rate_hz?"
+                )
+            self._write_vibration(x, topic)
+            return
+        t = self.rel(t_ns)
+        if self.resampler is None:
+            self.resampler = _Resampler(t, self.vib_fs, topic, vib.max_gap_s)
+        self._write_vibration(self.resampler.add(t, [_imu_axis(msg, a) for a in vib.axes]), topic)
+
+    def _write_vibration(self, x, topic) -> None:
+        if x is None or not x.size:
+            return
+        peak = float(np.max(np.abs(x)))
+        if not np.isfinite(peak):
+            raise BagImportError(f"topic {topic}: vibration samples are not finite")
+        if peak > self.vib_scale:
+            raise BagImportError(
+                f"topic {topic}: a vibration sample of magnitude {peak:.4g} exceeds the full scale {self.vib_scale:g}; "
+                "raise vibration.scale in the topic map"
+            )
+        self.w.write_vibration(x)
+        self.vib_samples += x.shape[0]
+
+    # position fixes
+    def _on_fix(self, msg, t_ns, topic):
+        tmap = self.tmap
+        with_cov = hasattr(msg.pose, "pose")  # Odometry / PoseWithCovarianceStamped
+        pose = msg.pose.pose if with_cov else msg.pose
+        p = np.array([pose.position.x, pose.position.y, pose.position.z], dtype=float)
+        sigma = _sigma(msg.pose.covariance if with_cov else None, tmap)
+        if tmap.fixes_frame == "initial_heading":
+            if self.fix_ref is None:
+                self.fix_ref = (p.copy(), _yaw(pose.orientation))
+            p0, yaw0 = self.fix_ref
+            c, s = math.cos(-yaw0), math.sin(-yaw0)
+            d = p - p0
+            p = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1], d[2]])
+        self.fix_t.append(self.rel(t_ns))
+        self.fix_xyz.append(p)
+        self.fix_sigma.append(sigma)
+
+    # end of the bag
+    def _finish(self) -> None:
+        if self.pairing is not None:
+            self._write_frames(self.pairing.finish())
+        if self.resampler is not None:
+            self._write_vibration(self.resampler.finish(), self.tmap.vibration.topic)
+        if self.vib_samples == 0:
+            # LogWriter writes an empty vibration.flac that libsndfile (and so the log reader)
+            # cannot open; refuse rather than leave an unreadable log
+            vib = self.tmap.vibration
+            raise BagImportError(
+                f"{self.tmap.source}: no vibration samples to write (key 'vibration' "
+                + ("is not mapped" if vib is None else f"topic {vib.topic} gave none")
+                + "); traverse logs need vibration"
+            )
+        self.telemetry_rows = _write_telemetry(self.w, self.tmap, self.tilt, self.heading, self.wheels)
+        if self.fix_t:
+            self.w.write_fixes(np.asarray(self.fix_t), np.asarray(self.fix_xyz), np.asarray(self.fix_sigma))
+        if self.tmap.frame_period_s is None and len(self.frame_times) >= 2 and hasattr(self.w, "frame_period_s"):
+            self.w.frame_period_s = float(np.median(np.diff(self.frame_times)))
+
+    def _summary(self, out_dir: Path) -> dict:
+        return {
+            "log": str(out_dir),
+            "bag": str(self.bag.path),
+            "storage": _storage_name(self.bag.path),
+            "duration_s": self.rel(max(self.last_ns.values())) if self.last_ns else 0.0,
+            "frames": len(self.frame_times),
+            "frames_unpaired": self.pairing.unpaired if self.pairing else 0,
+            "frames_skipped_by_period": self.skipped_by_period,
+            "depth_pixels_beyond_65m": self.far_depth_px,
+            "telemetry_rows": self.telemetry_rows,
+            "fixes": len(self.fix_t),
+            "vibration_samples": self.vib_samples,
+            "vibration_s": self.vib_samples / self.vib_fs if self.tmap.vibration is not None else 0.0,
+            "vibration_t0_s": self.rel(self.vib_t0_ns) if self.vib_t0_ns is not None else 0.0,
+            "messages": dict(sorted(self.msg_index.items())),
+            "warnings": list(self.warnings),
+        }
 
 
 def _check_common_clock(bag: _Bag, first_ns: dict) -> None:
@@ -862,19 +918,6 @@ def _audio_samples(msg, vib, topic: str) -> np.ndarray:
     if vib.sample_format == "U8":
         return (x.astype(np.float64) - 128.0) / 128.0
     return x.astype(np.float64) / full
-
-
-def _write_vibration(w, x: np.ndarray, scale: float, topic: str) -> None:
-    if x.size:
-        peak = float(np.max(np.abs(x)))
-        if not np.isfinite(peak):
-            raise BagImportError(f"topic {topic}: vibration samples are not finite")
-        if peak > scale:
-            raise BagImportError(
-                f"topic {topic}: a vibration sample of magnitude {peak:.4g} exceeds the full scale {scale:g}; "
-                "raise vibration.scale in the topic map"
-            )
-        w.write_vibration(x)
 
 
 def _imu_axis(msg, axis: str) -> float:

@@ -820,3 +820,10 @@ def test_ros1_compressed_bag_stamped_audio_pose_and_compressed_images(tmp_path):
     frame = log.frame(0)
     assert np.abs(frame.colour_rgb.astype(int) - (200, 120, 30)).max() <= 3  # JPEG, BGR on the wire
     np.testing.assert_allclose(frame.depth_m, 1.234, atol=1e-6)
+
+
+def test_manifest_records_the_import_summary(imported):
+    _, _, out, summary = imported
+    prov = TraverseLog.open(out).manifest["provenance"]
+    assert prov["import_summary"]["frames"] == summary["frames"] == 5
+    assert prov["import_summary"]["messages"]["/imu"] == 101
