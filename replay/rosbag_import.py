@@ -181,9 +181,9 @@ class _Bag:
     def connections(self, topic: str) -> list:
         return [c for c in self.reader.connections if c.topic == topic]
 
-    def messages(self, connections):
+    def messages(self, connections, start_ns: int | None = None, stop_ns: int | None = None):
         """Yield (connection, record_time_ns, message); reading errors name the bag and topic."""
-        it = iter(self.reader.messages(connections=connections))
+        it = iter(self.reader.messages(connections=connections, start=start_ns, stop=stop_ns))
         while True:
             conn = None
             try:
@@ -517,8 +517,13 @@ def _stamp_ns(msg, record_ns: int, tmap: TopicMap, topic: str) -> int:
     return s
 
 
-def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, progress: bool | None = None) -> dict:
+def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, progress: bool | None = None,
+                  start_s: float | None = None, end_s: float | None = None) -> dict:
     """Import ``bag`` into a traverse log at ``out_dir`` following ``tmap``; return a summary.
+
+    ``start_s`` / ``end_s`` keep only messages recorded in that window, in seconds after the
+    bag's first record time (to cut set-up time off a traverse); t = 0 of the log is then the
+    first mapped message in the window.
 
     Raises :class:`BagImportError` (a ``ValueError``) naming the topic for unreadable bags,
     unknown or wrong message types, missing calibration and messages out of order. On any error
@@ -529,14 +534,32 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
     if out_dir.exists() and not overwrite:
         raise FileExistsError(f"{out_dir}: already exists (use --overwrite to replace it)")
     with _Bag(bag, tmap.typestore) as b:
-        return _Importer(b, tmap).run(out_dir, overwrite=overwrite, progress=progress)
+        window = _window_ns(b, start_s, end_s)
+        return _Importer(b, tmap, window).run(out_dir, overwrite=overwrite, progress=progress)
+
+
+def _window_ns(bag: _Bag, start_s, end_s) -> tuple[int | None, int | None]:
+    r = bag.reader
+    if start_s is None and end_s is None:
+        return None, None
+    if not r.message_count:
+        return None, None
+    for name, v in (("start_s", start_s), ("end_s", end_s)):
+        if v is not None and not (math.isfinite(v) and v >= 0):
+            raise BagImportError(f"{name} must be a time >= 0 s after the bag's start; got {v!r}")
+    if start_s is not None and end_s is not None and end_s <= start_s:
+        raise BagImportError(f"end_s ({end_s}) must be after start_s ({start_s})")
+    t0 = r.start_time
+    lo = None if start_s is None else t0 + int(round(start_s * 1e9))
+    hi = None if end_s is None else t0 + int(round(end_s * 1e9))
+    return lo, hi
 
 
 class _Importer:
     """One import: the plan (topics, time origin, calibration) and the streaming pass."""
 
-    def __init__(self, bag: _Bag, tmap: TopicMap):
-        self.bag, self.tmap = bag, tmap
+    def __init__(self, bag: _Bag, tmap: TopicMap, window: tuple = (None, None)):
+        self.bag, self.tmap, self.window = bag, tmap, window
         self.warnings: list[str] = []
         self.roles = _check_topics(bag, tmap)
         self.role_of_topic: dict[str, list[str]] = {}
@@ -555,12 +578,17 @@ class _Importer:
     def _first_messages(self) -> dict:
         """{topic: (stamp_ns, message)} of the first message of every mapped topic."""
         first = {}
-        for conns in self.roles.values():
+        for role, conns in self.roles.items():
             topic = conns[0].topic
-            if topic not in first:
-                for _, rec_ns, msg in self.bag.messages(conns):
-                    first[topic] = (_stamp_ns(msg, rec_ns, self.tmap, topic), msg)
-                    break
+            if topic in first:
+                continue
+            # calibration does not change: take it from anywhere in the bag
+            window = (None, None) if role.endswith("camera_info") else self.window
+            for _, rec_ns, msg in self.bag.messages(conns, *window):
+                first[topic] = (_stamp_ns(msg, rec_ns, self.tmap, topic), msg)
+                break
+            else:
+                raise BagImportError(f"topic {topic}: no messages between the given start and end times (mapped as {role})")
         return first
 
     def _plan_vibration(self) -> None:
@@ -651,7 +679,7 @@ class _Importer:
             bar = tqdm(total=sum(c.msgcount for c in self.stream_conns), disable=True if progress is False else None,
                        file=sys.stderr, unit="msg", desc="import")
             try:
-                for conn, rec_ns, msg in self.bag.messages(self.stream_conns):
+                for conn, rec_ns, msg in self.bag.messages(self.stream_conns, *self.window):
                     bar.update(1)
                     topic = conn.topic
                     t_ns = self._stamp_in_order(msg, rec_ns, topic)

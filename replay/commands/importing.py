@@ -38,6 +38,10 @@ def add_arguments(parser):
                    help="with --list: read every message's record time for exact per-topic spans and rates")
     p.add_argument("--typestore", default="ros2_humble",
                    help="with --list: message definitions for bags that embed none (e.g. ros2_humble, ros2_jazzy)")
+    p.add_argument("--start", type=float, metavar="S", default=None,
+                   help="import only messages recorded at least S seconds after the bag's start")
+    p.add_argument("--end", type=float, metavar="S", default=None,
+                   help="import only messages recorded before S seconds after the bag's start")
     p.add_argument("--overwrite", action="store_true", help="replace LOG if it exists (only after a clean import)")
     p.add_argument("--json", action="store_true", help="print the listing or import summary as one JSON object")
 
@@ -89,7 +93,8 @@ def run(args) -> int:
     if not args.topics or not args.out:
         raise ValueError("import rosbag: give --topics MAP.yaml and --out LOG (or --list to see the bag's topics)")
     tmap = load_topic_map(args.topics)
-    summary = import_rosbag(args.bag, tmap, args.out, overwrite=args.overwrite, progress=None)
+    summary = import_rosbag(args.bag, tmap, args.out, overwrite=args.overwrite, progress=None,
+                            start_s=args.start, end_s=args.end)
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

@@ -827,3 +827,33 @@ def test_manifest_records_the_import_summary(imported):
     prov = TraverseLog.open(out).manifest["provenance"]
     assert prov["import_summary"]["frames"] == summary["frames"] == 5
     assert prov["import_summary"]["messages"]["/imu"] == 101
+
+
+def test_time_window_cuts_the_bag(tmp_path):
+    from replay.cli import main
+
+    bag = write_bag(bag_path(tmp_path, "sqlite3"), "sqlite3", traverse_messages(store_for("sqlite3")))
+    tmap = parse_topic_map(MAP, "map.yaml")
+    summary = import_rosbag(bag, tmap, tmp_path / "log", progress=False, start_s=0.45, end_s=1.5)
+    log = TraverseLog.open(tmp_path / "log")
+    origin = log.manifest["provenance"]["time_origin_unix_ns"]
+    assert origin == BASE_NS + 450_000_000  # first audio chunk recorded in the window
+    # frames at absolute 0.5, 0.9, 1.3 s (their depth partner recorded in the window too)
+    np.testing.assert_allclose([origin * 1e-9 - BASE_NS * 1e-9 + r.t_s for r in log.frames], [0.5, 0.9, 1.3], atol=1e-6)
+    tilts = [e for e in log.events() if isinstance(e, Tilt)]
+    t_abs = np.array([e.t for e in tilts]) + 0.45
+    np.testing.assert_allclose([e.roll_rad for e in tilts], [roll_pitch(t)[0] for t in t_abs], atol=1e-7)
+    assert summary["frames"] == 3
+    with pytest.raises(BagImportError, match="end_s .* must be after start_s"):
+        import_rosbag(bag, tmap, tmp_path / "log2", progress=False, start_s=1.0, end_s=0.5)
+    assert main(["import", "rosbag", str(bag), "--topics", str(_write_map(tmp_path)), "--out", str(tmp_path / "log3"),
+                 "--start", "1.0"]) == 0
+    assert len(TraverseLog.open(tmp_path / "log3").frames) == 2
+
+
+def _write_map(tmp_path):
+    import yaml
+
+    p = tmp_path / "map.yaml"
+    p.write_text(yaml.safe_dump(MAP))
+    return p
