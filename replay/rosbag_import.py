@@ -115,10 +115,19 @@ def typestore_for(name: str = "ros2_humble"):
 
 
 def _bag_paths(bag) -> list[Path]:
-    bag = Path(bag)
-    if not bag.exists():
-        raise BagImportError(f"{bag}: no such bag (a ROS 1 .bag file, or a ROS 2 bag folder / .db3 / .mcap file)")
-    return [bag]
+    """One bag, or several ROS 1 .bag files (a recording split with ``rosbag record --split``)."""
+    paths = [Path(b) for b in bag] if isinstance(bag, (list, tuple)) else [Path(bag)]
+    if not paths:
+        raise BagImportError("no bag given")
+    for p in paths:
+        if not p.exists():
+            raise BagImportError(f"{p}: no such bag (a ROS 1 .bag file, or a ROS 2 bag folder / .db3 / .mcap file)")
+    if len(paths) > 1 and any(p.suffix != ".bag" for p in paths):
+        raise BagImportError(
+            f"{', '.join(map(str, paths))}: several bags can only be ROS 1 .bag files (one recording split in parts); "
+            "a ROS 2 bag is one folder"
+        )
+    return paths
 
 
 def _storage_name(bag: Path) -> str:
@@ -130,7 +139,7 @@ def _storage_name(bag: Path) -> str:
     return "rosbag2 (mcap)" if bag.suffix == ".mcap" else "rosbag2 (sqlite3)"
 
 
-def _unreadable(bag: Path, exc: BaseException, topic: str | None = None) -> BagImportError:
+def _unreadable(bag, exc: BaseException, topic: str | None = None) -> BagImportError:
     where = f" (while reading topic {topic})" if topic else ""
     return BagImportError(
         f"{bag}: cannot read the bag{where}: {exc.__class__.__name__}: {exc} -- is it corrupt or truncated?"
@@ -143,15 +152,16 @@ class _Bag:
     def __init__(self, bag, typestore_name: str = "ros2_humble"):
         from rosbags.highlevel import AnyReader
 
-        self.path = _bag_paths(bag)[0]
+        self.paths = _bag_paths(bag)
+        self.label = ", ".join(str(p) for p in self.paths)
         self._store = typestore_for(typestore_name)
         try:
-            self.reader = AnyReader([self.path], default_typestore=self._store)
+            self.reader = AnyReader(self.paths, default_typestore=self._store)
             self.reader.open()
         except BagImportError:
             raise
         except Exception as exc:  # rosbags raises many kinds on a damaged file
-            raise _unreadable(self.path, exc) from None
+            raise _unreadable(self.label, exc) from None
         # types the bag did not define (e.g. a ROS 2 bag recorded before definitions were stored)
         have = self.reader.typestore.fielddefs
         missing = {k: v for k, v in self._store.fielddefs.items() if k not in have}
@@ -191,11 +201,11 @@ class _Bag:
             except StopIteration:
                 return
             except Exception as exc:
-                raise _unreadable(self.path, exc) from None
+                raise _unreadable(self.label, exc) from None
             try:
                 msg = self.reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
-                raise _unreadable(self.path, exc, conn.topic) from None
+                raise _unreadable(self.label, exc, conn.topic) from None
             yield conn, t_ns, msg
 
 
@@ -218,7 +228,7 @@ def bag_info(bag, scan: bool = False, typestore: str = "ros2_humble") -> dict:
                 except StopIteration:
                     break
                 except Exception as exc:
-                    raise _unreadable(b.path, exc) from None
+                    raise _unreadable(b.label, exc) from None
                 s = spans.setdefault(conn.topic, [t_ns, t_ns, 0])
                 s[0], s[1], s[2] = min(s[0], t_ns), max(s[1], t_ns), s[2] + 1
         for name, info in sorted(b.topics.items()):
@@ -235,12 +245,12 @@ def bag_info(bag, scan: bool = False, typestore: str = "ros2_humble") -> dict:
                 try:
                     first = next(iter(r.messages(connections=info.connections)))
                 except Exception as exc:
-                    raise _unreadable(b.path, exc, name) from None
+                    raise _unreadable(b.label, exc, name) from None
                 entry["first_s"] = (first[1] - start_ns) * 1e-9
             topics.append(entry)
         return {
-            "bag": str(b.path),
-            "storage": _storage_name(b.path),
+            "bag": b.label,
+            "storage": _storage_name(b.paths[0]),
             "start_unix_s": start_ns * 1e-9,
             "end_unix_s": end_ns * 1e-9,
             "duration_s": (end_ns - start_ns) * 1e-9,
@@ -486,7 +496,7 @@ def _check_topics(bag: _Bag, tmap: TopicMap) -> dict:
     for role, topic in tmap.topics().items():
         if topic not in available:
             names = ", ".join(sorted(available)) or "none"
-            raise BagImportError(f"{tmap.source}: key '{role}': topic {topic} is not in {bag.path} (its topics: {names})")
+            raise BagImportError(f"{tmap.source}: key '{role}': topic {topic} is not in {bag.label} (its topics: {names})")
         info = available[topic]
         accepted = ACCEPTED_TYPES[role]
         if info.msgtype not in accepted:
@@ -495,7 +505,7 @@ def _check_topics(bag: _Bag, tmap: TopicMap) -> dict:
             )
         if info.msgcount == 0:
             what = "missing calibration: " if role.endswith("camera_info") else ""
-            raise BagImportError(f"topic {topic}: {what}no messages in {bag.path} (mapped as {role})")
+            raise BagImportError(f"topic {topic}: {what}no messages in {bag.label} (mapped as {role})")
         if info.msgtype not in bag.reader.typestore.fielddefs:
             raise BagImportError(
                 f"topic {topic}: unknown message type {info.msgtype} (no definition in the bag or typestore {tmap.typestore})"
@@ -627,8 +637,8 @@ class _Importer:
         tmap = self.tmap
         provenance = {
             "source": "rosbag",
-            "bag": str(self.bag.path.resolve()),
-            "bag_storage": _storage_name(self.bag.path),
+            "bag": ", ".join(str(p.resolve()) for p in self.bag.paths),
+            "bag_storage": _storage_name(self.bag.paths[0]),
             "topic_map": str(tmap.source),
             "topics": tmap.topics(),
             "stamps": tmap.stamps,
@@ -855,8 +865,8 @@ class _Importer:
     def _summary(self, out_dir: Path) -> dict:
         return {
             "log": str(out_dir),
-            "bag": str(self.bag.path),
-            "storage": _storage_name(self.bag.path),
+            "bag": self.bag.label,
+            "storage": _storage_name(self.bag.paths[0]),
             "duration_s": self.rel(max(self.last_ns.values())) if self.last_ns else 0.0,
             "frames": len(self.frame_times),
             "frames_unpaired": self.pairing.unpaired if self.pairing else 0,

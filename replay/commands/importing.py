@@ -30,7 +30,8 @@ def add_arguments(parser):
         description="Import a ROS 1 .bag or a ROS 2 bag (sqlite3 or MCAP storage) into a traverse log, or "
         "list its topics with --list. Nothing is written unless the whole bag imports cleanly.",
     )
-    p.add_argument("bag", metavar="BAG", help="ROS 1 .bag file, or ROS 2 bag folder / .db3 / .mcap file")
+    p.add_argument("bag", metavar="BAG", nargs="+",
+                   help="ROS 1 .bag file(s) (several: the parts of one split recording), or one ROS 2 bag folder / .db3 / .mcap file")
     p.add_argument("--topics", metavar="MAP.yaml", help="topic map: which topic is which sensor (YAML)")
     p.add_argument("--out", metavar="LOG", help="traverse log folder to write")
     p.add_argument("--list", action="store_true", help="list the bag's topics, types, counts and times, and exit")

@@ -857,3 +857,18 @@ def _write_map(tmp_path):
     p = tmp_path / "map.yaml"
     p.write_text(yaml.safe_dump(MAP))
     return p
+
+
+def test_split_ros1_recording_imports_as_one(tmp_path):
+    msgs = traverse_messages(store_for("ros1"))
+    whole = write_bag(tmp_path / "whole.bag", "ros1", msgs)
+    import_rosbag(whole, parse_topic_map(MAP, "map.yaml"), tmp_path / "whole_log", progress=False)
+    cut = BASE_NS + 1_000_000_000
+    part1 = write_bag(tmp_path / "run_0.bag", "ros1", [m for m in msgs if m[2] < cut])
+    part2 = write_bag(tmp_path / "run_1.bag", "ros1", [m for m in msgs if m[2] >= cut])
+    import_rosbag([part1, part2], parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    for name in ("telemetry.csv", "fixes.csv", "frames.csv", "frames/000004_colour.png", "vibration.flac"):
+        assert (tmp_path / "log" / name).read_bytes() == (tmp_path / "whole_log" / name).read_bytes()
+    (tmp_path / "x_mcap").mkdir()
+    with pytest.raises(BagImportError, match="several bags can only be ROS 1"):
+        import_rosbag([part1, tmp_path / "x_mcap"], parse_topic_map(MAP, "map.yaml"), tmp_path / "l2", progress=False)
