@@ -59,23 +59,28 @@ def is_grayscale(image_rgb: np.ndarray) -> bool:
 INTENSITY_FEATURE_NAMES = ("intensity", "intensity_mean", "intensity_std")
 
 
-def intensity_features(image, window_px: int = 15) -> np.ndarray:
-    """(H, W, 3) float32 [g, local mean of g, local standard deviation of g].
+def intensity_features(image, window_px=15) -> np.ndarray:
+    """(H, W, 1 + 2 m) float32 [g, then local mean and standard deviation of g per window].
 
-    For grayscale images, where the colour mode is unavailable, brightness is still
-    informative (sand is brighter than bedrock on most NAVCAM frames). ``g`` is the intensity
-    of :func:`classifiers.texture.gray_intensity` in [0, 1]; mean and standard deviation are
-    over a ``window_px`` square centred on the pixel (``cv2.BORDER_REFLECT_101``).
+    For grayscale images, where the colour mode is unavailable, brightness and its local
+    contrast are still informative (sand is brighter and smoother than bedrock on most NAVCAM
+    frames). ``g`` is the intensity of :func:`classifiers.texture.gray_intensity` in [0, 1];
+    ``window_px`` is one side length or a sequence of m of them; mean and standard deviation
+    are over that square centred on the pixel (``cv2.BORDER_REFLECT_101``).
     """
     from classifiers.texture import gray_intensity
 
-    if int(window_px) != window_px or window_px < 1:
-        raise ValueError(f"window_px must be a positive integer; got {window_px}")
+    windows = (window_px,) if np.isscalar(window_px) else tuple(window_px)
+    if not windows or any(int(w) != w or w < 1 for w in windows):
+        raise ValueError(f"window_px must be positive integers; got {window_px}")
     g = gray_intensity(image)
     if g.size == 0:
         raise ValueError(f"image must be non-empty; got shape {np.shape(image)}")
-    n = (int(window_px), int(window_px))
-    mean = cv2.boxFilter(g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
-    mean_sq = cv2.boxFilter(g * g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
-    std = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
-    return cv2.merge((g, mean, std)).reshape(g.shape + (3,))
+    channels = [g]
+    g2 = g * g
+    for w in windows:
+        n = (int(w), int(w))
+        mean = cv2.boxFilter(g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
+        mean_sq = cv2.boxFilter(g2, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
+        channels += [mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))]
+    return cv2.merge(channels).reshape(g.shape + (len(channels),))

@@ -29,7 +29,7 @@ def log_likelihoods(proba, floor: float = DEFAULT_FLOOR) -> np.ndarray:
     """``log(max(p, floor))``, elementwise, as float64 (NaN stays NaN)."""
     floor = _check_floor(floor)
     p = np.asarray(proba, dtype=np.float64)
-    return np.log(np.fmax(p, floor))
+    return np.log(np.maximum(p, floor))  # np.maximum keeps NaN (fmax would not)
 
 
 def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float = DEFAULT_FLOOR):

@@ -31,7 +31,7 @@ from classifiers.pixel_svm import PixelSVM
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
 
-__all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "pixel_features"]
+__all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "mode_dimension", "pixel_features"]
 
 _KIND = "VisualClassifier"
 _STATE_VERSION = 1
@@ -44,6 +44,19 @@ DEFAULT_FEATURE_PARAMS = {
     "texture_windows_px": DEFAULT_WINDOWS_PX,
     "intensity_window_px": 15,
 }
+
+
+def mode_dimension(mode: str, feature_params: dict | None = None) -> int:
+    """Number of features of a mode under the given feature parameters."""
+    params = dict(DEFAULT_FEATURE_PARAMS, **(feature_params or {}))
+    if mode == "texture":
+        return 3 * len(params["texture_scales_px"])
+    if mode == "intensity":
+        w = params["intensity_window_px"]
+        return 1 + 2 * (1 if np.isscalar(w) else len(w))
+    if mode not in MODE_DIMENSIONS:
+        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+    return MODE_DIMENSIONS[mode]
 
 
 def pixel_features(image, modes, feature_params: dict | None = None) -> dict:
@@ -166,8 +179,9 @@ class VisualClassifier:
                 continue
             X, y = samples[mode]
             X = np.asarray(X, dtype=np.float64)
-            if X.ndim != 2 or X.shape[1] != MODE_DIMENSIONS[mode]:
-                raise ValueError(f"{mode} samples: X must be (n, {MODE_DIMENSIONS[mode]}); got shape {X.shape}")
+            dim = mode_dimension(mode, self.feature_params_)
+            if X.ndim != 2 or X.shape[1] != dim:
+                raise ValueError(f"{mode} samples: X must be (n, {dim}); got shape {X.shape}")
             y_idx = self._class_indices(y, mode)
             if y_idx.shape != (X.shape[0],):
                 raise ValueError(f"{mode} samples: y must have one label per row of X ({X.shape[0]}); got shape {y_idx.shape}")
@@ -220,7 +234,7 @@ class VisualClassifier:
         if mode not in self._pixel_svms:
             raise ValueError(f"mode {mode!r} is not a trained pixel mode of this classifier ({self.trained_modes_})")
         features = np.asarray(features)
-        d = MODE_DIMENSIONS[mode]
+        d = mode_dimension(mode, self.feature_params_)
         if features.ndim not in (2, 3) or features.shape[-1] != d:
             raise ValueError(f"{mode} features must be (H, W, {d}) or (n, {d}); got shape {features.shape}")
         flat = features.reshape(-1, d)
@@ -235,7 +249,7 @@ class VisualClassifier:
         if mode not in self.svms_:
             raise ValueError(f"mode {mode!r} is not trained in this classifier ({self.trained_modes_})")
         X = np.asarray(X, dtype=np.float64)
-        d = MODE_DIMENSIONS[mode]
+        d = mode_dimension(mode, self.feature_params_)
         if X.ndim != 2 or X.shape[1] != d:
             raise ValueError(f"{mode} features must be (n, {d}); got shape {X.shape}")
         out = np.full((X.shape[0], len(self.mode_classes_[mode])), np.nan)
@@ -320,7 +334,7 @@ class VisualClassifier:
         return {
             "state_version": _STATE_VERSION,
             "params": params,
-            "feature_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.feature_params_.items()},
+            "feature_params": {k: (list(v) if isinstance(v, (tuple, list)) else v) for k, v in self.feature_params_.items()},
             "svms": {m: s.get_state() for m, s in self.svms_.items()},
             "mode_classes": {m: c.tolist() for m, c in self.mode_classes_.items()},
             "n_samples": self.n_samples_,
@@ -336,8 +350,9 @@ class VisualClassifier:
         prior = state["params"].get("class_prior")
         model.class_prior_ = None if prior is None else np.asarray(prior, dtype=np.float64)
         fp = dict(state["feature_params"])
-        for key in ("texture_scales_px", "texture_windows_px"):
-            fp[key] = tuple(fp[key])
+        for key in ("texture_scales_px", "texture_windows_px", "intensity_window_px"):
+            if isinstance(fp.get(key), list):
+                fp[key] = tuple(fp[key])
         model.feature_params_ = fp
         model.svms_ = {m: LibsvmClassifier.from_state(s) for m, s in state["svms"].items()}
         model.mode_classes_ = {m: np.asarray(c, dtype=np.int64) for m, c in state["mode_classes"].items()}

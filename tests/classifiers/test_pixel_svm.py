@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+from classifiers.pixel_svm import PixelSVM, couple_pairwise
+from classifiers.svm import LibsvmClassifier, pairwise_coupling
+
+
+def blobs(k, d, n=60, seed=0):
+    rng = np.random.default_rng(seed)
+    X = np.vstack([rng.normal(1.5 * c, 1.0, (n, d)) for c in range(k)])
+    return X, np.repeat(np.arange(k), n)
+
+
+@pytest.mark.parametrize(
+    "kernel,degree,k,d",
+    [("poly", 2, 3, 9), ("poly", 2, 4, 4), ("poly", 2, 2, 9), ("linear", 1, 3, 4), ("poly", 1, 3, 4)],
+)
+def test_probabilities_equal_libsvm(kernel, degree, k, d):
+    X, y = blobs(k, d)
+    clf = LibsvmClassifier(kernel=kernel, degree=degree, C=1.0, random_state=0).fit(X, y)
+    compiled = PixelSVM(clf)
+    Xt = np.random.default_rng(1).normal(1.0, 1.5, (800, d))
+    reference = clf.predict_proba_libsvm(Xt)  # LIBSVM's own svm_predict -b 1
+    np.testing.assert_allclose(compiled.predict_proba(Xt), reference, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(compiled.decision_function(Xt), clf.decision_function(Xt), atol=1e-8)
+
+
+def test_image_layout_and_float32_input():
+    X, y = blobs(3, 9)
+    compiled = PixelSVM(LibsvmClassifier(random_state=0).fit(X, y))
+    img = np.random.default_rng(2).normal(1, 1, (7, 5, 9)).astype(np.float32)
+    p = compiled.predict_proba_image(img)
+    assert p.shape == (7, 5, 3)
+    np.testing.assert_allclose(p.reshape(-1, 3), compiled.predict_proba(img.reshape(-1, 9)), atol=0)
+    np.testing.assert_allclose(p.sum(axis=2), 1.0, atol=1e-9)
+
+
+def test_coupling_matches_the_reference_loop_for_any_chunking():
+    r = np.random.default_rng(3).uniform(0.01, 0.99, (5000, 6))
+    ref = pairwise_coupling(r, 4)
+    for chunk in (7, 1000, 100000):
+        np.testing.assert_allclose(couple_pairwise(r, 4, chunk=chunk), ref, atol=1e-12)
+
+
+def test_unsupported_kernels_and_shapes_are_clear_errors():
+    X, y = blobs(3, 4)
+    with pytest.raises(ValueError, match="degree"):
+        PixelSVM(LibsvmClassifier(degree=3, random_state=0).fit(X, y))
+    with pytest.raises(ValueError, match="rbf"):
+        PixelSVM(LibsvmClassifier(kernel="rbf", random_state=0).fit(X, y))
+    with pytest.raises(ValueError, match="fitted"):
+        PixelSVM(LibsvmClassifier())
+    compiled = PixelSVM(LibsvmClassifier(random_state=0).fit(X, y))
+    with pytest.raises(ValueError, match=r"\(n, 4\)"):
+        compiled.predict_proba(np.zeros((3, 5)))
+    with pytest.raises(ValueError, match=r"\(H, W, 4\)"):
+        compiled.predict_proba_image(np.zeros((3, 4)))

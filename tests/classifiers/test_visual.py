@@ -1,0 +1,109 @@
+import numpy as np
+import pytest
+
+from classifiers.patches import tile_patch_index
+from classifiers.persistence import ModelFileError
+from classifiers.visual import VisualClassifier, pixel_features
+
+CLASSES = ["sand", "rock", "grass"]
+
+
+def scene(seed=0):
+    """A 48x48 image: left third dark smooth (sand), middle bright striped (rock), right green noisy."""
+    rng = np.random.default_rng(seed)
+    img = np.zeros((48, 48, 3), np.uint8)
+    img[:, :16] = (90, 90, 80)
+    img[:, 16:32] = (200, 150, 90)
+    img[::2, 16:32] = (230, 180, 120)
+    img[:, 32:] = (rng.random((48, 16, 1)) * [40, 160, 40] + [20, 60, 20]).astype(np.uint8)
+    labels = np.repeat(np.repeat(np.arange(3)[None, :], 16, axis=1), 48, axis=0)
+    return img, labels
+
+
+def samples_from(img, labels, n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    feats = pixel_features(img, ["colour", "texture"])
+    pick = np.concatenate([rng.choice(np.flatnonzero(labels.ravel() == c), n, replace=False) for c in range(3)])
+    out = {m: (f.reshape(-1, f.shape[-1])[pick], labels.ravel()[pick]) for m, f in feats.items()}
+    geo = np.vstack([rng.normal([2, 1e-5, 1e-4, 0.02], [0.5, 1e-6, 1e-5, 0.005], (n, 4)),
+                     rng.normal([25, 1e-3, 5e-3, 0.2], [3, 1e-4, 1e-3, 0.03], (n, 4)),
+                     rng.normal([8, 1e-2, 1e-2, 0.3], [2, 1e-3, 1e-3, 0.05], (n, 4))])
+    out["geometry"] = (geo, np.repeat(CLASSES, n))  # class names work as labels too
+    return out
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    img, labels = scene()
+    model = VisualClassifier(CLASSES, random_state=0).fit(samples_from(img, labels))
+    return model, img, labels
+
+
+def test_patches_are_classified_and_subsets_of_modes_work(fitted):
+    model, img, labels = fitted
+    idx, (rows, cols) = tile_patch_index(48, 48, 16)
+    truth = np.arange(3)[None].repeat(3, axis=0).ravel()
+    proba = model.predict_image(img, idx, rows * cols)
+    assert proba.shape == (9, 3)
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0)
+    assert (proba.argmax(axis=1) == truth).all()
+    feats = pixel_features(img, ["colour", "texture"])
+    for subset in ({"colour": feats["colour"]}, {"texture": feats["texture"]}):
+        p = model.predict_proba_patches(idx, 9, pixel_features=subset)
+        assert (p.argmax(axis=1) == truth).mean() >= 2 / 3
+    geo = np.array([[2, 1e-5, 1e-4, 0.02], [25, 1e-3, 5e-3, 0.2], [np.nan] * 4])
+    p = model.predict_proba_patches(np.zeros((1, 1), int), 3, patch_features={"geometry": geo})
+    assert p[:2].argmax(axis=1).tolist() == [0, 1] and np.isnan(p[2]).all()
+
+
+def test_save_load_round_trip(fitted, tmp_path):
+    model, img, _ = fitted
+    idx, _ = tile_patch_index(48, 48, 16)
+    model.save(tmp_path / "m.pkl")
+    loaded = VisualClassifier.load(tmp_path / "m.pkl")
+    np.testing.assert_array_equal(loaded.predict_image(img, idx, 9), model.predict_image(img, idx, 9))
+    assert loaded.trained_modes_ == ("colour", "texture", "geometry")
+    (tmp_path / "bad.pkl").write_bytes(b"not a model")
+    with pytest.raises(ModelFileError, match="bad.pkl"):
+        VisualClassifier.load(tmp_path / "bad.pkl")
+
+
+def test_seeded_training_is_reproducible():
+    img, labels = scene()
+    s = samples_from(img, labels)
+    a = VisualClassifier(CLASSES, modes=("colour",), random_state=3).fit({"colour": s["colour"]})
+    b = VisualClassifier(CLASSES, modes=("colour",), random_state=3).fit({"colour": s["colour"]})
+    f = pixel_features(img, ["colour"])["colour"]
+    np.testing.assert_array_equal(a.predict_proba_pixels("colour", f), b.predict_proba_pixels("colour", f))
+
+
+def test_a_mode_missing_a_class_gives_it_the_floor():
+    img, labels = scene()
+    s = samples_from(img, labels)
+    X, y = s["colour"]
+    keep = y != 2
+    model = VisualClassifier(CLASSES, modes=("colour",), random_state=0).fit({"colour": (X[keep], y[keep])})
+    p = model.predict_proba_pixels("colour", pixel_features(img, ["colour"])["colour"])
+    assert p.shape == (48, 48, 3) and (p[..., 2] == 0).all()
+
+
+def test_bad_input_is_a_clear_error(fitted):
+    model, img, labels = fitted
+    s = samples_from(img, labels)
+    X, y = s["colour"]
+    with pytest.raises(ValueError, match="unknown class 'mud'"):
+        VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X, np.array(["mud"] * len(X)))})
+    with pytest.raises(ValueError, match=r"class index 7"):
+        VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X, np.full(len(X), 7))})
+    with pytest.raises(ValueError, match=r"\(n, 4\)"):
+        VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X[:, :3], y)})
+    with pytest.raises(ValueError, match="modes"):
+        VisualClassifier(CLASSES, modes=("smell",)).fit({})
+    with pytest.raises(ValueError, match="at least two classes"):
+        VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X[y == 0], y[y == 0])})
+    with pytest.raises(ValueError, match=r"\(H, W, 4\)"):
+        model.predict_proba_pixels("colour", np.zeros((5, 5, 9)))
+    with pytest.raises(ValueError, match="do not match patch_index"):
+        model.predict_proba_patches(np.zeros((4, 4), int), 1, pixel_features=pixel_features(img, ["colour"]))
+    with pytest.raises(ValueError, match="no input"):
+        model.predict_proba_patches(np.zeros((4, 4), int), 1)
