@@ -408,6 +408,10 @@ class _Pairing:
 
     def add_partner(self, t_ns, msg):
         self.partner.append((t_ns, msg))
+        if len(self.partner) > self.max_pending and not self.colour:
+            # a dense partner stream between sparse colour images: a future colour image is at
+            # or after the last one seen, so only the newest partners can still be nearest to it
+            self.partner.popleft()
         return self._resolve(False)
 
     def finish(self):

@@ -872,3 +872,23 @@ def test_split_ros1_recording_imports_as_one(tmp_path):
     (tmp_path / "x_mcap").mkdir()
     with pytest.raises(BagImportError, match="several bags can only be ROS 1"):
         import_rosbag([part1, tmp_path / "x_mcap"], parse_topic_map(MAP, "map.yaml"), tmp_path / "l2", progress=False)
+
+
+def test_pairing_picks_the_nearest_partner_and_holds_little():
+    from replay.rosbag_import import _Pairing
+
+    ms = 1_000_000
+    p = _Pairing(tolerance_ns=17 * ms, max_pending=8)
+    out = []
+    # partner at 30 Hz, colour at 2 Hz, interleaved in record order
+    colour_t = [500 * ms * k + 7 * ms for k in range(6)]
+    events = [("p", 33 * ms * k) for k in range(100)] + [("c", t) for t in colour_t]
+    for kind, t in sorted(events, key=lambda e: e[1] + (2 * ms if e[0] == "c" else 0)):
+        out += p.add_colour(t, f"c{t}") if kind == "c" else p.add_partner(t, f"p{t}")
+        assert len(p.partner) <= 9 and len(p.colour) <= 8
+    out += p.finish()
+    assert [o[0] for o in out] == colour_t
+    for tc, _, partner in out:
+        tp = int(partner[1:])
+        assert abs(tp - tc) == min(abs(33 * ms * k - tc) for k in range(100))
+    assert p.unpaired == 0
