@@ -46,6 +46,7 @@ imu:
   topic: /imu/data            # sensor_msgs/Imu in the body frame (REP 103)
   roles: [tilt, heading]      # tilt = roll/pitch from orientation; heading = angular_velocity.z
                               # (add `vibration` to use this IMU as the vibration sensor too)
+  # R_body_imu: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]   # IMU axes (columns) in the body frame, if not aligned
 telemetry_hz: 25.0            # telemetry.csv rate: tilt, heading rate and wheel rates are resampled to it
 # telemetry_fill: {yaw_rate_rad_s: 0.0}   # a constant for a telemetry column with no topic (say so explicitly)
 

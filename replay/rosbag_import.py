@@ -273,6 +273,25 @@ def quaternion_to_roll_pitch(x, y, z, w) -> tuple[float, float]:
     return roll, -pitch_ros
 
 
+def _quaternion_matrix(x, y, z, w) -> np.ndarray:
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not n > 0:
+        raise ValueError("zero quaternion")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _roll_pitch_from_matrix(R: np.ndarray) -> tuple[float, float]:
+    """(roll, pitch nose up) of R_world_body = Rz(yaw) Ry(-pitch) Rx(roll)."""
+    roll = math.atan2(R[2, 1], R[2, 2])
+    pitch = math.asin(max(-1.0, min(1.0, R[2, 0])))  # R[2, 0] = sin(pitch nose up)
+    return roll, pitch
+
+
 def _yaw(q) -> float:
     return math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
 
@@ -766,8 +785,12 @@ class _Importer:
                     "drop 'tilt' from imu.roles or map another IMU"
                 )
             q = msg.orientation
+            R_bi = self.tmap.imu.R_body_imu
             try:
-                roll, pitch = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
+                if R_bi is None:
+                    roll, pitch = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
+                else:  # R_world_body = R_world_imu R_imu_body
+                    roll, pitch = _roll_pitch_from_matrix(_quaternion_matrix(q.x, q.y, q.z, q.w) @ R_bi.T)
             except ValueError:
                 raise BagImportError(
                     f"topic {topic}: message {self.msg_index[topic] - 1} has a zero orientation quaternion"
@@ -775,8 +798,11 @@ class _Importer:
             self.tilt.t.append(t)
             self.tilt.v.append((pitch, roll))
         if "heading" in roles:
+            w_ = msg.angular_velocity
+            R_bi = self.tmap.imu.R_body_imu
+            yaw_rate = w_.z if R_bi is None else float(R_bi[2] @ np.array([w_.x, w_.y, w_.z]))
             self.heading.t.append(t)
-            self.heading.v.append((msg.angular_velocity.z,))
+            self.heading.v.append((yaw_rate,))
 
     def _on_joints(self, msg, t_ns, topic):
         t = self.rel(t_ns)

@@ -82,6 +82,7 @@ class TopicSpec:
 class ImuSpec:
     topic: str
     roles: tuple[str, ...] = ("tilt", "heading")
+    R_body_imu: np.ndarray | None = None  # IMU axes in the body frame; None = aligned
 
 
 @dataclass(frozen=True)
@@ -377,12 +378,21 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
 
     # -- IMU
     if d.get("imu") is not None:
-        topic, o = _entry(src, "imu", d["imu"], {"roles"})
+        topic, o = _entry(src, "imu", d["imu"], {"roles", "R_body_imu"})
         roles = o.get("roles", ["tilt", "heading"])
+        R = None
+        if o.get("R_body_imu") is not None:
+            try:
+                R = np.array(o["R_body_imu"], dtype=float)
+            except (TypeError, ValueError):
+                R = np.zeros(0)
+            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) \
+                    or not np.isclose(np.linalg.det(R), 1.0, atol=1e-4):
+                raise _err(src, "imu.R_body_imu", "must be a 3x3 rotation matrix (columns: the IMU's x, y, z axes in the body frame)", o["R_body_imu"])
         if (not isinstance(roles, list) or not roles or any(r not in IMU_ROLES for r in roles)
                 or len(set(roles)) != len(roles)):
             raise _err(src, "imu.roles", f"must be a non-empty list of distinct roles from {list(IMU_ROLES)}", roles)
-        kw["imu"] = ImuSpec(topic, tuple(roles))
+        kw["imu"] = ImuSpec(topic, tuple(roles), R)
 
     # -- vibration
     vib = d.get("vibration")

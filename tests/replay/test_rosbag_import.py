@@ -892,3 +892,36 @@ def test_pairing_picks_the_nearest_partner_and_holds_little():
         tp = int(partner[1:])
         assert abs(tp - tc) == min(abs(33 * ms * k - tc) for k in range(100))
     assert p.unpaired == 0
+
+
+def test_imu_mounted_rotated(tmp_path):
+    """An IMU mounted yawed 90 deg and upside down: R_body_imu recovers body tilt and yaw rate."""
+    from scipy.spatial.transform import Rotation
+
+    from agent.rover import rotation_rpy
+
+    store = store_for("mcap")
+    R_bi = Rotation.from_euler("ZX", [90, 180], degrees=True).as_matrix()
+    msgs = []
+    for m in traverse_messages(store):
+        if m[0] == "/imu":
+            t = (m[2] - 2_000_000 - BASE_NS) / 1e9
+            roll, pitch = roll_pitch(t)
+            R_wi = rotation_rpy(roll, pitch, 0.4) @ R_bi
+            x, y, z, w_ = Rotation.from_matrix(R_wi).as_quat()
+            m[3].orientation.x, m[3].orientation.y, m[3].orientation.z, m[3].orientation.w = x, y, z, w_
+            w_imu = R_bi.T @ np.array([0.0, 0.0, yaw_rate(t)])
+            m[3].angular_velocity.x, m[3].angular_velocity.y, m[3].angular_velocity.z = w_imu
+        msgs.append(m)
+    imu = {"topic": "/imu", "roles": ["tilt", "heading"], "R_body_imu": R_bi.tolist()}
+    out, _ = _import(tmp_path, msgs, kind="mcap", imu=imu)
+    events = list(TraverseLog.open(out).events())
+    tilts = [e for e in events if isinstance(e, Tilt)]
+    heads = [e for e in events if isinstance(e, HeadingRate)]
+    t = np.array([e.t for e in tilts])
+    truth = np.array([roll_pitch(ti) for ti in t])
+    np.testing.assert_allclose([e.roll_rad for e in tilts], truth[:, 0], atol=1e-6)
+    np.testing.assert_allclose([e.pitch_rad for e in tilts], truth[:, 1], atol=1e-6)
+    np.testing.assert_allclose([e.yaw_rate_rad_s for e in heads], yaw_rate(t), atol=1e-6)
+    with pytest.raises(ValueError, match="key 'imu.R_body_imu' must be a 3x3 rotation"):
+        parse_topic_map({**MAP, "imu": {**imu, "R_body_imu": np.eye(3)[:2].tolist()}})
