@@ -1,0 +1,163 @@
+import json
+import os
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from replay.cli import main
+
+CLASSES = "sand,rock"
+
+
+def make_image(seed, size=48):
+    """Left half smooth grey sand, right half striped orange rock; labels to match."""
+    rng = np.random.default_rng(seed)
+    img = np.zeros((size, size, 3), np.uint8)
+    img[:, : size // 2] = 100 + rng.integers(0, 6, (size, size // 2, 1))
+    img[:, size // 2:] = (200, 140, 80)
+    img[::2, size // 2:] = (240, 180, 110)
+    labels = np.zeros((size, size), np.uint8)
+    labels[:, size // 2:] = 1
+    labels[:4] = 255  # an unlabelled strip
+    return img, labels
+
+
+@pytest.fixture()
+def folders(tmp_path):
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for i in range(3):
+        img, lab = make_image(i)
+        cv2.imwrite(str(images / f"im{i}.png"), img[..., ::-1])
+        cv2.imwrite(str(labels / f"im{i}.png"), lab)
+    return tmp_path, images, labels
+
+
+def test_train_evaluate_predict(folders, capsys):
+    tmp, images, labels = folders
+    model = tmp / "model.pkl"
+    assert main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--patch-px", "12", "--samples-per-class", "40", "--seed", "1", "--out", str(model)]) == 0
+    assert model.is_file()
+    capsys.readouterr()
+    assert main(["visual", "evaluate", "--model", str(model), "--images", str(images), "--labels", str(labels),
+                 "--json", "--plots", str(tmp / "plots")]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["classes"] == ["sand", "rock"]
+    assert result["patch_accuracy"] >= 0.9 and result["balanced_accuracy"] >= 0.9
+    assert set(result["roc_auc"]) == {"sand", "rock"} and set(result["mode_roc_auc"]) == {"colour", "texture"}
+    assert result["n_patches"] == 3 * 16  # 4x4 tiles of 12 px, all labelled (8 of 12 rows labelled >= 0.5)
+    assert (tmp / "plots" / "roc_fused.png").is_file()
+    out = tmp / "pred"
+    assert main(["visual", "predict", "--model", str(model), "--images", str(images), "--out", str(out)]) == 0
+    class_map = cv2.imread(str(out / "im0.png"), cv2.IMREAD_UNCHANGED)
+    proba = np.load(out / "im0.npy")
+    assert class_map.shape == (48, 48) and proba.shape == (48, 48, 2)
+    truth = make_image(0)[1]
+    assert (class_map[truth != 255] == truth[truth != 255]).mean() >= 0.9
+    assert (class_map[:12, :12] == class_map[0, 0]).all()  # one class per patch
+    np.testing.assert_array_equal(proba.argmax(axis=2), class_map)
+    assert not [p for p in os.listdir(out) if p.startswith(".")]  # no temporary files left
+
+
+def test_bad_inputs_print_one_line(folders, capsys):
+    tmp, images, labels = folders
+    bad = cv2.imread(str(labels / "im1.png"), cv2.IMREAD_UNCHANGED)
+    bad[10, 10] = 7
+    cv2.imwrite(str(labels / "im1.png"), bad)
+    code = main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--patch-px", "16", "--out", str(tmp / "m.pkl")])
+    err = capsys.readouterr().err
+    assert code == 1 and "im1.png" in err and "label value 7" in err and err.count("\n") == 1
+    code = main(["visual", "evaluate", "--model", str(tmp / "missing.pkl"), "--images", str(images),
+                 "--labels", str(labels)])
+    assert code == 1 and "missing.pkl" in capsys.readouterr().err
+    code = main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--modes", "colour,geometry", "--out", str(tmp / "m.pkl")])
+    assert code == 1 and "depth" in capsys.readouterr().err
+
+
+def test_grayscale_images_default_to_texture_and_intensity(tmp_path, capsys):
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for i in range(2):
+        img, lab = make_image(i)
+        cv2.imwrite(str(images / f"g{i}.jpg"), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
+        cv2.imwrite(str(labels / f"g{i}.png"), lab)
+    assert main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--patch-px", "16", "--samples-per-class", "30", "--out", str(tmp_path / "m.pkl")]) == 0
+    assert "texture, intensity" in capsys.readouterr().out
+    code = main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--modes", "colour,texture", "--out", str(tmp_path / "m2.pkl")])
+    assert code == 1 and "grayscale" in capsys.readouterr().err
+
+
+def _tiny_log(path):
+    from agent.rover import TORTOISE, CameraModel
+    from replay.log_writer import LogWriter
+
+    theta = np.radians(35.0)
+    c, s = np.cos(theta), np.sin(theta)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([(0, -1, 0), (-s, 0, -c), (c, 0, -s)])  # camera x, y, z in the body
+    T[:3, 3] = (0.3, 0.0, 0.8)
+    cam = CameraModel(64, 48, 60.0, 60.0, 32.0, 24.0, T)
+    d = cam.rays_camera() @ T[:3, :3].T
+    lam = np.where(d[..., 2] < -1e-6, -0.8 / np.minimum(d[..., 2], -1e-6), np.nan)
+    depth = lam.astype(np.float32)  # z-depth: rays have z = 1 in the camera frame
+    with LogWriter(path, rover=TORTOISE, camera=cam, terrain_names=["sand", "rock"], vibration_fs_hz=1000.0) as w:
+        w.write_vibration(np.zeros(4000))
+        t = np.arange(0, 4.0, 0.04)
+        w.write_telemetry(t, 0 * t, 0 * t, 0 * t, np.zeros((t.size, 4)))
+        w.write_fixes(t[:3], np.zeros((3, 3)), np.full(3, 0.05))
+        for i in range(2):
+            img, _ = make_image(i, 64)
+            img = img[:48]
+            lab = np.zeros((48, 64), np.uint8)
+            lab[:, 32:] = 1
+            w.write_frame(i, 1.0 + i, img, depth, lab)
+        w.write_ground_truth(t, np.zeros((t.size, 3)), np.zeros((t.size, 3)), 0 * t, 0 * t, 0 * t, np.zeros(t.size, int))
+
+
+def test_train_from_a_traverse_log(tmp_path, capsys):
+    log = tmp_path / "log"
+    _tiny_log(log)
+    assert main(["visual", "train", "--log", str(log), "--frames", "0-1", "--samples-per-class", "30",
+                 "--out", str(tmp_path / "m.pkl")]) == 0
+    out = capsys.readouterr().out
+    assert "colour, texture, geometry" in out
+
+
+def _ai4mars() -> Path | None:
+    root = Path(os.environ.get("TORTOISE_SHARED_DATA", Path(__file__).resolve().parents[2] / ".." / "shared" / "data"))
+    d = root / "ai4mars"
+    return d if (d / "images").is_dir() and (d / "masks").is_dir() else None
+
+
+@pytest.mark.realdata
+def test_ai4mars_small_subset(tmp_path, capsys):
+    d = _ai4mars()
+    if d is None:
+        pytest.skip("ai4mars data not available (../shared/data/ai4mars or $TORTOISE_SHARED_DATA)")
+    stems = sorted(p.stem for p in (d / "images").glob("*.jpg"))[:24]
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for s in stems:  # symlinks, no copies of the data
+        (images / f"{s}.jpg").symlink_to(d / "images" / f"{s}.jpg")
+        (labels / f"{s}.png").symlink_to(d / "masks" / f"{s}.png")
+    model = tmp_path / "m.pkl"
+    split = ["--split-fraction", "0.25", "--split-seed", "0"]
+    assert main(["visual", "train", "--images", str(images), "--labels", str(labels),
+                 "--classes", "soil,bedrock,sand,big_rock", "--modes", "texture", "--samples-per-class", "200",
+                 "--prior", "train", "--split", "train", *split, "--out", str(model)]) == 0
+    capsys.readouterr()
+    assert main(["visual", "evaluate", "--model", str(model), "--images", str(images), "--labels", str(labels),
+                 "--split", "test", *split, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["n_images"] == 6 and result["n_patches"] > 50
+    assert result["patch_accuracy"] > 0.5  # far above chance on real NAVCAM texture
