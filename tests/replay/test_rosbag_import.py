@@ -767,8 +767,9 @@ def test_topics_on_different_clocks_are_refused(tmp_path):
     assert len(TraverseLog.open(tmp_path / "log").frames) == 5
 
 
-def test_ros1_compressed_bag_stamped_audio_pose_and_compressed_images(tmp_path):
-    """bz2-compressed ROS 1 bag; AudioDataStamped (header time); PoseStamped; JPEG colour and
+@pytest.mark.parametrize("compression", ["BZ2", "LZ4"])
+def test_ros1_compressed_bag_stamped_audio_pose_and_compressed_images(tmp_path, compression):
+    """bz2- / lz4-compressed ROS 1 bag; AudioDataStamped (header time); PoseStamped; JPEG colour and
     compressedDepth PNG depth."""
     import cv2
     from rosbags.rosbag1 import Writer
@@ -800,7 +801,7 @@ def test_ros1_compressed_bag_stamped_audio_pose_and_compressed_images(tmp_path):
     msgs.sort(key=lambda m: m[2])
     bag = tmp_path / "c.bag"
     writer = Writer(bag)
-    writer.set_compression(Writer.CompressionFormat.BZ2)
+    writer.set_compression(Writer.CompressionFormat[compression])
     conns = {}
     with writer:
         for topic, msgtype, t_ns, msg in msgs:
