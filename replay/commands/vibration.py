@@ -174,7 +174,8 @@ def _plots(dirpath, y_idx, proba, metrics, title):
     return [str(d / "roc.png"), str(d / "confusion.png")]
 
 
-def _print_metrics(m, out=sys.stdout):
+def _print_metrics(m, out=None):
+    out = sys.stdout if out is None else out
     print(f"windows: {m['n']}   accuracy: {m['accuracy']:.4f}   balanced accuracy: {m['balanced_accuracy']:.4f}", file=out)
     aucs = ", ".join(f"{c} {a:.3f}" if a is not None else f"{c} n/a" for c, a in m["roc_auc"].items())
     print(f"ROC AUC (one vs rest): {aucs}", file=out)
