@@ -6,7 +6,9 @@ where unknown). The figures: coverage (fraction of ground-truth pixels that got 
 bad-pixel rates (|error| > 1 px and > 2 px) among the covered pixels and over all ground-truth
 pixels counting a missing disparity as bad (the Middlebury convention), mean absolute error,
 and the matcher's median time, side by side with OpenCV's plain block matcher (StereoBM) as a
-baseline. Run with ``tortoise bench stereo``.
+baseline. A second check uses the rover's own geometry: an ideal synthetic pair of flat textured
+ground (:func:`ground_plane_pair`), scored by relative depth error per range bin. Run with
+``tortoise bench stereo``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from replay.stereo import DEFAULT_SGBM_PARAMS, disparity_from_rectified_pair, sg
 NAME = "stereo"
 DESCRIPTION = "SGBM disparity on the Middlebury motorcycle pair vs ground truth (errors, coverage, time)"
 
-__all__ = ["NAME", "DESCRIPTION", "run", "load_motorcycle", "disparity_errors"]
+__all__ = ["NAME", "DESCRIPTION", "run", "load_motorcycle", "disparity_errors", "ground_plane_pair", "depth_errors_by_range"]
 
 
 def load_motorcycle():
@@ -51,6 +53,50 @@ def disparity_errors(disparity_px: np.ndarray, disparity_gt_px: np.ndarray) -> d
         out[f"bad{thr}_all"] = float((n_bad + (n_known - err.size)) / n_known)
     out["mae_px"] = float(err.mean()) if err.size else float("nan")
     out["median_abs_error_px"] = float(np.median(err)) if err.size else float("nan")
+    return out
+
+
+def ground_plane_pair(width_px=640, height_px=480, fx_px=500.0, baseline_m=0.12, height_m=0.9,
+                      pitch_down_deg=25.0, seed=0):
+    """A rectified pair of flat, textured ground seen by a forward camera; with its true z-depth.
+
+    The reference geometry of the rover's camera (640 x 480, fx = 500 px, 12 cm baseline,
+    0.9 m up, pitched 25 deg down). For a level camera row v sees the ground with disparity
+    ``d(v) = fx * B * (cos(theta) * (v - cy) / fy + sin(theta)) / h`` (same on every column),
+    so the right image is the left one shifted by d(v) per row (bilinear). Ideal data: no noise,
+    no lighting change, texture everywhere. Returns (left, right, depth_true_m NaN above the horizon).
+    """
+    rng = np.random.default_rng(seed)
+    cy = (height_px - 1) / 2
+    theta = np.radians(pitch_down_deg)
+    v = np.arange(height_px, dtype=np.float64)
+    d = fx_px * baseline_m * (np.cos(theta) * (v - cy) / fx_px + np.sin(theta)) / height_m
+    tex = cv2.GaussianBlur(rng.uniform(0, 255, (height_px, width_px, 3)).astype(np.float32), (0, 0), 1.5)
+    left = ((tex - tex.min()) / np.ptp(tex) * 255).astype(np.uint8)
+    map_x = (np.arange(width_px)[None, :] + np.maximum(d, 0)[:, None]).astype(np.float32)
+    map_y = np.repeat(v[:, None], width_px, axis=1).astype(np.float32)
+    right = cv2.remap(left, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    with np.errstate(divide="ignore"):
+        z = np.where(d > 0, fx_px * baseline_m / np.where(d > 0, d, 1.0), np.nan)
+    depth = np.repeat(z[:, None], width_px, axis=1).astype(np.float32)
+    return left, right, depth
+
+
+def depth_errors_by_range(depth_m, depth_true_m, bins_m=((1, 2), (2, 4), (4, 8), (8, 16)), skip_cols=0) -> dict:
+    """Coverage and median / 90th-percentile relative depth error per true-range bin."""
+    out = {}
+    for lo, hi in bins_m:
+        m = (depth_true_m >= lo) & (depth_true_m < hi)
+        m[:, :skip_cols] = False
+        if not m.any():
+            continue
+        est, true = depth_m[m], depth_true_m[m]
+        ok = np.isfinite(est)
+        rel = np.abs(est[ok] / true[ok] - 1)
+        key = f"{lo}-{hi}m"
+        out[f"coverage_{key}"] = float(ok.mean())
+        out[f"median_rel_error_{key}"] = float(np.median(rel)) if rel.size else float("nan")
+        out[f"p90_rel_error_{key}"] = float(np.percentile(rel, 90)) if rel.size else float("nan")
     return out
 
 
@@ -99,6 +145,15 @@ def run(quick: bool = False, seed: int = 0) -> dict:
         figures[f"bm_baseline_{key}"] = value
     figures["bm_baseline_time_s"] = t_bm
     figures["sgbm_over_bm_time_ratio"] = t_sgbm / t_bm
+
+    # rover geometry, ideal ground plane: depth error by range, and time at 640 x 480
+    gl, gr, z_true = ground_plane_pair(seed=seed)
+    from replay.stereo import depth_from_rectified_pair
+
+    t_g, z = _median_time(lambda: depth_from_rectified_pair(gl, gr, 500.0, 0.12), repeats)
+    for key, value in depth_errors_by_range(z, z_true, skip_cols=nd).items():
+        figures[f"ground_{key}"] = value
+    figures["ground_640x480_time_s"] = t_g
     figures["repeats"] = repeats
     figures["sgbm_mode"] = DEFAULT_SGBM_PARAMS["mode"]
     figures["opencv_version"] = cv2.__version__

@@ -132,3 +132,20 @@ def test_middlebury_motorcycle_check():
     assert figures["sgbm_default_mae_px"] < 2.0
     # SGBM beats the plain block matcher it is benchmarked against
     assert figures["sgbm_default_bad2_all"] < figures["bm_baseline_bad2_all"]
+
+
+def test_ground_plane_at_rover_geometry():
+    """Flat textured ground seen by the reference camera: depth within ~1 % out to 8 m."""
+    from replay.benchmarks.stereo import depth_errors_by_range, ground_plane_pair
+
+    left, right, z_true = ground_plane_pair(seed=1)
+    assert np.nanmin(z_true) == pytest.approx(1.05, abs=0.01)  # the closest ground in view
+    z = depth_from_rectified_pair(left, right, 500.0, 0.12)
+    errors = depth_errors_by_range(z, z_true, skip_cols=DEFAULT_SGBM_PARAMS["numDisparities"])
+    for key in ("1-2m", "2-4m", "4-8m"):
+        assert errors[f"coverage_{key}"] > 0.95
+        assert errors[f"median_rel_error_{key}"] < 0.015
+    # error grows with range (fixed disparity error), as stereo should
+    assert errors["median_rel_error_1-2m"] < errors["median_rel_error_4-8m"]
+    sky = z[np.isnan(z_true)]  # above the horizon the pair has zero disparity: no near range
+    assert np.all(np.isnan(sky) | (sky > 16))
