@@ -59,6 +59,10 @@ def add_arguments(parser):
                    help="sample training pixels from labelled patches of their own class (patch) or any labelled pixel")
     t.add_argument("--prior", choices=("uniform", "train"), default="uniform",
                    help="class prior of the naive-Bayes fusion: uniform (the paper) or the training patches' class frequencies")
+    t.add_argument("--texture-windows", default="7,9,11",
+                   help="averaging windows (px) of the Haar magnitudes at scales 2,4,8 px")
+    t.add_argument("--intensity-windows", default="15",
+                   help="windows (px) of the intensity mode's local mean and standard deviation")
     t.add_argument("--seed", type=int, default=0, help="seed of sampling and of LIBSVM's probability CV")
     t.add_argument("--out", type=Path, required=True, help="model file to write")
     _add_patch_rule(t, defaults_from_model=False)
@@ -238,8 +242,12 @@ def _train(args) -> int:
 
         source = {"images": str(args.images), "labels": str(args.labels), "n_images": len(items), "split": args.split,
                   "split_fraction": args.split_fraction, "split_seed": args.split_seed}
+    feature_params = {"texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
+                      "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows")}
+    if len(feature_params["texture_windows_px"]) != 3:
+        raise ValueError(f"--texture-windows needs three sizes (scales 2, 4, 8 px); got {args.texture_windows!r}")
     samples = vd.sample_training_data(patch_sets, len(classes), modes, args.samples_per_class, args.seed,
-                                      pixel_rule=args.pixel_rule)
+                                      feature_params=feature_params, pixel_rule=args.pixel_rule)
     prior = None
     if args.prior == "train":
         counts = np.zeros(len(classes))
@@ -247,7 +255,8 @@ def _train(args) -> int:
             if ps.patch_label is not None:
                 counts += np.bincount(ps.patch_label[ps.patch_label >= 0], minlength=len(classes))
         prior = (counts + 1.0) / (counts.sum() + len(classes))  # add-one: no class has prior 0
-    model = VisualClassifier(classes, modes=modes, kernel=args.kernel, C=args.C, class_prior=prior, random_state=args.seed)
+    model = VisualClassifier(classes, modes=modes, kernel=args.kernel, C=args.C, class_prior=prior,
+                             feature_params=feature_params, random_state=args.seed)
     model.fit(samples)
     model.training_info_ = {
         "source": source, "patch_px": args.patch_px, "cell_m": args.cell_m, "min_labelled": args.min_labelled,
@@ -258,6 +267,16 @@ def _train(args) -> int:
     counts = ", ".join(f"{m}: {sum(c.values())}" for m, c in model.n_samples_.items())
     print(f"trained modes {', '.join(model.trained_modes_)} on {counts} samples; wrote {args.out}")
     return 0
+
+
+def _ints(text, option):
+    try:
+        values = tuple(int(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValueError(f"{option}: expected comma-separated integers; got {text!r}") from None
+    if not values or min(values) < 1:
+        raise ValueError(f"{option}: expected positive integers; got {text!r}")
+    return values
 
 
 def _save(model, path):
@@ -368,4 +387,7 @@ def _predict(args) -> int:
 
 
 def run(args) -> int:
+    from classifiers.visual import set_libsvm_threads
+
+    set_libsvm_threads(1)  # LIBSVM's OpenMP threads slow training badly on a shared machine
     return {"train": _train, "evaluate": _evaluate, "predict": _predict, "baseline": _baseline}[args.visual_command](args)
