@@ -48,11 +48,17 @@ def _add_data(p, labelled=True):
 
 def _add_training(p):
     p.add_argument("--channels", metavar="LIST", help="comma-separated channel names to use (default: all channels of the data)")
-    p.add_argument("--window-s", type=float, default=1.0, help="window length in seconds (the paper: 1 s)")
-    p.add_argument("--hop-s", type=float, default=None, help="spacing of windows in seconds (default: the window length, no overlap)")
+    p.add_argument("--window-s", type=float, default=None,
+                   help=f"window length in seconds; None: {AUDIO_WINDOW_S:g} s (the paper) at >= {AUDIO_MIN_FS_HZ:g} Hz, "
+                   f"{IMU_WINDOW_S:g} s below (IMU rates; measured on BorealTC, docs/vibration.md)")
+    p.add_argument("--hop-s", type=float, default=None,
+                   help=f"spacing of windows in seconds; None: the window length at >= {AUDIO_MIN_FS_HZ:g} Hz, {IMU_HOP_S:g} s below")
     p.add_argument("--nperseg", type=int, default=None,
-                   help="Welch segment length in samples (default: 2048 at 44.1 kHz, the same duration as a power of two, >= 32, elsewhere)")
-    p.add_argument("--noverlap", type=int, default=None, help="Welch segment overlap in samples (default: half a segment)")
+                   help="Welch segment length in samples; None: 2048 at 44.1 kHz, the same duration as a power of two (>= 32) elsewhere")
+    p.add_argument("--noverlap", type=int, default=None, help="Welch segment overlap in samples; None: half a segment")
+    p.add_argument("--kernel", choices=("poly", "rbf", "linear"), default="poly",
+                   help="SVM kernel (the paper: 2nd-order polynomial; rbf gives the usual baseline)")
+    p.add_argument("--degree", type=int, default=2, help="degree of the polynomial kernel")
     p.add_argument("--band-hz", type=_floats, default=PAPER_BAND_HZ, metavar="LO,HI",
                    help="frequency band kept, inclusive, capped at Nyquist; DC is always dropped")
     p.add_argument("--normalize", choices=("none", "mean"), default="none",
@@ -106,6 +112,23 @@ def add_arguments(parser):
 # ---------------------------------------------------------------------------------------------
 
 
+AUDIO_MIN_FS_HZ = 1000.0
+AUDIO_WINDOW_S = 1.0
+IMU_WINDOW_S = 5.0
+IMU_HOP_S = 1.0
+
+
+def default_window(fs_hz, window_s=None, hop_s=None) -> tuple[float, float | None]:
+    """Window and hop (s): the paper's 1 s non-overlapping windows for audio rates; for IMU rates
+    (< 1 kHz) 5 s windows every 1 s, which the run-grouped CV on BorealTC favours (a 1 s window
+    holds only 100 samples at 100 Hz)."""
+    if window_s is None:
+        window_s = AUDIO_WINDOW_S if fs_hz >= AUDIO_MIN_FS_HZ else IMU_WINDOW_S
+        if hop_s is None and fs_hz < AUDIO_MIN_FS_HZ:
+            hop_s = IMU_HOP_S
+    return window_s, hop_s
+
+
 def _sources(args):
     from replay.vibration_data import sources_from_paths
 
@@ -122,8 +145,9 @@ def _classifier_from_args(args, sources) -> VibrationClassifier:
     extra = tuple(companion_names(sources)) if args.companions == "features" else ()
     if args.companions == "features" and not extra:
         raise ValueError("--companions features: the DATA have no companion files")
+    window_s, hop_s = default_window(first.fs_hz, args.window_s, args.hop_s)
     return VibrationClassifier(
-        fs_hz=first.fs_hz, channels=channels, window_s=args.window_s, hop_s=args.hop_s,
+        fs_hz=first.fs_hz, channels=channels, window_s=window_s, hop_s=hop_s, kernel=args.kernel, degree=args.degree,
         nperseg=args.nperseg, noverlap=args.noverlap, band_hz=tuple(args.band_hz), normalize=args.normalize,
         extra_features=extra, C_grid=args.C_grid, coef0_grid=args.coef0_grid, cv_folds=args.search_folds,
         cv_max_windows=args.search_max_windows, threshold=args.threshold, random_state=args.seed,
@@ -201,7 +225,8 @@ def _summary(clf) -> dict:
         "fs_hz": clf.fs_hz,
         "channels": list(clf.channels),
         "window_s": clf.window_s,
-        "hop_s": clf.hop_s,
+        "hop_s": clf.hop_len / clf.fs_hz,
+        "kernel": clf.kernel,
         "nperseg": clf._nperseg(),
         "n_frequencies": int(clf.frequencies_hz().size),
         "band_hz": [float(clf.frequencies_hz()[0]), float(clf.frequencies_hz()[-1])],

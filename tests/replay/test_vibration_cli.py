@@ -133,7 +133,7 @@ def test_borealtc_cv_smoke(capsys):
     root = _borealtc()
     if not root.is_dir():
         pytest.skip(f"{root} is absent")
-    assert main(["vibration", "cv", str(root), "--folds", "2", "--C-grid", "1", "--coef0-grid", "1", "--json"]) == 0
+    assert main(["vibration", "cv", str(root), "--folds", "2", "--hop-s", "5", "--C-grid", "1", "--coef0-grid", "10", "--json"]) == 0
     m = json.loads(capsys.readouterr().out)
     assert m["classes"] == ["ASPHALT", "FLOORING", "ICE", "SANDY_LOAM", "SNOW"]
     assert m["n_runs"] >= 40
