@@ -53,7 +53,8 @@ telemetry_hz: 25.0            # telemetry.csv rate: tilt, heading rate and wheel
 # --- vibration: a contact microphone (audio_common_msgs) or a high-rate IMU -------------------
 vibration:
   topic: /audio/audio         # audio_common_msgs/AudioData (or AudioDataStamped): raw PCM chunks
-  sample_rate_hz: 44100       # required: AudioData carries no rate (see the AudioInfo topic or the driver's launch file)
+  sample_rate_hz: 44100       # AudioData carries no rate: give it here ...
+  # info_topic: /audio/audio_info   # ... or read rate, channels and format from audio_common_msgs/AudioInfo
   channels: 1                 # interleaved channels in each chunk
   sample_format: S16LE        # U8, S16LE, S32LE, F32LE or F64LE (raw PCM; mp3 coding is not supported)
   channel_names: [mic]        # names in the log (default: mic, or mic0, mic1, ...)

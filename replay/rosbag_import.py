@@ -79,6 +79,7 @@ ACCEPTED_TYPES = {
     "odometry": ("nav_msgs/msg/Odometry",),
     "pose": ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped"),
     "joint_states": ("sensor_msgs/msg/JointState",),
+    "vibration_info": ("audio_common_msgs/msg/AudioInfo",),
 }
 """Message types accepted for each role of the topic map."""
 
@@ -598,7 +599,7 @@ class _Importer:
         self.role_of_topic: dict[str, list[str]] = {}
         for role, topic in tmap.topics().items():
             self.role_of_topic.setdefault(topic, []).append(role)
-        streamed = [c for r, conns in self.roles.items() if not r.endswith("camera_info") for c in conns]
+        streamed = [c for r, conns in self.roles.items() if not r.endswith("info") for c in conns]
         self.stream_conns = list({id(c): c for c in streamed}.values())
         self.first = self._first_messages()
         first_stream = {c.topic: self.first[c.topic][0] for c in self.stream_conns}
@@ -616,7 +617,7 @@ class _Importer:
             if topic in first:
                 continue
             # calibration does not change: take it from anywhere in the bag
-            window = (None, None) if role.endswith("camera_info") else self.window
+            window = (None, None) if role.endswith("info") else self.window
             for _, rec_ns, msg in self.bag.messages(conns, *window):
                 first[topic] = (_stamp_ns(msg, rec_ns, self.tmap, topic), msg)
                 break
@@ -632,8 +633,14 @@ class _Importer:
             return
         self.vib_kind = "imu" if self.roles["vibration"][0].msgtype == "sensor_msgs/msg/Imu" else "audio"
         self.vib_fs = vib.sample_rate_hz
+        if self.vib_kind == "imu" and (vib.sample_rate_hz is None or vib.info_topic):
+            raise BagImportError(
+                f"{self.tmap.source}: topic {vib.topic} is an IMU: key 'vibration.sample_rate_hz' (its nominal rate) is "
+                "required and 'vibration.info_topic' does not apply"
+            )
         if self.vib_kind == "audio":
-            n_ch = vib.channels
+            self._audio_format_from_info(vib)
+            n_ch = self.audio_channels
             default = ("mic",) if n_ch == 1 else tuple(f"mic{i}" for i in range(n_ch))
         else:
             n_ch = len(vib.axes)
@@ -652,6 +659,38 @@ class _Importer:
                 "the first message) are dropped: the log writer cannot yet record a vibration start time"
             )
             self.dropped_before_ns = self.origin_ns = self.vib_t0_ns
+
+    def _audio_format_from_info(self, vib) -> None:
+        """Rate, channels and sample format: from the map, else the AudioInfo topic, else defaults."""
+        found = {"sample_rate_hz": vib.sample_rate_hz, "channels": vib.channels, "sample_format": vib.sample_format}
+        if vib.info_topic:
+            info = self.first[vib.info_topic][1]
+            coding = str(info.coding_format).lower()
+            if coding not in ("", "wave", "wav", "raw", "pcm"):
+                raise BagImportError(
+                    f"topic {vib.info_topic}: audio coding {info.coding_format!r} is not supported; record raw PCM "
+                    "(audio_capture format:=wave)"
+                )
+            fmt = str(info.sample_format).upper()
+            if fmt not in AUDIO_SAMPLE_FORMATS:
+                raise BagImportError(
+                    f"topic {vib.info_topic}: sample format {info.sample_format!r} is not supported; expected one of "
+                    f"{sorted(AUDIO_SAMPLE_FORMATS)}"
+                )
+            from_info = {"sample_rate_hz": float(info.sample_rate), "channels": int(info.channels), "sample_format": fmt}
+            for key, value in from_info.items():
+                if found[key] is None:
+                    found[key] = value
+                elif found[key] != value:
+                    raise BagImportError(
+                        f"{self.tmap.source}: key 'vibration.{key}' is {found[key]!r} but topic {vib.info_topic} "
+                        f"says {value!r}; remove the key or correct it"
+                    )
+        self.vib_fs = float(found["sample_rate_hz"])
+        self.audio_channels = int(found["channels"] or 1)
+        self.audio_format = found["sample_format"] or "S16LE"
+        if not (self.vib_fs > 0 and self.audio_channels > 0):
+            raise BagImportError(f"topic {vib.info_topic}: AudioInfo gives no usable sample rate / channel count")
 
     def rel(self, t_ns: int) -> float:
         return (t_ns - self.origin_ns) * 1e-9
@@ -822,7 +861,7 @@ class _Importer:
     def _on_vibration(self, msg, t_ns, topic):
         vib = self.tmap.vibration
         if self.vib_kind == "audio":
-            x = _audio_samples(msg, vib, topic)
+            x = _audio_samples(msg, self.audio_format, self.audio_channels, topic)
             if self.audio_first_ns is None:
                 self.audio_first_ns = t_ns
             drift = (t_ns - self.audio_first_ns) * 1e-9 - self.vib_samples / self.vib_fs
@@ -971,19 +1010,18 @@ def _check_size(img: np.ndarray, camera: CameraModel, topic: str) -> None:
         )
 
 
-def _audio_samples(msg, vib, topic: str) -> np.ndarray:
+def _audio_samples(msg, sample_format: str, channels: int, topic: str) -> np.ndarray:
     data = msg.audio.data if hasattr(msg, "audio") else msg.data
     raw = np.asarray(data, dtype=np.uint8).tobytes()
-    kind, full = AUDIO_SAMPLE_FORMATS[vib.sample_format]
+    kind, full = AUDIO_SAMPLE_FORMATS[sample_format]
     dt = np.dtype(kind)
-    frame_bytes = dt.itemsize * vib.channels
-    if len(raw) % frame_bytes:
+    if len(raw) % (dt.itemsize * channels):
         raise BagImportError(
             f"topic {topic}: an AudioData chunk of {len(raw)} bytes is not a whole number of "
-            f"{vib.channels}-channel {vib.sample_format} frames; check vibration.channels and sample_format"
+            f"{channels}-channel {sample_format} frames; check vibration.channels and sample_format"
         )
-    x = np.frombuffer(raw, dtype=dt).reshape(-1, vib.channels)
-    if vib.sample_format == "U8":
+    x = np.frombuffer(raw, dtype=dt).reshape(-1, channels)
+    if sample_format == "U8":
         return (x.astype(np.float64) - 128.0) / 128.0
     return x.astype(np.float64) / full
 

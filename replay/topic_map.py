@@ -90,13 +90,14 @@ class VibrationSpec:
     """Vibration from an audio topic (AudioData) or a high-rate IMU topic (resampled)."""
 
     topic: str
-    sample_rate_hz: float | None = None
-    channels: int = 1
-    sample_format: str = "S16LE"
+    sample_rate_hz: float | None = None  # None: from info_topic
+    channels: int | None = None  # None: from info_topic, else 1
+    sample_format: str | None = None  # None: from info_topic, else S16LE
     channel_names: tuple[str, ...] | None = None
     axes: tuple[str, ...] = ("linear_acceleration.z",)
     scale: float | None = None  # full-scale physical value; None = 1.0 for audio, 160 for IMU
     max_gap_s: float = 0.25  # a larger hole in the vibration stream is an error
+    info_topic: str | None = None  # audio_common_msgs/AudioInfo giving rate, channels, format
 
 
 @dataclass(frozen=True)
@@ -153,6 +154,8 @@ class TopicMap:
             out["imu"] = self.imu.topic
         if self.vibration is not None:
             out["vibration"] = self.vibration.topic
+            if self.vibration.info_topic:
+                out["vibration_info"] = self.vibration.info_topic
         if self.fixes is not None:
             out[self.fixes.kind] = self.fixes.topic
         if self.joint_states is not None:
@@ -401,15 +404,18 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
     if isinstance(vib, dict) and "topic" not in vib and kw.get("imu") and "vibration" in kw["imu"].roles:
         vib = {**vib, "topic": kw["imu"].topic}
     if vib is not None:
-        topic, o = _entry(src, "vibration", vib, {"sample_rate_hz", "channels", "sample_format", "channel_names", "axes", "scale", "max_gap_s"})
-        if "sample_rate_hz" not in o:
-            raise _err(src, "vibration.sample_rate_hz", "is required (the audio sample rate, or the IMU's nominal rate)", show_got=False)
-        fs = _number(src, "vibration.sample_rate_hz", o["sample_rate_hz"], positive=True)
-        channels = o.get("channels", 1)
-        if isinstance(channels, bool) or not isinstance(channels, int) or channels < 1:
+        topic, o = _entry(src, "vibration", vib, {"sample_rate_hz", "channels", "sample_format", "channel_names", "axes",
+                                                   "scale", "max_gap_s", "info_topic"})
+        info_topic = _topic_name(src, "vibration.info_topic", o["info_topic"]) if o.get("info_topic") is not None else None
+        if "sample_rate_hz" not in o and info_topic is None:
+            raise _err(src, "vibration.sample_rate_hz", "is required (the audio sample rate, or the IMU's nominal rate), "
+                       "unless vibration.info_topic names an AudioInfo topic", show_got=False)
+        fs = _number(src, "vibration.sample_rate_hz", o.get("sample_rate_hz"), positive=True, allow_none=True)
+        channels = o.get("channels")
+        if channels is not None and (isinstance(channels, bool) or not isinstance(channels, int) or channels < 1):
             raise _err(src, "vibration.channels", "must be a positive integer (interleaved audio channels)", channels)
-        fmt = o.get("sample_format", "S16LE")
-        if fmt not in AUDIO_SAMPLE_FORMATS:
+        fmt = o.get("sample_format")
+        if fmt is not None and fmt not in AUDIO_SAMPLE_FORMATS:
             raise _err(src, "vibration.sample_format", f"must be one of {sorted(AUDIO_SAMPLE_FORMATS)}", fmt)
         axes = o.get("axes", ["linear_acceleration.z"])
         if (not isinstance(axes, list) or not axes or any(a not in IMU_AXES for a in axes)
@@ -422,7 +428,7 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
         scale = _number(src, "vibration.scale", o.get("scale"), positive=True, allow_none=True)
         gap = _number(src, "vibration.max_gap_s", o.get("max_gap_s", 0.25), positive=True)
         kw["vibration"] = VibrationSpec(topic, fs, channels, fmt, tuple(names_v) if names_v else None,
-                                        tuple(axes), scale, gap)
+                                        tuple(axes), scale, gap, info_topic)
 
     # -- position fixes
     if d.get("odometry") is not None and d.get("pose") is not None:

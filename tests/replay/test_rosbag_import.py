@@ -926,3 +926,49 @@ def test_imu_mounted_rotated(tmp_path):
     np.testing.assert_allclose([e.yaw_rate_rad_s for e in heads], yaw_rate(t), atol=1e-6)
     with pytest.raises(ValueError, match="key 'imu.R_body_imu' must be a 3x3 rotation"):
         parse_topic_map({**MAP, "imu": {**imu, "R_body_imu": np.eye(3)[:2].tolist()}})
+
+
+def _audio_info(store, rate=AUDIO_FS, fmt="S16LE", coding="wave", channels=1):
+    return store.types["audio_common_msgs/msg/AudioInfo"](channels=channels, sample_rate=rate, sample_format=fmt,
+                                                          bitrate=0, coding_format=coding)
+
+
+@pytest.mark.parametrize("kind", ["ros1", "mcap"])
+def test_audio_format_from_audio_info_topic(tmp_path, kind):
+    store = store_for(kind)
+    msgs = traverse_messages(store) + [("/audio_info", "audio_common_msgs/msg/AudioInfo", BASE_NS + 1, _audio_info(store))]
+    msgs.sort(key=lambda m: m[2])
+    vib = {"topic": "/audio", "info_topic": "/audio_info"}
+    out, summary = _import(tmp_path, msgs, kind=kind, vibration=vib)
+    log = TraverseLog.open(out)
+    assert log.vibration_fs_hz == AUDIO_FS and summary["vibration_s"] == pytest.approx(DURATION_S)
+    # the map and the AudioInfo topic disagree: an error naming both
+    (tmp_path / "b").mkdir()
+    with pytest.raises(BagImportError, match="'vibration.sample_rate_hz' is 16000.0 but topic /audio_info says 8000.0"):
+        _import(tmp_path / "b", msgs, kind=kind, vibration={**vib, "sample_rate_hz": 16000})
+    mp3 = [m if m[0] != "/audio_info" else (m[0], m[1], m[2], _audio_info(store, coding="mp3")) for m in msgs]
+    (tmp_path / "c").mkdir()
+    with pytest.raises(BagImportError, match="topic /audio_info: audio coding 'mp3' is not supported"):
+        _import(tmp_path / "c", mp3, kind=kind, vibration=vib)
+
+
+def test_multichannel_float_audio(tmp_path):
+    store = store_for("sqlite3")
+    msgs = [m for m in traverse_messages(store) if m[0] != "/audio"]
+    rng = np.random.default_rng(3)
+    truth = rng.uniform(-0.9, 0.9, size=(int(DURATION_S * AUDIO_FS), 2)).astype("<f4")
+    for c in range(truth.shape[0] // AUDIO_CHUNK):
+        chunk = truth[c * AUDIO_CHUNK:(c + 1) * AUDIO_CHUNK]
+        msgs.append(("/audio", "audio_common_msgs/msg/AudioData", BASE_NS + c * AUDIO_CHUNK * 10**9 // AUDIO_FS,
+                     store.types["audio_common_msgs/msg/AudioData"](data=chunk.reshape(-1).view(np.uint8).copy())))
+    msgs.sort(key=lambda m: m[2])
+    vib = {"topic": "/audio", "sample_rate_hz": AUDIO_FS, "channels": 2, "sample_format": "F32LE",
+           "channel_names": ["mic_wheel", "mic_body"]}
+    out, _ = _import(tmp_path, msgs, vibration=vib)
+    log = TraverseLog.open(out)
+    assert log.vibration_channels == ("mic_wheel", "mic_body")
+    _, x = log.vibration(0.0, DURATION_S)
+    np.testing.assert_allclose(x, truth, atol=2.0**-22)
+    (tmp_path / "b").mkdir()
+    with pytest.raises(BagImportError, match="not a whole number of 3-channel F32LE frames"):
+        _import(tmp_path / "b", msgs, vibration={**vib, "channels": 3, "channel_names": ["a", "b", "c"]})
