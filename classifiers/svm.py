@@ -52,6 +52,7 @@ __all__ = [
     "pairwise_probabilities",
     "pairwise_coupling",
     "class_pairs",
+    "set_libsvm_threads",
 ]
 
 _KIND = "LibsvmClassifier"
@@ -179,6 +180,29 @@ def _libc_srand(seed: int) -> None:
     libc.srand(ctypes.c_uint(int(seed) & 0xFFFFFFFF))
 
 
+def set_libsvm_threads(n_threads: int = 1) -> bool:
+    """Limit the OpenMP threads LIBSVM uses in the calling thread (libsvm-official is built with
+    OpenMP). On a shared machine its threads compete with other processes and training becomes
+    10-100x slower than single-threaded; :class:`LibsvmClassifier` calls this with ``n_threads``
+    before every LIBSVM call. Returns False when no OpenMP runtime is found (nothing changed).
+    """
+    global _OMP
+    if _OMP is None:
+        from libsvm import svm as _libsvm  # noqa: F401  (loads LIBSVM and its OpenMP runtime)
+
+        try:
+            _OMP = ctypes.CDLL("libgomp.so.1")
+        except OSError:
+            _OMP = False
+    if _OMP is False:
+        return False
+    _OMP.omp_set_num_threads(ctypes.c_int(int(n_threads)))
+    return True
+
+
+_OMP = None
+
+
 def _is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
@@ -210,6 +234,9 @@ class LibsvmClassifier:
         Train LIBSVM's probability model (``-b 1``, the default). False is ~5x faster to train
         (no internal cross-validation) and predicts by one-vs-one voting; used for cheap
         hyper-parameter searches.
+    n_threads : int
+        OpenMP threads LIBSVM may use (libsvm-official is built with OpenMP; default 1, which
+        is much faster than the OpenMP default on a loaded machine). Does not change results.
     random_state : int or None
         Seed of LIBSVM's probability cross-validation shuffle. Pass an int for reproducible
         output across multiple function calls; None draws a fresh seed.
@@ -226,6 +253,7 @@ class LibsvmClassifier:
         tol=1e-3,
         cache_size_mb=200.0,
         probability=True,
+        n_threads=1,
         random_state=None,
     ):
         self.kernel = kernel
@@ -237,6 +265,7 @@ class LibsvmClassifier:
         self.tol = tol
         self.cache_size_mb = cache_size_mb
         self.probability = probability
+        self.n_threads = n_threads
         self.random_state = random_state
 
     # -- scikit-learn plumbing -----------------------------------------------------------------
@@ -252,6 +281,7 @@ class LibsvmClassifier:
             "tol": self.tol,
             "cache_size_mb": self.cache_size_mb,
             "probability": self.probability,
+            "n_threads": self.n_threads,
             "random_state": self.random_state,
         }
 
@@ -295,6 +325,8 @@ class LibsvmClassifier:
             bad("tol", "a float in the range (0, inf)")
         if not _is_real(self.cache_size_mb) or not (0 < self.cache_size_mb < np.inf):
             bad("cache_size_mb", "a float in the range (0, inf)")
+        if not isinstance(self.n_threads, numbers.Integral) or isinstance(self.n_threads, bool) or self.n_threads < 1:
+            bad("n_threads", "an int in the range [1, inf)")
         rs = self.random_state
         if rs is not None and (not isinstance(rs, numbers.Integral) or isinstance(rs, bool) or rs < 0):
             bad("random_state", "an int in the range [0, inf) or None")
@@ -386,6 +418,7 @@ class LibsvmClassifier:
         seed = self.random_state
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
+        set_libsvm_threads(int(self.n_threads))
         _libc_srand(seed)
         model = svmutil.svm_train(prob, param)
 
@@ -498,6 +531,7 @@ class LibsvmClassifier:
         self._check_probability()
         Xs = self.standardise(X)
         model = self.libsvm_model()
+        set_libsvm_threads(int(self.n_threads))
         _, _, values = svmutil.svm_predict(np.zeros(Xs.shape[0]), sparse.csr_matrix(Xs), model, "-b 1 -q")
         values = np.asarray(values, dtype=np.float64).reshape(Xs.shape[0], -1)
         order = np.argsort(np.array(model.get_labels()))
@@ -510,6 +544,7 @@ class LibsvmClassifier:
 
         Xs = self.standardise(X)
         options = "-b 1 -q" if self.probA_ is not None else "-q"
+        set_libsvm_threads(int(self.n_threads))
         labels, _, _ = svmutil.svm_predict(np.zeros(Xs.shape[0]), sparse.csr_matrix(Xs), self.libsvm_model(), options)
         return self.classes_[np.asarray(labels, dtype=np.int64)]
 

@@ -17,8 +17,8 @@ Hyper-parameters: the polynomial kernel is ``(gamma <u, v> + coef0) ** 2`` on st
 features with ``gamma = 1 / n_features``; since a common scale of gamma and coef0 is absorbed by
 C, the search is over ``C_grid x coef0_grid``. When the grid has more than one point, ``fit``
 runs a cross-validation grouped by ``groups`` (whole runs held out; ``min(cv_folds, n_groups)``
-folds), with fast no-probability SVMs (scikit-learn's ``SVC``, which embeds the same LIBSVM solver;
-``search_backend="libsvm"`` uses libsvm-official) trained on at most ``cv_max_windows`` windows per fold
+folds), with fast no-probability LIBSVM models (``search_backend="sklearn"`` uses scikit-learn's ``SVC``,
+which embeds the same solver) trained on at most ``cv_max_windows`` windows per fold
 (a seeded, class-stratified subsample), scores pooled held-out accuracy, keeps the best point
 (ties: smaller C, then smaller coef0), and refits the probability model on all windows.
 """
@@ -138,10 +138,10 @@ class VibrationClassifier:
         Training windows per search fold (subsampled, class-stratified; None: all).
     threshold : float
         Confidence gate: below it :meth:`predict` answers ``"unknown"`` (nominal 0.95).
-    search_backend : {"sklearn", "libsvm"}
-        Trainer of the no-probability SVMs scored by the search: scikit-learn's ``SVC`` (the
-        same LIBSVM solver, much faster here) or libsvm-official. The final model is always
-        trained with libsvm-official (``-b 1``).
+    search_backend : {"libsvm", "sklearn"}
+        Trainer of the no-probability SVMs scored by the search: libsvm-official (default) or
+        scikit-learn's ``SVC`` (the same LIBSVM solver, dense and ~3x faster). The final model
+        is always trained with libsvm-official (``-b 1``).
     random_state : int
         Seed for the search folds, subsamples and LIBSVM's probability cross-validation.
     """
@@ -165,7 +165,7 @@ class VibrationClassifier:
         cv_folds=3,
         cv_max_windows=3000,
         threshold=0.95,
-        search_backend="sklearn",
+        search_backend="libsvm",
         random_state=0,
     ):
         self.fs_hz = fs_hz
@@ -405,10 +405,10 @@ class VibrationClassifier:
     def _search_predict(self, C, coef0, X_train, y_train, X_test) -> np.ndarray:
         """Class indices predicted for X_test by a no-probability SVM trained on X_train.
 
-        Backend "libsvm": :class:`LibsvmClassifier` (libsvm-official). Backend "sklearn":
-        scikit-learn's ``SVC``, which embeds the same LIBSVM SMO solver and one-vs-one voting
-        and, in this environment, trains ~25x faster than the libsvm-official wheel; only the
-        search uses it, the final probability model is always libsvm-official's.
+        Backend "libsvm": :class:`LibsvmClassifier` (libsvm-official, one OpenMP thread).
+        Backend "sklearn": scikit-learn's ``SVC``, which embeds the same LIBSVM SMO solver and
+        one-vs-one voting on dense arrays; only the search uses it, the final probability model
+        is always libsvm-official's.
         """
         if self.search_backend == "libsvm":
             svm = self._svm(C, coef0, probability=False).fit(X_train, y_train)
