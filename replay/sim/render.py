@@ -57,7 +57,8 @@ class Renderer:
     """Renders frames of one world under one lighting; build once per traverse."""
 
     def __init__(self, world, albedo_rgb: np.ndarray, irradiance_rgb: np.ndarray, textures: DetailTextures,
-                 lighting: Lighting, camera: CameraModel, *, cast_stride: int = 2, max_range_m: float = 20.0):
+                 lighting: Lighting, camera: CameraModel, *, cast_stride: int = 2, max_range_m: float = 20.0,
+                 noise_seed: int = 0):
         self.world = world
         self.camera = camera
         self.lighting = lighting
@@ -81,64 +82,91 @@ class Renderer:
         yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
         r2 = ((xx - camera.cx_px) ** 2 + (yy - camera.cy_px) ** 2) / (camera.fx_px**2)
         self._vignette = (1.0 / (1.0 + r2) ** 2).astype(np.float32) ** 0.5
+        bank_rng = np.random.default_rng(np.random.SeedSequence(noise_seed))
+        self._noise_bank = (bank_rng.standard_normal((H + 32, W + 32, 1), dtype=np.float32) * np.float32(1.6)
+                            + bank_rng.standard_normal((H + 32, W + 32, 3), dtype=np.float32) * np.float32(0.8))
+        self._gain = (self._vignette * np.float32(lighting.exposure)).astype(np.float32)
+        self._rays_full32 = self._rays_full.reshape(-1, 3).astype(np.float32)
+        self._gamma_lut = (np.linspace(0, 1, 4096, dtype=np.float64) ** (1 / 2.2) * 255.0).astype(np.float32)
 
     # --- ray casting ------------------------------------------------------------------------
-    def _nearest_height(self, x, y):
-        w = self.world
-        rows, cols = w.height_m.shape
-        c = ((x - w.origin_xy_m[0]) * (1.0 / w.resolution_m) + 0.5).astype(np.intp)
-        r = ((y - w.origin_xy_m[1]) * (1.0 / w.resolution_m) + 0.5).astype(np.intp)
-        inside = (c >= 0) & (c < cols) & (r >= 0) & (r < rows)
-        idx = np.where(inside, r * cols + c, 0)
-        return np.where(inside, self._hflat[idx], -np.inf)
-
     def cast(self, origin, dirs) -> np.ndarray:
         """Range (m) along unit ``dirs`` (n, 3) from ``origin`` to the first ground hit; NaN = none."""
         n = dirs.shape[0]
         w = self.world
-        col0 = int(np.clip((origin[0] - w.origin_xy_m[0]) / w.resolution_m - 5, 0, w.height_m.shape[1] - 1))
+        rows, cols = w.height_m.shape
+        res = w.resolution_m
+        col0 = int(np.clip((origin[0] - w.origin_xy_m[0]) / res - 5, 0, cols - 1))
         zmax = float(self._colmax_cum[col0]) + 0.01
         dz = dirs[:, 2]
-        t_near = 0.3
-        t0 = np.full(n, t_near)
-        above = origin[2] > zmax
-        if above:
+        t0 = np.full(n, 0.3)
+        if origin[2] > zmax:
             with np.errstate(divide="ignore"):
                 t_enter = (origin[2] - zmax) / np.maximum(-dz, 1e-9)
             t0 = np.maximum(t0, np.where(dz < 0, t_enter, np.inf))
-        rng_out = np.full(n, np.nan)
-        active = np.nonzero(t0 < self.max_range_m)[0]
-        t = t0[active]
+        # leave the march where the ray exits the grid (so cell indices stay inside it)
+        gx = (origin[0] - w.origin_xy_m[0]) / res
+        gy = (origin[1] - w.origin_xy_m[1]) / res
+        dgx = dirs[:, 0] / res
+        dgy = dirs[:, 1] / res
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tx = np.where(dgx > 0, (cols - 1.5 - gx) / dgx, np.where(dgx < 0, (0.5 - gx) / dgx, np.inf))
+            ty = np.where(dgy > 0, (rows - 1.5 - gy) / dgy, np.where(dgy < 0, (0.5 - gy) / dgy, np.inf))
+        t_end = np.minimum(np.minimum(tx, ty), self.max_range_m)
+        idx = np.nonzero(t0 < t_end)[0]
+        t = t0[idx].astype(np.float32)
+        t_end_a = t_end[idx].astype(np.float32)
+        gxa = np.float32(gx + 0.5)
+        gya = np.float32(gy + 0.5)
+        dgx_a = dgx[idx].astype(np.float32)
+        dgy_a = dgy[idx].astype(np.float32)
+        dz_a = dz[idx].astype(np.float32)
+        oz = np.float32(origin[2])
+        hflat = self._hflat
+        hit_idx, hit_lo, hit_hi = [], [], []
         t_prev = t.copy()
-        d = dirs[active]
-        ox, oy, oz = origin
-        while active.size:
-            x = ox + t * d[:, 0]
-            y = oy + t * d[:, 1]
-            z = oz + t * d[:, 2]
-            h = self._nearest_height(x, y)
-            hit = z <= h
+        step = 0
+        while idx.size:
+            c = (gxa + t * dgx_a).astype(np.intp)
+            r = (gya + t * dgy_a).astype(np.intp)
+            h = hflat[r * cols + c]
+            hit = (oz + t * dz_a) <= h
+            done = hit | (t >= t_end_a)
+            step += 1
             if hit.any():
-                hi = np.nonzero(hit)[0]
-                rng_out[active[hi]] = self._refine(origin, d[hi], t_prev[hi], t[hi])
-            gone = hit | (t >= self.max_range_m) | (np.isneginf(h) & (d[:, 2] >= 0))
-            if gone.any():
-                keep = ~gone
-                active, t, d = active[keep], t[keep], d[keep]
+                hit_idx.append(idx[hit])
+                hit_lo.append(t_prev[hit])
+                hit_hi.append(t[hit])
+            if done.any():
+                keep = ~done
+                idx, t, t_prev, t_end_a = idx[keep], t[keep], t_prev[keep], t_end_a[keep]
+                dgx_a, dgy_a, dz_a = dgx_a[keep], dgy_a[keep], dz_a[keep]
             t_prev = t
-            t = np.minimum(t + 0.015 + 0.02 * t, self.max_range_m)
+            t = np.minimum(t * np.float32(1.025) + np.float32(0.015), t_end_a)
+        rng_out = np.full(n, np.nan)
+        if hit_idx:
+            hi_idx = np.concatenate(hit_idx)
+            rng_out[hi_idx] = self._refine(origin, dirs[hi_idx], np.concatenate(hit_lo).astype(np.float64),
+                                           np.concatenate(hit_hi).astype(np.float64))
         return rng_out
 
-    def _refine(self, origin, d, t_lo, t_hi, iterations: int = 7):
-        for _ in range(iterations):
-            tm = 0.5 * (t_lo + t_hi)
+    def _refine(self, origin, d, t_lo, t_hi, iterations: int = 5):
+        """Bisection on the bilinear surface, then one secant step inside the final bracket."""
+        def gap(tm):
             x = origin[0] + tm * d[:, 0]
             y = origin[1] + tm * d[:, 1]
-            z = origin[2] + tm * d[:, 2]
-            below = z <= self.world.height_at(x, y)
+            return origin[2] + tm * d[:, 2] - self.world.height_at(x, y)
+
+        for _ in range(iterations):
+            tm = 0.5 * (t_lo + t_hi)
+            below = gap(tm) <= 0
             t_hi = np.where(below, tm, t_hi)
             t_lo = np.where(below, t_lo, tm)
-        return 0.5 * (t_lo + t_hi)
+        g_lo, g_hi = gap(t_lo), gap(t_hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.clip(g_lo / (g_lo - g_hi), 0.0, 1.0)
+        frac = np.where(np.isfinite(frac), frac, 0.5)
+        return t_lo + frac * (t_hi - t_lo)
 
     def _upsample_range(self, r_cast):
         s = self.cast_stride
@@ -164,37 +192,50 @@ class Renderer:
         H, W = cam.height_px, cam.width_px
         T_wc = T_world_body @ cam.T_body_camera
         R, o = T_wc[:3, :3], T_wc[:3, 3]
-        dirs_cast = (self._rays_cast.reshape(-1, 3) @ R.T)
+        dirs_cast = self._rays_cast.reshape(-1, 3) @ R.T
         r_cast = self.cast(o, dirs_cast).reshape(self._rays_cast.shape[:2])
         rng_full = self._upsample_range(r_cast)
-        dirs = self._rays_full.reshape(-1, 3) @ R.T
         rflat = rng_full.ravel()
-        ok = np.isfinite(rflat)
-        pts = o[None, :] + dirs[ok] * rflat[ok, None]
+        ok = np.nonzero(np.isfinite(rflat))[0]
+        Rf = R.T.astype(np.float32)
+        rays_ok = self._rays_full32[ok]
+        r_ok = rflat[ok].astype(np.float32)
+        pts = rays_ok @ Rf
+        pts *= r_ok[:, None]
+        pts += o.astype(np.float32)[None, :]
         w = self.world
         rows, cols = w.height_m.shape
-        c = np.clip(((pts[:, 0] - w.origin_xy_m[0]) / w.resolution_m + 0.5).astype(np.intp), 0, cols - 1)
-        r = np.clip(((pts[:, 1] - w.origin_xy_m[1]) / w.resolution_m + 0.5).astype(np.intp), 0, rows - 1)
+        inv = np.float32(1.0 / w.resolution_m)
+        c = ((pts[:, 0] - np.float32(w.origin_xy_m[0])) * inv + np.float32(0.5)).astype(np.intp)
+        r = ((pts[:, 1] - np.float32(w.origin_xy_m[1])) * inv + np.float32(0.5)).astype(np.intp)
+        np.clip(c, 0, cols - 1, out=c)
+        np.clip(r, 0, rows - 1, out=r)
         flat = r * cols + c
         cls = self._cls_flat[flat]
-        lit = self._lit[flat]
-        footprint = rflat[ok] / cam.fx_px
-        detail = self.textures.sample(cls, pts[:, 0], pts[:, 1], footprint, self.lighting.micro_shadow)
-        radiance = lit * detail
-        haze = np.exp(-rflat[ok] / self.lighting.haze_distance_m).astype(np.float32)[:, None]
-        radiance = radiance * haze + self._sky_rgb[None, :] * 0.6 * (1 - haze)
+        radiance = self._lit[flat]
+        radiance *= self.textures.sample(cls, pts[:, 0], pts[:, 1], r_ok * np.float32(1.0 / cam.fx_px),
+                                         self.lighting.micro_shadow)
+        haze = np.exp(r_ok * np.float32(-1.0 / self.lighting.haze_distance_m))[:, None]
+        radiance *= haze
+        radiance += (np.float32(0.6) * self._sky_rgb)[None, :] * (np.float32(1) - haze)
 
         img = np.empty((H * W, 3), dtype=np.float32)
-        # sky: brighter toward the horizon
-        sky_el = np.clip(dirs[~ok, 2], 0, 1).astype(np.float32)[:, None]
-        img[~ok] = self._sky_rgb[None, :] * (1.0 - 0.35 * sky_el)
+        miss = np.ones(H * W, dtype=bool)
+        miss[ok] = False
+        if miss.any():
+            # sky: brighter toward the horizon
+            sky_dz = (self._rays_full32[miss] @ Rf[:, 2:3])[:, 0]
+            img[miss] = self._sky_rgb[None, :] * (1.0 - 0.35 * np.clip(sky_dz, 0, 1))[:, None]
         img[ok] = radiance
-        img = img.reshape(H, W, 3) * (self.lighting.exposure * self._vignette)[..., None]
-        img = np.clip(img, 0, 1) ** (1 / 2.2) * 255.0
-        img += rng.normal(0.0, 1.6, size=(H, W, 1)).astype(np.float32) + rng.normal(0.0, 0.8, size=(H, W, 3)).astype(np.float32)
+        img = img.reshape(H, W, 3)
+        img *= self._gain[..., None]
+        np.clip(img, 0, 1, out=img)
+        img = self._gamma_lut[(img * np.float32(4095)).astype(np.intp)]
+        dy, dx = rng.integers(0, 32, size=2)
+        img += self._noise_bank[dy:dy + H, dx:dx + W]
         colour = np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
-        labels = np.full(H * W, 255, dtype=np.uint8)
+        labels = np.full(H * W, UNLABELLED, dtype=np.uint8)
         labels[ok] = cls
         depth = (rng_full * self._zfac_full).astype(np.float32)
         hit = np.full((H * W, 3), np.nan, dtype=np.float32)

@@ -97,20 +97,21 @@ class DetailTextures:
 
     def sample(self, cls, x_m, y_m, footprint_m, micro_shadow: float) -> np.ndarray:
         """(n, 3) multiplicative factors at world points for classes ``cls``."""
-        level = np.clip(np.floor(np.log2(np.maximum(footprint_m, 1e-6) / self.texel_m)), 0, len(self.rgb) - 1).astype(np.int8)
+        if not hasattr(self, "_flat"):
+            self._flat = [(r.reshape(-1, 3), g.reshape(-1), r.shape[1]) for r, g in zip(self.rgb, self.gap)]
+        level = np.log2(np.maximum(footprint_m, 1e-6) * (1.0 / self.texel_m))
+        level = np.clip(level, 0, len(self.rgb) - 1).astype(np.int8)
         out = np.empty((cls.shape[0], 3), dtype=np.float32)
-        for lv in range(len(self.rgb)):
-            m = level == lv
-            if not m.any():
+        k = np.float32(micro_shadow * 0.75)
+        for lv, (rgb, gap, size) in enumerate(self._flat):
+            m = np.nonzero(level == lv)[0]
+            if not m.size:
                 continue
-            size = self.rgb[lv].shape[1]
-            scale = 1.0 / (self.texel_m * 2**lv)
-            iu = (np.floor(x_m[m] * scale).astype(np.int64)) % size
-            iv = (np.floor(y_m[m] * scale).astype(np.int64)) % size
-            c = cls[m]
-            f = self.rgb[lv][c, iv, iu]
-            g = self.gap[lv][c, iv, iu]
-            out[m] = f * (1 - micro_shadow * 0.75 * g)[:, None]
+            scale = np.float32(1.0 / (self.texel_m * 2**lv))
+            iu = np.floor(x_m[m] * scale).astype(np.int64) & (size - 1)
+            iv = np.floor(y_m[m] * scale).astype(np.int64) & (size - 1)
+            flat = (cls[m].astype(np.int64) * size + iv) * size + iu
+            out[m] = rgb[flat] * (np.float32(1) - k * gap[flat])[:, None]
         return out
 
 
