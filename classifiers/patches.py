@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index"]
+__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_feature_statistics"]
 
 
 def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np.ndarray:
@@ -88,3 +88,32 @@ def tile_patch_index(height_px: int, width_px: int, patch_px: int, drop_partial:
     if drop_partial:
         index[(rows >= n_rows)[:, None] | (cols >= n_cols)[None, :]] = -1
     return index.astype(np.int64), (n_rows, n_cols)
+
+
+def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarray:
+    """(n_patches, 2 d) per-patch mean and standard deviation of (H, W, d) pixel features.
+
+    Columns ``[mean_0 .. mean_{d-1}, std_0 .. std_{d-1}]`` (population std); NaN rows for
+    patches without pixels. Pixels with index -1 are ignored. Vectorised with ``np.bincount``.
+    """
+    f = np.asarray(features)
+    idx = np.asarray(patch_index)
+    if f.ndim < 2 or f.shape[:-1] != idx.shape:
+        raise ValueError(f"features must be (..., d) with leading shape equal to patch_index's {idx.shape}; got {f.shape}")
+    d = f.shape[-1]
+    f = f.reshape(-1, d)
+    idx = idx.reshape(-1)
+    use = idx >= 0
+    if not use.all():
+        f, idx = f[use], idx[use]
+    counts = np.bincount(idx, minlength=n_patches).astype(np.float64)
+    safe = np.maximum(counts, 1.0)
+    out = np.empty((n_patches, 2 * d))
+    for j in range(d):
+        col = f[:, j].astype(np.float64)
+        mean = np.bincount(idx, weights=col, minlength=n_patches) / safe
+        mean_sq = np.bincount(idx, weights=col * col, minlength=n_patches) / safe
+        out[:, j] = mean
+        out[:, d + j] = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
+    out[counts == 0] = np.nan
+    return out

@@ -9,7 +9,12 @@ colour     pixel   [sin h, cos h, s, v]                    (:mod:`classifiers.co
 texture    pixel   9 window-averaged Haar magnitudes        (:mod:`classifiers.texture`)
 intensity  pixel   [g, local mean, local std]              (:func:`classifiers.colour.intensity_features`)
 geometry   patch   [slope, plane deviation, height var, range] (:mod:`classifiers.geometry`)
+patch_texture patch per-patch mean and std of the texture and intensity pixel features
 ========== ======= ================================================================
+
+``patch_texture`` is not in the paper: it summarises a patch's texture before classifying
+(like the geometry mode), instead of classifying pixels and averaging their likelihoods; on
+grayscale NAVCAM images it is the stronger mode (``docs/visual.md``).
 
 Each mode has its own :class:`~classifiers.svm.LibsvmClassifier` (degree-2 polynomial kernel
 by default, LIBSVM ``-b 1`` probabilities). Pixel modes are evaluated on whole images through
@@ -26,6 +31,7 @@ import numpy as np
 from classifiers.colour import hsv_features, intensity_features
 from classifiers.fusion import DEFAULT_FLOOR, fuse_log_likelihoods, log_likelihoods, patch_log_likelihoods
 from classifiers.geometry import patch_geometry_features
+from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import load_state, save_state
 from classifiers.pixel_svm import PixelSVM
 from classifiers.svm import LibsvmClassifier, NotFittedError
@@ -37,8 +43,8 @@ __all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClas
 _KIND = "VisualClassifier"
 _STATE_VERSION = 1
 PIXEL_MODES = ("colour", "texture", "intensity")
-PATCH_MODES = ("geometry",)
-MODES = ("colour", "texture", "geometry", "intensity")
+PATCH_MODES = ("geometry", "patch_texture")
+MODES = ("colour", "texture", "geometry", "intensity", "patch_texture")
 MODE_DIMENSIONS = {"colour": 4, "texture": 9, "intensity": 3, "geometry": 4}
 DEFAULT_FEATURE_PARAMS = {
     "texture_scales_px": DEFAULT_SCALES_PX,
@@ -75,6 +81,8 @@ def mode_dimension(mode: str, feature_params: dict | None = None) -> int:
     if mode == "intensity":
         w = params["intensity_window_px"]
         return 1 + 2 * (1 if np.isscalar(w) else len(w))
+    if mode == "patch_texture":
+        return 2 * (mode_dimension("texture", params) + mode_dimension("intensity", params))
     if mode not in MODE_DIMENSIONS:
         raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
     return MODE_DIMENSIONS[mode]
@@ -94,6 +102,18 @@ def pixel_features(image, modes, feature_params: dict | None = None) -> dict:
         elif mode not in PATCH_MODES:
             raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
     return out
+
+
+def patch_texture_features(image, patch_index, n_patches: int, feature_params: dict | None = None,
+                           pixel: dict | None = None) -> np.ndarray:
+    """(n_patches, d) ``patch_texture`` features: per-patch mean and std of the texture and
+    intensity pixel features (reusing ``pixel`` features when already computed)."""
+    pixel = dict(pixel or {})
+    need = [m for m in ("texture", "intensity") if m not in pixel]
+    if need:
+        pixel.update(pixel_features(image, need, feature_params))
+    stacked = np.concatenate([pixel["texture"], pixel["intensity"]], axis=-1)
+    return patch_feature_statistics(stacked, patch_index, n_patches)
 
 
 def _check_modes(modes) -> tuple[str, ...]:
@@ -116,9 +136,9 @@ class VisualClassifier:
     modes : sequence of str
         The modes to use, among ``MODES``. Default colour, texture, geometry (the paper's).
     kernel, degree, C, gamma, coef0 :
-        Passed to every mode's :class:`~classifiers.svm.LibsvmClassifier` (linear or
-        degree-1/2 polynomial kernels, which :class:`PixelSVM` can compile). ``C`` may be a
-        dict {mode: C}.
+        Passed to every mode's :class:`~classifiers.svm.LibsvmClassifier` (pixel modes need
+        linear or degree-1/2 polynomial kernels, which :class:`PixelSVM` can compile; patch
+        modes may also use "rbf"). ``kernel`` and ``C`` may be dicts {mode: value}.
     floor : float
         Likelihood floor of the log-space fusion.
     feature_params : dict
@@ -212,7 +232,10 @@ class VisualClassifier:
             if present.size < 2:
                 continue
             C = self.C.get(mode, 1.0) if isinstance(self.C, dict) else self.C
-            svm = LibsvmClassifier(kernel=self.kernel, degree=self.degree, C=C, gamma=self.gamma,
+            kernel = self.kernel.get(mode, "poly") if isinstance(self.kernel, dict) else self.kernel
+            if mode in PIXEL_MODES and kernel not in ("poly", "linear"):
+                raise ValueError(f"pixel mode {mode!r} needs a 'poly' or 'linear' kernel (compiled per pixel); got {kernel!r}")
+            svm = LibsvmClassifier(kernel=kernel, degree=self.degree, C=C, gamma=self.gamma,
                                    coef0=self.coef0, random_state=self.random_state)
             svm.fit(X, y_idx)
             self.svms_[mode] = svm
@@ -337,6 +360,8 @@ class VisualClassifier:
         self._check_fitted()
         pix = pixel_features(image, [m for m in self.trained_modes_ if m in PIXEL_MODES], self.feature_params_)
         patch = {}
+        if "patch_texture" in self.svms_:
+            patch["patch_texture"] = patch_texture_features(image, patch_index, n_patches, self.feature_params_, pix)
         if points_m is not None and "geometry" in self.svms_:
             pts = np.asarray(points_m, dtype=np.float64)
             if pts.shape != tuple(np.shape(patch_index)) + (3,):

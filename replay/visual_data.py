@@ -29,7 +29,7 @@ from classifiers.colour import is_grayscale
 from classifiers.geometry import patch_geometry_features
 from classifiers.patches import cell_patch_index, tile_patch_index
 from classifiers.range_outliers import range_outlier_mask
-from classifiers.visual import PIXEL_MODES, pixel_features
+from classifiers.visual import PIXEL_MODES, patch_texture_features, pixel_features
 
 __all__ = [
     "IMAGE_SUFFIXES",
@@ -246,9 +246,15 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
     out_X = {m: [] for m in pixel_modes}
     out_y = {m: [] for m in pixel_modes}
     geo_X, geo_y = [], []
+    pt_X, pt_y = [], []
     for i, ps in enumerate(get()):
         if ps.labels is None:
             continue
+        if "patch_texture" in modes and ps.patch_label is not None:
+            ok = ps.patch_label >= 0
+            if ok.any():
+                pt_X.append(patch_texture_features(ps.image_rgb, ps.patch_index, ps.n_patches, feature_params)[ok])
+                pt_y.append(ps.patch_label[ok])
         if "geometry" in modes and ps.points_m is not None and ps.patch_label is not None:
             feats, _ = patch_geometry_features(ps.points_m.reshape(-1, 3), ps.patch_index.reshape(-1), ps.n_patches)
             ok = (ps.patch_label >= 0) & np.isfinite(feats).all(axis=1)
@@ -276,8 +282,10 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
     for m in pixel_modes:
         if out_X[m]:
             samples[m] = (np.concatenate(out_X[m]).astype(np.float64), np.concatenate(out_y[m]))
-    if "geometry" in modes and geo_X:
-        X, y = np.concatenate(geo_X), np.concatenate(geo_y)
+    for mode, Xs, ys in (("geometry", geo_X, geo_y), ("patch_texture", pt_X, pt_y)):
+        if mode not in modes or not Xs:
+            continue
+        X, y = np.concatenate(Xs), np.concatenate(ys)
         keep = []
         for c in range(n_classes):
             rows = np.flatnonzero(y == c)
@@ -285,5 +293,5 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
                 rows = np.sort(rng.choice(rows, size=samples_per_class, replace=False))
             keep.append(rows)
         keep = np.concatenate(keep)
-        samples["geometry"] = (X[keep], y[keep])
+        samples[mode] = (X[keep], y[keep])
     return samples

@@ -48,13 +48,17 @@ def add_arguments(parser):
     t.add_argument("--classes", help="comma-separated class names (index order); default: the log's terrain names")
     t.add_argument("--ignore", type=int, default=255, help="label value meaning unlabelled")
     t.add_argument("--modes", default=None,
-                   help="comma-separated modes among colour,texture,geometry,intensity (default: colour,texture,geometry "
+                   help="comma-separated modes among colour,texture,geometry,intensity,patch_texture (default: colour,texture,geometry "
                         "for colour images; texture,intensity for grayscale images without depth)")
     t.add_argument("--patch-px", type=int, default=32, help="side of the square tiles used as patches when there is no depth")
     t.add_argument("--cell-m", type=float, default=0.2, help="side of the ground cells used as patches with depth (m)")
     t.add_argument("--samples-per-class", type=int, default=400, help="training samples per class and mode")
-    t.add_argument("--kernel", choices=("poly", "linear"), default="poly", help="SVM kernel (poly = degree 2)")
-    t.add_argument("--C", type=float, default=1.0, help="SVM soft-margin penalty")
+    t.add_argument("--kernel", choices=("poly", "linear"), default="poly",
+                   help="SVM kernel of the pixel modes (poly = degree 2; both compile to per-pixel algebra)")
+    t.add_argument("--C", type=float, default=1.0, help="SVM soft-margin penalty of the pixel modes")
+    t.add_argument("--patch-kernel", choices=("poly", "linear", "rbf"), default="poly",
+                   help="SVM kernel of the patch modes (geometry, patch_texture)")
+    t.add_argument("--patch-C", type=float, default=1.0, help="SVM soft-margin penalty of the patch modes")
     t.add_argument("--pixel-rule", choices=("patch", "pixel"), default="patch",
                    help="sample training pixels from labelled patches of their own class (patch) or any labelled pixel")
     t.add_argument("--prior", choices=("uniform", "train"), default="uniform",
@@ -255,7 +259,11 @@ def _train(args) -> int:
             if ps.patch_label is not None:
                 counts += np.bincount(ps.patch_label[ps.patch_label >= 0], minlength=len(classes))
         prior = (counts + 1.0) / (counts.sum() + len(classes))  # add-one: no class has prior 0
-    model = VisualClassifier(classes, modes=modes, kernel=args.kernel, C=args.C, class_prior=prior,
+    from classifiers.visual import PIXEL_MODES
+
+    kernel = {m: (args.kernel if m in PIXEL_MODES else args.patch_kernel) for m in modes}
+    C = {m: (args.C if m in PIXEL_MODES else args.patch_C) for m in modes}
+    model = VisualClassifier(classes, modes=modes, kernel=kernel, C=C, class_prior=prior,
                              feature_params=feature_params, random_state=args.seed)
     model.fit(samples)
     model.training_info_ = {
