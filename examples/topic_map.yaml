@@ -37,6 +37,8 @@ camera:
   mount: {xyz_m: [0.35, 0.0, 0.90], pitch_down_deg: 25.0}
   # ... or the full 4x4 camera-to-body transform (camera frame: OpenCV x right, y down, z forward):
   # T_body_camera: [[0, 0, 1, 0.35], [-1, 0, 0, 0], [0, -1, 0, 0.9], [0, 0, 0, 1]]
+  # ... or from the bag's static transforms (body frame at ground level, e.g. base_footprint):
+  # tf: {topic: /tf_static, body_frame: base_footprint}   # camera frame: CameraInfo header.frame_id
   # baseline_m: 0.12          # stereo baseline, overrides right_camera_info
   # intrinsics: {width_px: 640, height_px: 480, fx_px: 525, fy_px: 525, cx_px: 319.5, cy_px: 239.5}
   #                           # use these instead of camera_info (bags without CameraInfo)

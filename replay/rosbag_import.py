@@ -67,6 +67,11 @@ AUDIO_MSG_DEFINITIONS = {
 """Message definitions of ``audio_common_msgs`` (not in the rosbags typestores), registered so
 that bags without embedded definitions can still be read."""
 
+_TF_DEFINITIONS = {  # missing from the ROS 1 typestore
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms\n",
+    "tf/msg/tfMessage": "geometry_msgs/TransformStamped[] transforms\n",
+}
+
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
 ACCEPTED_TYPES = {
     "colour": IMAGE_TYPES,
@@ -80,7 +85,10 @@ ACCEPTED_TYPES = {
     "pose": ("geometry_msgs/msg/PoseStamped", "geometry_msgs/msg/PoseWithCovarianceStamped"),
     "joint_states": ("sensor_msgs/msg/JointState",),
     "vibration_info": ("audio_common_msgs/msg/AudioInfo",),
+    "camera_tf": ("tf2_msgs/msg/TFMessage", "tf/msg/tfMessage"),
 }
+
+_NOT_STREAMED = ("camera_info", "right_camera_info", "vibration_info", "camera_tf")  # read once, up front
 """Message types accepted for each role of the topic map."""
 
 ROLE_HINTS = {
@@ -111,6 +119,9 @@ def typestore_for(name: str = "ros2_humble"):
     types = {}
     for msgtype, text in AUDIO_MSG_DEFINITIONS.items():
         types.update(get_types_from_msg(text, msgtype))
+    for msgtype, text in _TF_DEFINITIONS.items():
+        if msgtype not in store.fielddefs:
+            types.update(get_types_from_msg(text, msgtype))
     store.register(types)
     return store
 
@@ -599,13 +610,14 @@ class _Importer:
         self.role_of_topic: dict[str, list[str]] = {}
         for role, topic in tmap.topics().items():
             self.role_of_topic.setdefault(topic, []).append(role)
-        streamed = [c for r, conns in self.roles.items() if not r.endswith("info") for c in conns]
+        streamed = [c for r, conns in self.roles.items() if r not in _NOT_STREAMED for c in conns]
         self.stream_conns = list({id(c): c for c in streamed}.values())
         self.first = self._first_messages()
         first_stream = {c.topic: self.first[c.topic][0] for c in self.stream_conns}
         self.origin_ns = min(first_stream.values()) if first_stream else 0
         _check_common_clock(bag, first_stream)
-        self.camera, _ = _camera_model(tmap, self.first, self.warnings)
+        T_body_camera = self._camera_pose_from_tf() if "tf" in tmap.camera else tmap.camera.get("T_body_camera")
+        self.camera, _ = _camera_model(tmap, self.first, self.warnings, T_body_camera)
         self._plan_vibration()
 
     # -- plan --------------------------------------------------------------------------------
@@ -617,13 +629,49 @@ class _Importer:
             if topic in first:
                 continue
             # calibration does not change: take it from anywhere in the bag
-            window = (None, None) if role.endswith("info") else self.window
+            window = (None, None) if role in _NOT_STREAMED else self.window
             for _, rec_ns, msg in self.bag.messages(conns, *window):
                 first[topic] = (_stamp_ns(msg, rec_ns, self.tmap, topic), msg)
                 break
             else:
                 raise BagImportError(f"topic {topic}: no messages between the given start and end times (mapped as {role})")
         return first
+
+    def _camera_pose_from_tf(self) -> np.ndarray:
+        """T_body_camera from the transform tree of a tf topic (usually /tf_static)."""
+        spec = self.tmap.camera["tf"]
+        topic, body = spec["topic"], spec["body_frame"]
+        cam = spec["camera_frame"]
+        if cam is None:
+            src = self.tmap.camera_info or self.tmap.colour
+            cam = str(self.first[src.topic][1].header.frame_id).strip("/")
+            if not cam:
+                raise BagImportError(f"topic {src.topic}: header.frame_id is empty; give camera.tf.camera_frame")
+        edges: dict[str, tuple[str, np.ndarray]] = {}
+
+        def chain(frame):
+            T, seen = np.eye(4), set()
+            while frame in edges and frame not in seen:
+                seen.add(frame)
+                parent, T_pc = edges[frame]
+                T, frame = T_pc @ T, parent
+            return frame, T  # root, T_root_frame
+
+        for _, _, msg in self.bag.messages(self.roles["camera_tf"], None, None):
+            for ts in msg.transforms:
+                q, tr = ts.transform.rotation, ts.transform.translation
+                T = np.eye(4)
+                T[:3, :3] = _quaternion_matrix(q.x, q.y, q.z, q.w)
+                T[:3, 3] = (tr.x, tr.y, tr.z)
+                edges[str(ts.child_frame_id).strip("/")] = (str(ts.header.frame_id).strip("/"), T)
+            (root_b, T_rb), (root_c, T_rc) = chain(body), chain(cam)
+            if root_b == root_c:
+                return np.linalg.inv(T_rb) @ T_rc
+        frames = sorted(set(edges) | {p for p, _ in edges.values()})
+        raise BagImportError(
+            f"topic {topic}: missing calibration: no chain of transforms joins {body!r} and camera frame {cam!r} "
+            f"(frames seen: {frames})"
+        )
 
     def _plan_vibration(self) -> None:
         vib = self.tmap.vibration
@@ -968,8 +1016,8 @@ def _check_common_clock(bag: _Bag, first_ns: dict) -> None:
         )
 
 
-def _camera_model(tmap: TopicMap, first: dict, warnings_: list) -> tuple[CameraModel, float | None]:
-    T = tmap.camera.get("T_body_camera", np.eye(4))
+def _camera_model(tmap: TopicMap, first: dict, warnings_: list, T_body_camera=None) -> tuple[CameraModel, float | None]:
+    T = np.eye(4) if T_body_camera is None else T_body_camera
     baseline = tmap.camera.get("baseline_m")
     if tmap.colour is None:
         # no images: a placeholder camera (the log format always records one)

@@ -156,6 +156,8 @@ class TopicMap:
             out["vibration"] = self.vibration.topic
             if self.vibration.info_topic:
                 out["vibration_info"] = self.vibration.info_topic
+        if "tf" in self.camera:
+            out["camera_tf"] = self.camera["tf"]["topic"]
         if self.fixes is not None:
             out[self.fixes.kind] = self.fixes.topic
         if self.joint_states is not None:
@@ -243,11 +245,23 @@ def _parse_camera(src: str, d) -> dict:
         return {}
     if not isinstance(d, dict):
         raise _err(src, "camera", "must be a mapping", d)
-    allowed = {"T_body_camera", "mount", "baseline_m", "intrinsics"}
+    allowed = {"T_body_camera", "mount", "tf", "baseline_m", "intrinsics"}
     _check_keys(src, "camera", d, allowed)
     out: dict = {}
-    if "T_body_camera" in d and "mount" in d:
-        raise TopicMapError(f"{src}: keys 'camera.T_body_camera' and 'camera.mount' are alternatives; give one")
+    given = [k for k in ("T_body_camera", "mount", "tf") if k in d]
+    if len(given) > 1:
+        raise TopicMapError(f"{src}: keys {', '.join(f'camera.{k}' for k in given)} are alternatives; give one")
+    if "tf" in d:
+        t = d["tf"]
+        if not isinstance(t, dict) or "body_frame" not in t:
+            raise _err(src, "camera.tf", "must be a mapping with body_frame (and optionally topic, camera_frame)", t)
+        _check_keys(src, "camera.tf", t, {"topic", "body_frame", "camera_frame"})
+        tf = {"topic": _topic_name(src, "camera.tf.topic", t.get("topic", "/tf_static")),
+              "body_frame": _topic_name(src, "camera.tf.body_frame", t["body_frame"]).strip("/"),
+              "camera_frame": None}
+        if t.get("camera_frame") is not None:
+            tf["camera_frame"] = _topic_name(src, "camera.tf.camera_frame", t["camera_frame"]).strip("/")
+        out["tf"] = tf
     if "T_body_camera" in d:
         out["T_body_camera"] = _matrix4(src, "camera.T_body_camera", d["T_body_camera"])
     if "mount" in d:
@@ -363,9 +377,9 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
         raise TopicMapError(f"{src}: key 'camera_info' is required with 'colour' (or give 'camera.intrinsics'): the camera calibration")
     if kw.get("right") and not kw.get("right_camera_info") and "baseline_m" not in kw["camera"]:
         raise TopicMapError(f"{src}: key 'right' needs the stereo baseline: give 'right_camera_info' or 'camera.baseline_m'")
-    if kw.get("colour") and "T_body_camera" not in kw["camera"]:
+    if kw.get("colour") and "T_body_camera" not in kw["camera"] and "tf" not in kw["camera"]:
         raise TopicMapError(
-            f"{src}: key 'camera.T_body_camera' (4x4) or 'camera.mount' (xyz_m, pitch_down_deg) is required "
+            f"{src}: key 'camera.T_body_camera' (4x4), 'camera.mount' (xyz_m, pitch_down_deg) or 'camera.tf' is required "
             "with 'colour': where the camera sits on the rover body"
         )
     if d.get("stereo") is not None:

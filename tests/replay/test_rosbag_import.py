@@ -972,3 +972,39 @@ def test_multichannel_float_audio(tmp_path):
     (tmp_path / "b").mkdir()
     with pytest.raises(BagImportError, match="not a whole number of 3-channel F32LE frames"):
         _import(tmp_path / "b", msgs, vibration={**vib, "channels": 3, "channel_names": ["a", "b", "c"]})
+
+
+def _tf(store, parent, child, xyz, quat_xyzw, t_ns=BASE_NS):
+    TS = store.types["geometry_msgs/msg/TransformStamped"]
+    Tr = store.types["geometry_msgs/msg/Transform"]
+    Q = store.types["geometry_msgs/msg/Quaternion"]
+    x, y, z, w_ = quat_xyzw
+    return TS(header=_header(store, t_ns, parent), child_frame_id=child,
+              transform=Tr(translation=_vec3(store, *xyz), rotation=Q(x=x, y=y, z=z, w=w_)))
+
+
+@pytest.mark.parametrize("kind", ["ros1", "sqlite3"])
+def test_camera_pose_from_tf_static(tmp_path, kind):
+    """base_footprint -> base_link -> camera_link (pitched 20 deg down) -> optical frame 'cam'."""
+    from scipy.spatial.transform import Rotation
+
+    store = store_for(kind)
+    # ROS: positive pitch about +y (left) is nose down
+    down = Rotation.from_euler("y", 20, degrees=True).as_quat()
+    optical = Rotation.from_euler("xyz", [-90, 0, -90], degrees=True).as_quat()  # REP 103 camera_link -> optical
+    tfs = [_tf(store, "base_footprint", "base_link", (0, 0, 0.1), (0, 0, 0, 1)),
+           _tf(store, "base_link", "camera_link", (0.3, 0, 0.8), down)]
+    TFM = store.types["tf2_msgs/msg/TFMessage"]
+    msgs = traverse_messages(store) + [
+        ("/tf_static", "tf2_msgs/msg/TFMessage", BASE_NS - 10, TFM(transforms=tfs)),
+        ("/tf_static", "tf2_msgs/msg/TFMessage", BASE_NS - 5, TFM(transforms=[_tf(store, "camera_link", "cam", (0, 0, 0), optical)])),
+    ]
+    msgs.sort(key=lambda m: m[2])
+    camera = {"tf": {"body_frame": "base_footprint"}}
+    out, _ = _import(tmp_path, msgs, kind=kind, camera=camera)
+    T = TraverseLog.open(out).camera.T_body_camera
+    expected = parse_topic_map(MAP).camera["T_body_camera"]  # mount xyz (0.3, 0, 0.9), 20 deg down
+    np.testing.assert_allclose(T, expected, atol=1e-9)
+    (tmp_path / "b").mkdir()
+    with pytest.raises(BagImportError, match="topic /tf_static: missing calibration: no chain .* 'odom' and camera frame 'cam'"):
+        _import(tmp_path / "b", msgs, kind=kind, camera={"tf": {"body_frame": "odom"}})

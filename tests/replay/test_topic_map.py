@@ -51,6 +51,12 @@ def test_camera_mount_and_matrix():
         parse_topic_map({**BASE, "camera": {"T_body_camera": (2 * np.eye(4)).tolist()}})
 
 
+def test_camera_pose_from_tf_is_a_topic():
+    m = parse_topic_map({**BASE, "camera": {"tf": {"body_frame": "/base_footprint"}}})
+    assert m.camera["tf"] == {"topic": "/tf_static", "body_frame": "base_footprint", "camera_frame": None}
+    assert m.topics()["camera_tf"] == "/tf_static"
+
+
 def test_rover_overrides_and_wheel_count():
     m = parse_topic_map({**BASE, "rover": {"wheel_radius_m": 0.15}})
     assert m.rover.wheel_radius_m == 0.15 and len(m.rover.wheel_names) == 4
@@ -88,6 +94,8 @@ def test_rover_overrides_and_wheel_count():
         ({"fixes": {"frame": "map"}}, "key 'fixes.frame'"),
         ({"stereo": {"numDisparities": 64}}, "key 'stereo' .* needs key 'right'"),
         ({"format": "other/2"}, "key 'format'"),
+        ({"camera": {"mount": {"xyz_m": [0, 0, 1]}, "tf": {"body_frame": "base_link"}}}, "camera.mount, camera.tf are alternatives"),
+        ({"camera": {"tf": {"topic": "/tf_static"}}}, "key 'camera.tf' must be a mapping with body_frame"),
     ],
 )
 def test_errors_name_the_key(change, message):
