@@ -12,10 +12,12 @@ stems or cracks a texel is) that the lighting turns into small-scale shadow. Mip
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
-__all__ = ["ALBEDO", "DetailTextures", "make_detail_textures", "albedo_grid"]
+__all__ = ["ALBEDO", "DetailTextures", "make_detail_textures", "material_library", "albedo_grid"]
 
 ALBEDO = {
     "sand": np.array([0.43, 0.40, 0.34], dtype=np.float32),
@@ -113,6 +115,17 @@ class DetailTextures:
             flat = (cls[m].astype(np.int64) * size + iv) * size + iu
             out[m] = rgb[flat] * (np.float32(1) - k * gap[flat])[:, None]
         return out
+
+
+TEXTURE_SEED = 2008
+"""The detail tiles are a fixed material library (same for every log); per-log variety comes from
+the albedo fields, the world and the lighting."""
+
+
+@functools.lru_cache(maxsize=2)
+def material_library(tile_px: int = TILE_PX) -> DetailTextures:
+    """The shared detail textures (built once per process, ~1 s)."""
+    return make_detail_textures(np.random.default_rng(TEXTURE_SEED), tile_px)
 
 
 def make_detail_textures(rng: np.random.Generator, tile_px: int = TILE_PX) -> DetailTextures:

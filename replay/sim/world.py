@@ -102,7 +102,7 @@ def make_world(
     resolution_m: float = 0.02,
     ahead_m: float = 20.0,
     behind_m: float = 3.0,
-    half_width_m: float = 13.0,
+    half_width_m: float = 11.5,
     wheel_x_m: float = 0.30,
     track_y_m: float = -0.25,
     max_path_slope_deg: float = 15.0,
