@@ -1008,3 +1008,22 @@ def test_camera_pose_from_tf_static(tmp_path, kind):
     (tmp_path / "b").mkdir()
     with pytest.raises(BagImportError, match="topic /tf_static: missing calibration: no chain .* 'odom' and camera frame 'cam'"):
         _import(tmp_path / "b", msgs, kind=kind, camera={"tf": {"body_frame": "odom"}})
+
+
+@pytest.mark.parametrize("mode, plugin", [("FILE", "SQLITE3"), ("MESSAGE", "MCAP")])
+def test_zstd_compressed_ros2_bags(tmp_path, mode, plugin):
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    store = store_for("sqlite3")
+    writer = Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin[plugin])
+    writer.set_compression(CompressionMode[mode], CompressionFormat.ZSTD)
+    conns = {}
+    with writer:
+        for topic, msgtype, t_ns, msg in traverse_messages(store):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], t_ns, store.serialize_cdr(msg, msgtype))
+    import_rosbag(tmp_path / "bag", parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    frames = [e for e in TraverseLog.open(tmp_path / "log").events() if isinstance(e, StereoFrame)]
+    assert len(frames) == 5
+    np.testing.assert_array_equal(frames[2].colour_rgb, colour_image(2))
