@@ -14,9 +14,9 @@ Conventions (``docs/rosbag.md`` has the full list):
 * Time: each message's ``header.stamp`` (or the bag's record time with ``stamps: receive``,
   and always for ``audio_common_msgs/AudioData``, which has no header); the origin t = 0 is the
   first mapped message. Within a topic, stamps must not go backwards.
-* Tilt from ``sensor_msgs/Imu`` orientation (REP 103 body frame x forward, y left, z up):
-  roll as in ROS, pitch positive nose up (the opposite sign of the ROS pitch about +y);
-  heading rate = ``angular_velocity.z``.
+* Tilt from ``sensor_msgs/Imu`` orientation (REP 103 body frame x forward, y left, z up, or
+  rotated by the map's ``imu.R_body_imu``): roll as in ROS, pitch positive nose up (the
+  opposite sign of the ROS pitch about +y); heading rate = body ``angular_velocity.z``.
 * Telemetry (tilt, heading rate, wheel rates) is resampled onto one clock at ``telemetry_hz``
   (linear interpolation, no extrapolation), because ``telemetry.csv`` holds them row by row.
 * Frames: every colour image is paired with the depth (or right) image nearest in time, within
@@ -24,6 +24,9 @@ Conventions (``docs/rosbag.md`` has the full list):
 * Position fixes from ``nav_msgs/Odometry`` or ``geometry_msgs/PoseStamped``, expressed in the
   world frame of the log (x along the first heading, origin at the first fix) unless
   ``fixes.frame: as_recorded``.
+* Calibration: intrinsics from ``sensor_msgs/CameraInfo`` (P, else K), the stereo baseline from
+  the right camera's P, the camera's pose on the body from the map or from ``/tf_static``; the
+  audio format from the map or an ``audio_common_msgs/AudioInfo`` topic.
 """
 
 from __future__ import annotations
@@ -200,14 +203,10 @@ class _Bag:
     def topics(self) -> dict:
         return self.reader.topics
 
-    def connections(self, topic: str) -> list:
-        return [c for c in self.reader.connections if c.topic == topic]
-
     def messages(self, connections, start_ns: int | None = None, stop_ns: int | None = None):
         """Yield (connection, record_time_ns, message); reading errors name the bag and topic."""
         it = iter(self.reader.messages(connections=connections, start=start_ns, stop=stop_ns))
         while True:
-            conn = None
             try:
                 conn, t_ns, raw = next(it)
             except StopIteration:
@@ -233,16 +232,20 @@ def bag_info(bag, scan: bool = False, typestore: str = "ros2_humble") -> dict:
         topics = []
         spans: dict[str, list] = {}
         if scan and r.message_count:
+            from tqdm import tqdm
+
             it = iter(r.messages())
-            while True:
-                try:
-                    conn, t_ns, _ = next(it)
-                except StopIteration:
-                    break
-                except Exception as exc:
-                    raise _unreadable(b.label, exc) from None
-                s = spans.setdefault(conn.topic, [t_ns, t_ns, 0])
-                s[0], s[1], s[2] = min(s[0], t_ns), max(s[1], t_ns), s[2] + 1
+            with tqdm(total=r.message_count, disable=None, file=sys.stderr, unit="msg", desc="scan") as bar:
+                while True:
+                    try:
+                        conn, t_ns, _ = next(it)
+                    except StopIteration:
+                        break
+                    except Exception as exc:
+                        raise _unreadable(b.label, exc) from None
+                    bar.update(1)
+                    s = spans.setdefault(conn.topic, [t_ns, t_ns, 0])
+                    s[0], s[1], s[2] = min(s[0], t_ns), max(s[1], t_ns), s[2] + 1
         for name, info in sorted(b.topics.items()):
             entry = {"topic": name, "type": info.msgtype, "count": int(info.msgcount),
                      "role": ROLE_HINTS.get(info.msgtype or "", "")}

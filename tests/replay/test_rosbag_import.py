@@ -1027,3 +1027,24 @@ def test_zstd_compressed_ros2_bags(tmp_path, mode, plugin):
     frames = [e for e in TraverseLog.open(tmp_path / "log").events() if isinstance(e, StereoFrame)]
     assert len(frames) == 5
     np.testing.assert_array_equal(frames[2].colour_rgb, colour_image(2))
+
+
+def test_uncalibrated_camera_info_is_missing_calibration(tmp_path):
+    store = store_for("ros1")
+    msgs = []
+    for m in traverse_messages(store):
+        if m[0] == "/cam/left/camera_info":
+            info = m[3]
+            info.K[:] = 0.0
+            info.P[:] = 0.0
+        msgs.append(m)
+    bag = write_bag(tmp_path / "u.bag", "ros1", msgs)
+    with pytest.raises(BagImportError, match="topic /cam/left/camera_info: CameraInfo has neither .*missing calibration"):
+        import_rosbag(bag, parse_topic_map(MAP, "map.yaml"), tmp_path / "log", progress=False)
+    # a right camera whose P carries no baseline
+    stereo = {k: v for k, v in MAP.items() if k != "depth"}
+    stereo.update({"right": "/cam/depth/image_rect", "right_camera_info": "/cam/left/camera_info"})
+    good = write_bag(tmp_path / "g.bag", "ros1", traverse_messages(store))
+    with pytest.raises(BagImportError, match="topic /cam/left/camera_info: missing calibration: the right CameraInfo's P"):
+        import_rosbag(good, parse_topic_map(stereo, "map.yaml"), tmp_path / "log", progress=False)
+    _no_log_left(tmp_path / "log")
