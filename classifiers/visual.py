@@ -282,9 +282,12 @@ class VisualClassifier:
         if features.ndim not in (2, 3) or features.shape[-1] != d:
             raise ValueError(f"{mode} features must be (H, W, {d}) or (n, {d}); got shape {features.shape}")
         flat = features.reshape(-1, d)
-        proba = np.full((flat.shape[0], len(self.mode_classes_[mode])), np.nan)
-        finite = np.isfinite(flat).all(axis=1)
-        proba[finite] = self._pixel_svms[mode].predict_proba(flat[finite] if not finite.all() else flat)
+        if np.isfinite(flat).all():  # the usual case: no per-row bookkeeping
+            proba = self._pixel_svms[mode].predict_proba(flat)
+        else:
+            proba = np.full((flat.shape[0], len(self.mode_classes_[mode])), np.nan)
+            finite = np.isfinite(flat).all(axis=1)
+            proba[finite] = self._pixel_svms[mode].predict_proba(flat[finite])
         return self._expand(mode, proba).reshape(features.shape[:-1] + (len(self.classes_),))
 
     def predict_proba_samples(self, mode: str, X) -> np.ndarray:

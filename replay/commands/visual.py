@@ -63,8 +63,9 @@ def add_arguments(parser):
                    help="sample training pixels from labelled patches of their own class (patch) or any labelled pixel")
     t.add_argument("--prior", choices=("uniform", "train"), default="uniform",
                    help="class prior of the naive-Bayes fusion: uniform (the paper) or the training patches' class frequencies")
+    t.add_argument("--texture-scales", default="2,4,8", help="Haar scales (px, even)")
     t.add_argument("--texture-windows", default="7,9,11",
-                   help="averaging windows (px) of the Haar magnitudes at scales 2,4,8 px")
+                   help="averaging windows (px) of the Haar magnitudes, one per scale")
     t.add_argument("--intensity-windows", default="15",
                    help="windows (px) of the intensity mode's local mean and standard deviation")
     t.add_argument("--seed", type=int, default=0, help="seed of sampling and of LIBSVM's probability CV")
@@ -246,10 +247,12 @@ def _train(args) -> int:
 
         source = {"images": str(args.images), "labels": str(args.labels), "n_images": len(items), "split": args.split,
                   "split_fraction": args.split_fraction, "split_seed": args.split_seed}
-    feature_params = {"texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
+    feature_params = {"texture_scales_px": _ints(args.texture_scales, "--texture-scales"),
+                      "texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
                       "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows")}
-    if len(feature_params["texture_windows_px"]) != 3:
-        raise ValueError(f"--texture-windows needs three sizes (scales 2, 4, 8 px); got {args.texture_windows!r}")
+    if len(feature_params["texture_windows_px"]) != len(feature_params["texture_scales_px"]):
+        raise ValueError(f"--texture-windows needs one size per --texture-scales; got {args.texture_windows!r} "
+                         f"for scales {args.texture_scales!r}")
     samples = vd.sample_training_data(patch_sets, len(classes), modes, args.samples_per_class, args.seed,
                                       feature_params=feature_params, pixel_rule=args.pixel_rule)
     prior = None
