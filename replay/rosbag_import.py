@@ -976,7 +976,7 @@ class _Importer:
                 + ("is not mapped" if vib is None else f"topic {vib.topic} gave none")
                 + "); traverse logs need vibration"
             )
-        self.telemetry_rows = _write_telemetry(self.w, self.tmap, self.tilt, self.heading, self.wheels)
+        self.telemetry_rows = _write_telemetry(self.w, self.tmap, self.tilt, self.heading, self.wheels, self.warnings)
         if self.fix_t:
             self.w.write_fixes(np.asarray(self.fix_t), np.asarray(self.fix_xyz), np.asarray(self.fix_sigma))
         if self.tmap.frame_period_s is None and len(self.frame_times) >= 2 and hasattr(self.w, "frame_period_s"):
@@ -1129,8 +1129,12 @@ def _wheel_positions(msg, tmap: TopicMap, topic: str, cache: dict) -> np.ndarray
     return pos[idx] * np.asarray(tmap.joint_states.signs)
 
 
-def _write_telemetry(w, tmap: TopicMap, tilt: _Series, heading: _Series, wheels: _Series) -> int:
-    """Resample the telemetry sources onto t = k / telemetry_hz over their common span; write."""
+def _write_telemetry(w, tmap: TopicMap, tilt: _Series, heading: _Series, wheels: _Series, warnings_: list) -> int:
+    """Resample the telemetry sources onto t = k / telemetry_hz over their common span; write.
+
+    Holes in a source (more than 5 telemetry periods and 0.5 s without a message) are bridged by
+    the interpolation and reported in ``warnings_``.
+    """
     sources = []
     if tmap.imu is not None and "tilt" in tmap.imu.roles:
         sources.append(("tilt", tmap.imu.topic, tilt))
@@ -1143,6 +1147,14 @@ def _write_telemetry(w, tmap: TopicMap, tilt: _Series, heading: _Series, wheels:
     for name, topic, series in sources:
         if len(series.t) < 1:
             raise BagImportError(f"topic {topic}: no usable messages for {name} (after the time origin)")
+        gaps = np.diff(np.asarray(series.t))
+        limit = max(5.0 / tmap.telemetry_hz, 0.5)
+        if gaps.size and gaps.max() > limit:
+            k = int(np.argmax(gaps))
+            warnings_.append(
+                f"topic {topic}: {int((gaps > limit).sum())} hole(s) in {name}, the longest {gaps[k]:.3f} s after "
+                f"t = {series.t[k]:.3f} s; telemetry was interpolated across"
+            )
     lo = max(s.t[0] for _, _, s in sources)
     hi = min(s.t[-1] for _, _, s in sources)
     hz = tmap.telemetry_hz

@@ -1048,3 +1048,10 @@ def test_uncalibrated_camera_info_is_missing_calibration(tmp_path):
     with pytest.raises(BagImportError, match="topic /cam/left/camera_info: missing calibration: the right CameraInfo's P"):
         import_rosbag(good, parse_topic_map(stereo, "map.yaml"), tmp_path / "log", progress=False)
     _no_log_left(tmp_path / "log")
+
+
+def test_hole_in_telemetry_is_reported(tmp_path):
+    msgs = [m for m in traverse_messages(store_for("mcap"))
+            if not (m[0] == "/joint_states" and BASE_NS + 0.6e9 < m[2] < BASE_NS + 1.4e9)]
+    _, summary = _import(tmp_path, msgs, kind="mcap")
+    assert any(w.startswith("topic /joint_states: 1 hole(s) in wheels") for w in summary["warnings"])
