@@ -21,7 +21,7 @@ import numpy as np
 from replay.stereo import DEFAULT_SGBM_PARAMS, disparity_from_rectified_pair, sgbm_params
 
 NAME = "stereo"
-DESCRIPTION = "SGBM disparity on the Middlebury motorcycle pair vs ground truth (errors, coverage, time)"
+DESCRIPTION = "SGBM stereo: Middlebury motorcycle pair vs ground truth, and a ground plane at the rover camera geometry"
 
 __all__ = ["NAME", "DESCRIPTION", "run", "load_motorcycle", "disparity_errors", "ground_plane_pair", "depth_errors_by_range"]
 
