@@ -35,6 +35,7 @@ def manifest_dict(
     provenance: dict | None,
     n_vibration_samples: int = 0,
     stereo: dict | None = None,
+    vibration_t0_s: float = 0.0,
 ) -> dict:
     """The manifest as written to ``manifest.json`` (plain JSON types only)."""
     d = {
@@ -45,7 +46,7 @@ def manifest_dict(
             "file": "vibration.flac",
             "fs_hz": float(vibration_fs_hz),
             "channels": list(vibration_channels),
-            "t0_s": 0.0,
+            "t0_s": float(vibration_t0_s),
             "scale": float(vibration_scale),
             "n_samples": int(n_vibration_samples),
         },

@@ -123,6 +123,8 @@ class TraverseLog:
     # -- vibration -------------------------------------------------------------------------
     def _check_vibration(self) -> None:
         p = self._vib_path
+        if self.n_vibration_samples == 0 and not p.exists():
+            return  # a log without vibration (vision-only import)
         if not p.is_file():
             raise LogFormatError(f"{p}: missing (named by manifest.json field 'vibration.file')")
         try:
@@ -159,7 +161,7 @@ class TraverseLog:
         """Samples from ``start_s`` to ``end_s`` (clipped to the recording): (t of first, (n, ch))."""
         i0 = max(int(math.ceil((start_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), 0)
         i1 = min(int(math.ceil((end_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), self.n_vibration_samples)
-        if i1 <= i0:
+        if i1 <= i0 or self.n_vibration_samples == 0:
             return self._vib_t0 + i0 / self.vibration_fs_hz, np.zeros((0, len(self.vibration_channels)), np.float32)
         with sf.SoundFile(str(self._vib_path)) as f:
             f.seek(i0)
@@ -173,6 +175,8 @@ class TraverseLog:
         i_end = self.n_vibration_samples if end_s is None else min(
             int(math.ceil((end_s - self._vib_t0) * fs - 1e-9)), self.n_vibration_samples)
         scale = np.float32(self._vib_scale)
+        if i_end <= i0:
+            return
         with sf.SoundFile(str(self._vib_path)) as f:
             f.seek(i0)
             i = i0

@@ -64,6 +64,7 @@ class LogWriter:
         vibration_fs_hz: float,
         vibration_channels=("mic",),
         vibration_scale: float = 1.0,
+        vibration_t0_s: float = 0.0,
         telemetry_hz: float = 25.0,
         frame_period_s: float = 2.0,
         provenance: dict | None = None,
@@ -77,6 +78,7 @@ class LogWriter:
         self.vibration_fs_hz = float(vibration_fs_hz)
         self.vibration_channels = tuple(vibration_channels)
         self.vibration_scale = float(vibration_scale)
+        self.vibration_t0_s = float(vibration_t0_s)
         self.telemetry_hz = float(telemetry_hz)
         self.frame_period_s = float(frame_period_s)
         self.provenance = dict(provenance or {})
@@ -122,8 +124,10 @@ class LogWriter:
                 vibration_fs_hz=self.vibration_fs_hz, vibration_channels=self.vibration_channels,
                 vibration_scale=self.vibration_scale, telemetry_hz=self.telemetry_hz,
                 frame_period_s=self.frame_period_s, provenance=self.provenance,
-                n_vibration_samples=self._n_vib, stereo=self.stereo,
+                n_vibration_samples=self._n_vib, stereo=self.stereo, vibration_t0_s=self.vibration_t0_s,
             )
+            if self._n_vib == 0:  # libsndfile cannot write an empty FLAC: a log without vibration has no file
+                (self._tmp / "vibration.flac").unlink(missing_ok=True)
             (self._tmp / MANIFEST_NAME).write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
             if self.out_dir.exists():
                 old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")

@@ -256,3 +256,17 @@ def test_reading_a_long_log_keeps_memory_bounded(tmp_path):
     tracemalloc.stop()
     assert n == int(duration_s * fs)
     assert peak / 1e6 < whole_mb / 10, f"peak {peak / 1e6:.1f} MB while the whole signal is {whole_mb:.1f} MB"
+
+
+def test_log_without_vibration_and_with_a_late_vibration_start(tmp_path):
+    with LogWriter(tmp_path / "novib", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS) as w:
+        w.write_fixes([0.0, 1.0], np.zeros((2, 3)), [0.1, 0.1])
+    log = TraverseLog.open(tmp_path / "novib")
+    assert log.n_vibration_samples == 0 and [type(e).__name__ for e in log.events()] == ["PositionFix"] * 2
+    assert log.vibration(0.0, 1.0)[1].shape == (0, 1)
+
+    with LogWriter(tmp_path / "late", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS,
+                   vibration_t0_s=2.5) as w:
+        w.write_vibration(np.zeros(int(FS)))
+    chunks = list(TraverseLog.open(tmp_path / "late").events(vibration_chunk_s=0.5))
+    assert [c.t for c in chunks] == [2.5, 3.0]
