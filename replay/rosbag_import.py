@@ -31,7 +31,6 @@ Conventions (``docs/rosbag.md`` has the full list):
 
 from __future__ import annotations
 
-import inspect
 import math
 import sys
 from collections import deque
@@ -521,12 +520,6 @@ class _Series:
 # -- the import -----------------------------------------------------------------------------
 
 
-def _writer_supports_vibration_t0() -> bool:
-    from replay.log_writer import LogWriter
-
-    return "vibration_t0_s" in inspect.signature(LogWriter.__init__).parameters
-
-
 def _check_topics(bag: _Bag, tmap: TopicMap) -> dict:
     """{role: connections}; errors name the topic when it is absent, empty or of a wrong type."""
     available = bag.topics
@@ -703,13 +696,6 @@ class _Importer:
             )
         self.vib_scale = vib.scale or (1.0 if self.vib_kind == "audio" else IMU_VIBRATION_SCALE)
         self.vib_t0_ns = self.first[vib.topic][0]
-        if self.vib_t0_ns > self.origin_ns and not _writer_supports_vibration_t0():
-            # LogWriter records vibration t0_s = 0: start the log where the vibration starts
-            self.warnings.append(
-                f"messages before the first vibration sample ({(self.vib_t0_ns - self.origin_ns) * 1e-9:.3f} s after "
-                "the first message) are dropped: the log writer cannot yet record a vibration start time"
-            )
-            self.dropped_before_ns = self.origin_ns = self.vib_t0_ns
 
     def _audio_format_from_info(self, vib) -> None:
         """Rate, channels and sample format: from the map, else the AudioInfo topic, else defaults."""
@@ -770,7 +756,7 @@ class _Importer:
 
             sgbm_params(tmap.stereo)  # validated before anything is written
             kw["stereo"] = dict(tmap.stereo or {})
-        if self.vib_t0_ns is not None and _writer_supports_vibration_t0():
+        if self.vib_t0_ns is not None:
             kw["vibration_t0_s"] = self.rel(self.vib_t0_ns)
         return kw
 
@@ -967,14 +953,9 @@ class _Importer:
             self._write_frames(self.pairing.finish())
         if self.resampler is not None:
             self._write_vibration(self.resampler.finish(), self.tmap.vibration.topic)
-        if self.vib_samples == 0:
-            # LogWriter writes an empty vibration.flac that libsndfile (and so the log reader)
-            # cannot open; refuse rather than leave an unreadable log
-            vib = self.tmap.vibration
+        if self.vib_samples == 0 and self.tmap.vibration is not None:
             raise BagImportError(
-                f"{self.tmap.source}: no vibration samples to write (key 'vibration' "
-                + ("is not mapped" if vib is None else f"topic {vib.topic} gave none")
-                + "); traverse logs need vibration"
+                f"{self.tmap.source}: key 'vibration' names topic {self.tmap.vibration.topic}, which gave no samples"
             )
         self.telemetry_rows = _write_telemetry(self.w, self.tmap, self.tilt, self.heading, self.wheels, self.warnings)
         if self.fix_t:

@@ -1055,3 +1055,14 @@ def test_hole_in_telemetry_is_reported(tmp_path):
             if not (m[0] == "/joint_states" and BASE_NS + 0.6e9 < m[2] < BASE_NS + 1.4e9)]
     _, summary = _import(tmp_path, msgs, kind="mcap")
     assert any(w.startswith("topic /joint_states: 1 hole(s) in wheels") for w in summary["warnings"])
+
+
+def test_vision_only_bag_imports_without_vibration(tmp_path):
+    store = store_for("sqlite3")
+    msgs = [m for m in traverse_messages(store) if m[0] != "/audio"]
+    out, _ = _import(tmp_path, msgs, vibration=None)
+    log = TraverseLog.open(out)
+    assert log.n_vibration_samples == 0
+    events = list(log.events())
+    assert not any(isinstance(e, VibrationChunk) for e in events)
+    assert sum(isinstance(e, Tilt) for e in events) > 0 and len(log.frames) == 5
