@@ -20,7 +20,9 @@ runs a cross-validation grouped by ``groups`` (whole runs held out; ``min(cv_fol
 folds), with fast no-probability LIBSVM models (``search_backend="sklearn"`` uses scikit-learn's ``SVC``,
 which embeds the same solver) trained on at most ``cv_max_windows`` windows per fold
 (a seeded, class-stratified subsample), scores pooled held-out accuracy, keeps the best point
-(ties: smaller C, then smaller coef0), and refits the probability model on all windows.
+(ties: smaller C, then smaller coef0), and refits the probability model on all windows. With a
+single run (one traverse log) the search holds out contiguous time blocks of it instead
+(``search_groups_`` says which).
 """
 
 from __future__ import annotations
@@ -370,8 +372,15 @@ class VibrationClassifier:
             if groups.shape != (X.shape[0],):
                 raise ValueError(f"groups must hold one run id per window ({X.shape[0]}); got shape {groups.shape}")
             n_groups = np.unique(groups).size
+            self.search_groups_ = "runs"
             if n_groups < 2:
-                raise ValueError("the hyper-parameter search needs windows from at least 2 runs (groups)")
+                # one run only: hold out contiguous blocks of it (rows are in time order)
+                n_blocks = min(int(self.cv_folds), X.shape[0] // 2)
+                if n_blocks < 2:
+                    raise ValueError("the hyper-parameter search needs at least 4 windows")
+                groups = (np.arange(X.shape[0]) * n_blocks) // X.shape[0]
+                n_groups = n_blocks
+                self.search_groups_ = "time blocks of one run"
             folds = grouped_folds(groups, min(int(self.cv_folds), n_groups), seed=int(self.random_state))
             rng = np.random.default_rng(int(self.random_state))
             splits = []
@@ -393,6 +402,7 @@ class VibrationClassifier:
             C, r = best["C"], best["coef0"]
         else:
             C, r = grid[0]
+            self.search_groups_ = None
         self.svm_ = self._svm(C, r, probability=True).fit(X, classes[y_idx])
         self.classes_ = classes
         self.C_ = C

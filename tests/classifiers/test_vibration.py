@@ -122,3 +122,10 @@ def test_multichannel_and_extra_features():
     X, _ = clf.transform(x, extra=np.ones((3, 1)))
     assert X.shape == (3, 2 * clf.frequencies_hz().size + 1)
     assert clf.feature_names()[-1] == "current_A"
+
+
+def test_search_on_a_single_run_uses_time_blocks():
+    clf, X, y, g = dataset(n_runs=1)
+    clf.fit(X, y, groups=np.zeros(y.size))
+    assert clf.search_groups_ == "time blocks of one run"
+    assert len(clf.cv_results_) == 2
