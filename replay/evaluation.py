@@ -92,6 +92,16 @@ def _figure():
     return plt
 
 
+def _save_png(plt, fig, path) -> Path:
+    """Write a figure as PNG atomically (no software stamp, so equal plots give equal files)."""
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
+    plt.close(fig)
+    return path
+
+
 def save_roc_png(y_true_idx, proba, classes, path, title="ROC (one class vs the rest)", fpr_max=1.0) -> Path:
     """Plot per-class ROC curves (%FP horizontal, %TP vertical) to a PNG, atomically."""
     plt = _figure()
@@ -108,12 +118,7 @@ def save_roc_png(y_true_idx, proba, classes, path, title="ROC (one class vs the 
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return _save_png(plt, fig, path)
 
 
 def save_confusion_png(confusion, classes, path, title="Confusion (rows: true, columns: predicted)") -> Path:
@@ -134,9 +139,4 @@ def save_confusion_png(confusion, classes, path, title="Confusion (rows: true, c
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
     ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
-    return path
+    return _save_png(plt, fig, path)
