@@ -129,12 +129,13 @@ def _borealtc():
 
 @pytest.mark.realdata
 def test_borealtc_cv_smoke(capsys):
-    """Two-fold run-grouped CV on BorealTC with fixed hyper-parameters: far above chance (0.2)."""
+    """Two-fold run-grouped CV on BorealTC (default 5 s windows every 1 s at 100 Hz, fixed C and
+    coef0 to stay fast): far above chance (0.2); measured 0.845 (5-fold nested CV: 0.935)."""
     root = _borealtc()
     if not root.is_dir():
         pytest.skip(f"{root} is absent")
-    assert main(["vibration", "cv", str(root), "--folds", "2", "--hop-s", "5", "--C-grid", "1", "--coef0-grid", "10", "--json"]) == 0
+    assert main(["vibration", "cv", str(root), "--folds", "2", "--C-grid", "1", "--coef0-grid", "10", "--json"]) == 0
     m = json.loads(capsys.readouterr().out)
     assert m["classes"] == ["ASPHALT", "FLOORING", "ICE", "SANDY_LOAM", "SNOW"]
-    assert m["n_runs"] >= 40
-    assert m["accuracy"] > 0.75
+    assert m["n_runs"] >= 40 and m["n"] > 3000
+    assert m["accuracy"] > 0.8 and m["macro_roc_auc"] > 0.9
