@@ -47,7 +47,7 @@ def _add_data(p, labelled=True):
 
 
 def _add_training(p):
-    p.add_argument("--channels", metavar="LIST", help="comma-separated channel names to use (default: all channels of the data)")
+    p.add_argument("--channels", metavar="LIST", help="comma-separated channel names to use; None: all channels of the data")
     p.add_argument("--window-s", type=float, default=None,
                    help=f"window length in seconds; None: {AUDIO_WINDOW_S:g} s (the paper) at >= {AUDIO_MIN_FS_HZ:g} Hz, "
                    f"{IMU_WINDOW_S:g} s below (IMU rates; measured on BorealTC, docs/vibration.md)")
@@ -59,16 +59,16 @@ def _add_training(p):
     p.add_argument("--kernel", choices=("poly", "rbf", "linear"), default="poly",
                    help="SVM kernel (the paper: 2nd-order polynomial; rbf gives the usual baseline)")
     p.add_argument("--degree", type=int, default=2, help="degree of the polynomial kernel")
-    p.add_argument("--band-hz", type=_floats, default=PAPER_BAND_HZ, metavar="LO,HI",
+    p.add_argument("--band-hz", type=_floats, default=f"{PAPER_BAND_HZ[0]:g},{PAPER_BAND_HZ[1]:g}", metavar="LO,HI",
                    help="frequency band kept, inclusive, capped at Nyquist; DC is always dropped")
     p.add_argument("--normalize", choices=("none", "mean"), default="none",
                    help="'mean': subtract each window's mean dB per channel (spectral shape only)")
     p.add_argument("--companions", choices=("ignore", "features"), default="ignore",
                    help="companion files of a recording folder (e.g. BorealTC pro_NN.csv): ignore, or append their per-window means as features")
-    p.add_argument("--C-grid", type=_floats, default=(0.1, 1.0, 10.0), metavar="LIST", help="candidate SVM C values")
-    p.add_argument("--coef0-grid", type=_floats, default=(0.1, 1.0, 10.0), metavar="LIST", help="candidate polynomial-kernel offsets")
+    p.add_argument("--C-grid", type=_floats, default="0.1,1,10", metavar="LIST", help="candidate SVM C values")
+    p.add_argument("--coef0-grid", type=_floats, default="0.1,1,10", metavar="LIST", help="candidate polynomial-kernel offsets")
     p.add_argument("--search-folds", type=int, default=3, help="folds of the run-grouped hyper-parameter search")
-    p.add_argument("--search-max-windows", type=int, default=1500,
+    p.add_argument("--search-max-windows", type=int, default=3000,
                    help="training windows per search fold (class-stratified subsample; keeps the search cheap)")
     p.add_argument("--threshold", type=float, default=0.95, help="confidence below which a window is 'unknown'")
     p.add_argument("--seed", type=int, default=0, help="seed for folds, subsamples and LIBSVM's probability cross-validation")
