@@ -165,3 +165,23 @@ def test_borealtc_loads_as_is():
     assert len({r.run for r in folder.recordings}) >= 40
     # gravity sits in az but the per-segment detrend removes it from the spectra
     assert abs(np.median(rec.samples[:, 5]) - 9.8) < 0.5
+
+
+def test_simulated_log_gives_labelled_windows(tmp_path):
+    """A (tiny) traverse from the simulator: windows labelled from its ground truth."""
+    traverse = pytest.importorskip("replay.sim.traverse")
+    path = traverse.simulate_traverse(tmp_path / "sim", length_m=0.6, terrains=["sand", "rock"], seed=3,
+                                      image_size=(32, 24), frame_period_s=20.0, speed_m_s=0.1,
+                                      vibration_fs_hz=8000.0)
+    (src,) = sources_from_path(path)
+    assert src.fs_hz == 8000.0 and src.channels == ("mic",)
+    clf = VibrationClassifier(fs_hz=src.fs_hz, channels=src.channels)
+    table = window_table(clf, [src])
+    assert table.X.shape[1] == clf.frequencies_hz().size
+    assert table.labelled.any()
+    labels = set(table.y[table.labelled].tolist())
+    assert labels <= {"sand", "rock"}
+    # every labelled window lies inside one ground-truth interval of its class
+    for a, b, name in zip(table.t_start_s, table.t_end_s, table.y):
+        if name:
+            assert any(s <= a + 1e-9 and b <= e + 1e-9 and n == name for s, e, n in src.intervals)
