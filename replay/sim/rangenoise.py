@@ -26,7 +26,7 @@ class RangeNoise:
     baseline_m: float = 0.09
     disparity_sd_px: float = 0.12
     max_range_m: float = 12.0
-    outlier_fraction: float = 0.004  # of valid pixels seeding an outlier blob
+    outlier_fraction: float = 0.0015  # of valid pixels seeding an outlier blob
     border_fraction: float = 0.05  # of the width, left border without range
     sand_hole_fraction: float = 0.12  # of sand pixels without range (low texture)
     other_hole_fraction: float = 0.015

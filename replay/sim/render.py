@@ -45,6 +45,17 @@ def make_camera(width_px: int = 640, height_px: int = 480, fx_at_640_px: float =
                        cx_px=(width_px - 1) / 2.0, cy_px=(height_px - 1) / 2.0, T_body_camera=T)
 
 
+def _rotate(v: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``v @ R.T`` for (n, 3) rows, without BLAS (whose thread pool costs more than it saves here)."""
+    out = np.empty(v.shape, dtype=v.dtype)
+    R = R.astype(v.dtype)
+    for i in range(3):
+        np.multiply(v[:, 0], R[i, 0], out=out[:, i])
+        out[:, i] += v[:, 1] * R[i, 1]
+        out[:, i] += v[:, 2] * R[i, 2]
+    return out
+
+
 @dataclass
 class RenderedFrame:
     colour_rgb: np.ndarray  # (H, W, 3) uint8
@@ -58,13 +69,15 @@ class Renderer:
 
     def __init__(self, world, albedo_rgb: np.ndarray, irradiance_rgb: np.ndarray, textures: DetailTextures,
                  lighting: Lighting, camera: CameraModel, *, cast_stride: int = 2, max_range_m: float = 20.0,
-                 noise_seed: int = 0):
+                 noise_seed: int = 0, warm_factor: float = 0.7):
         self.world = world
         self.camera = camera
         self.lighting = lighting
         self.textures = textures
         self.cast_stride = int(cast_stride)
         self.max_range_m = float(max_range_m)
+        self.warm_factor = float(warm_factor)
+        self._prev = None
         self._lit = (albedo_rgb * irradiance_rgb).reshape(-1, 3).astype(np.float32)
         self._h = world.height_m
         self._hflat = world.height_m.ravel()
@@ -90,8 +103,12 @@ class Renderer:
         self._gamma_lut = (np.linspace(0, 1, 4096, dtype=np.float64) ** (1 / 2.2) * 255.0).astype(np.float32)
 
     # --- ray casting ------------------------------------------------------------------------
-    def cast(self, origin, dirs) -> np.ndarray:
-        """Range (m) along unit ``dirs`` (n, 3) from ``origin`` to the first ground hit; NaN = none."""
+    def cast(self, origin, dirs, warm_start=None) -> np.ndarray:
+        """Range (m) along unit ``dirs`` (n, 3) from ``origin`` to the first ground hit; NaN = none.
+
+        ``warm_start`` (n,) optional: a range at which each ray is believed still above the
+        ground (from the previous, nearby frame); it is checked, and ignored where it is not.
+        """
         n = dirs.shape[0]
         w = self.world
         rows, cols = w.height_m.shape
@@ -113,6 +130,15 @@ class Renderer:
             tx = np.where(dgx > 0, (cols - 1.5 - gx) / dgx, np.where(dgx < 0, (0.5 - gx) / dgx, np.inf))
             ty = np.where(dgy > 0, (rows - 1.5 - gy) / dgy, np.where(dgy < 0, (0.5 - gy) / dgy, np.inf))
         t_end = np.minimum(np.minimum(tx, ty), self.max_range_m)
+        if warm_start is not None:
+            ws = np.asarray(warm_start, dtype=np.float64)
+            cand = np.nonzero(np.isfinite(ws) & (ws > t0) & (ws < t_end))[0]
+            if cand.size:
+                tw = ws[cand]
+                cc = (gx + 0.5 + tw * dgx[cand]).astype(np.intp)
+                rr = (gy + 0.5 + tw * dgy[cand]).astype(np.intp)
+                above = origin[2] + tw * dz[cand] > self._hflat[rr * cols + cc] + 0.02
+                t0[cand[above]] = tw[above]
         idx = np.nonzero(t0 < t_end)[0]
         t = t0[idx].astype(np.float32)
         t_end_a = t_end[idx].astype(np.float32)
@@ -142,7 +168,7 @@ class Renderer:
                 idx, t, t_prev, t_end_a = idx[keep], t[keep], t_prev[keep], t_end_a[keep]
                 dgx_a, dgy_a, dz_a = dgx_a[keep], dgy_a[keep], dz_a[keep]
             t_prev = t
-            t = np.minimum(t * np.float32(1.025) + np.float32(0.015), t_end_a)
+            t = np.minimum(t * np.float32(1.03) + np.float32(0.015), t_end_a)
         rng_out = np.full(n, np.nan)
         if hit_idx:
             hi_idx = np.concatenate(hit_idx)
@@ -150,23 +176,44 @@ class Renderer:
                                            np.concatenate(hit_hi).astype(np.float64))
         return rng_out
 
-    def _refine(self, origin, d, t_lo, t_hi, iterations: int = 5):
+    def _bilinear32(self, x, y):
+        """Bilinear height at float32 world points known to lie inside the grid."""
+        w = self.world
+        cols = w.height_m.shape[1]
+        inv = np.float32(1.0 / w.resolution_m)
+        fc = (x - np.float32(w.origin_xy_m[0])) * inv
+        fr = (y - np.float32(w.origin_xy_m[1])) * inv
+        c0 = fc.astype(np.intp)
+        r0 = fr.astype(np.intp)
+        ac = fc - c0
+        ar = fr - r0
+        i = r0 * cols + c0
+        h = self._hflat
+        h00, h01, h10, h11 = h[i], h[i + 1], h[i + cols], h[i + cols + 1]
+        top = h00 + ac * (h01 - h00)
+        bot = h10 + ac * (h11 - h10)
+        return top + ar * (bot - top)
+
+    def _refine(self, origin, d, t_lo, t_hi, iterations: int = 4):
         """Bisection on the bilinear surface, then one secant step inside the final bracket."""
+        o = origin.astype(np.float32)
+        d = d.astype(np.float32)
+        t_lo = t_lo.astype(np.float32)
+        t_hi = t_hi.astype(np.float32)
+
         def gap(tm):
-            x = origin[0] + tm * d[:, 0]
-            y = origin[1] + tm * d[:, 1]
-            return origin[2] + tm * d[:, 2] - self.world.height_at(x, y)
+            return o[2] + tm * d[:, 2] - self._bilinear32(o[0] + tm * d[:, 0], o[1] + tm * d[:, 1])
 
         for _ in range(iterations):
-            tm = 0.5 * (t_lo + t_hi)
+            tm = np.float32(0.5) * (t_lo + t_hi)
             below = gap(tm) <= 0
             t_hi = np.where(below, tm, t_hi)
             t_lo = np.where(below, t_lo, tm)
         g_lo, g_hi = gap(t_lo), gap(t_hi)
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.clip(g_lo / (g_lo - g_hi), 0.0, 1.0)
-        frac = np.where(np.isfinite(frac), frac, 0.5)
-        return t_lo + frac * (t_hi - t_lo)
+        frac = np.where(np.isfinite(frac), frac, np.float32(0.5))
+        return (t_lo + frac * (t_hi - t_lo)).astype(np.float64)
 
     def _upsample_range(self, r_cast):
         s = self.cast_stride
@@ -192,15 +239,22 @@ class Renderer:
         H, W = cam.height_px, cam.width_px
         T_wc = T_world_body @ cam.T_body_camera
         R, o = T_wc[:3, :3], T_wc[:3, 3]
-        dirs_cast = self._rays_cast.reshape(-1, 3) @ R.T
-        r_cast = self.cast(o, dirs_cast).reshape(self._rays_cast.shape[:2])
+        dirs_cast = _rotate(self._rays_cast.reshape(-1, 3), R)
+        warm = None
+        if self._prev is not None:
+            T_prev, r_prev = self._prev
+            moved = np.linalg.norm(T_prev[:3, 3] - T_wc[:3, 3])
+            turned = np.degrees(np.arccos(np.clip((np.trace(T_prev[:3, :3].T @ R) - 1) / 2, -1, 1)))
+            if moved < 0.3 and turned < 4.0:
+                warm = self.warm_factor * r_prev.ravel()
+        r_cast = self.cast(o, dirs_cast, warm).reshape(self._rays_cast.shape[:2])
+        self._prev = (T_wc, r_cast) if self.warm_factor > 0 else None
         rng_full = self._upsample_range(r_cast)
         rflat = rng_full.ravel()
         ok = np.nonzero(np.isfinite(rflat))[0]
-        Rf = R.T.astype(np.float32)
         rays_ok = self._rays_full32[ok]
         r_ok = rflat[ok].astype(np.float32)
-        pts = rays_ok @ Rf
+        pts = _rotate(rays_ok, R.astype(np.float32))
         pts *= r_ok[:, None]
         pts += o.astype(np.float32)[None, :]
         w = self.world
@@ -224,7 +278,7 @@ class Renderer:
         miss[ok] = False
         if miss.any():
             # sky: brighter toward the horizon
-            sky_dz = (self._rays_full32[miss] @ Rf[:, 2:3])[:, 0]
+            sky_dz = _rotate(self._rays_full32[miss], R.astype(np.float32))[:, 2]
             img[miss] = self._sky_rgb[None, :] * (1.0 - 0.35 * np.clip(sky_dz, 0, 1))[:, None]
         img[ok] = radiance
         img = img.reshape(H, W, 3)

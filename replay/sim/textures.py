@@ -98,22 +98,27 @@ class DetailTextures:
         self.texel_m = texel_m
 
     def sample(self, cls, x_m, y_m, footprint_m, micro_shadow: float) -> np.ndarray:
-        """(n, 3) multiplicative factors at world points for classes ``cls``."""
-        if not hasattr(self, "_flat"):
-            self._flat = [(r.reshape(-1, 3), g.reshape(-1), r.shape[1]) for r, g in zip(self.rgb, self.gap)]
-        level = np.log2(np.maximum(footprint_m, 1e-6) * (1.0 / self.texel_m))
-        level = np.clip(level, 0, len(self.rgb) - 1).astype(np.int8)
-        out = np.empty((cls.shape[0], 3), dtype=np.float32)
-        k = np.float32(micro_shadow * 0.75)
-        for lv, (rgb, gap, size) in enumerate(self._flat):
-            m = np.nonzero(level == lv)[0]
-            if not m.size:
-                continue
-            scale = np.float32(1.0 / (self.texel_m * 2**lv))
-            iu = np.floor(x_m[m] * scale).astype(np.int64) & (size - 1)
-            iv = np.floor(y_m[m] * scale).astype(np.int64) & (size - 1)
-            flat = (cls[m].astype(np.int64) * size + iv) * size + iu
-            out[m] = rgb[flat] * (np.float32(1) - k * gap[flat])[:, None]
+        """(n, 3) multiplicative factors at world points for classes ``cls``.
+
+        The mip level follows the pixel's footprint on the ground; all levels live in one flat
+        table, so the lookup is a single gather.
+        """
+        if not hasattr(self, "_flat_rgb"):
+            sizes = [r.shape[1] for r in self.rgb]
+            self._flat_rgb = np.concatenate([r.reshape(-1, 3) for r in self.rgb])
+            self._flat_gap = np.concatenate([g.reshape(-1) for g in self.gap])
+            self._offsets = np.cumsum([0] + [r.shape[0] * s * s for r, s in zip(self.rgb, sizes)])[:-1].astype(np.int64)
+            self._sizes = np.array(sizes, dtype=np.int64)
+            self._scales = np.array([1.0 / (self.texel_m * 2**lv) for lv in range(len(sizes))], dtype=np.float32)
+        level = np.log2(np.maximum(footprint_m, np.float32(1e-6)) * np.float32(1.0 / self.texel_m))
+        level = np.clip(level, 0, len(self.rgb) - 1).astype(np.intp)
+        size = self._sizes[level]
+        scale = self._scales[level]
+        iu = np.floor(x_m * scale).astype(np.int64) & (size - 1)
+        iv = np.floor(y_m * scale).astype(np.int64) & (size - 1)
+        flat = self._offsets[level] + (cls.astype(np.int64) * size + iv) * size + iu
+        out = self._flat_rgb[flat]
+        out *= (np.float32(1) - np.float32(micro_shadow * 0.75) * self._flat_gap[flat])[:, None]
         return out
 
 

@@ -66,8 +66,8 @@ class VibrationSynth:
         freqs = _MODES_HZ * shift
         keep = freqs < 0.95 * nyq
         freqs = freqs[keep]
-        zeta = rng.uniform(0.008, 0.03, freqs.size)
-        amp = rng.uniform(0.5, 1.0, freqs.size) * (freqs / 1000.0) ** 0.9  # light, stiff structure: high modes ring
+        zeta = rng.uniform(0.012, 0.022, freqs.size)
+        amp = rng.uniform(0.75, 1.0, freqs.size) * (freqs / 1000.0) ** 0.9  # light, stiff structure: high modes ring
         t = np.arange(_IR_LEN) / fs
         ir = np.zeros(_IR_LEN)
         for f, z, a in zip(freqs, zeta, amp):
@@ -87,7 +87,7 @@ class VibrationSynth:
             pulse /= pulse.sum()
             self._ir_imp[k] = np.convolve(pulse, ir)[:_IR_LEN]
             self._noise_mag[k] = _band(self._f_table, *p["band"]) * (0.4 + 0.6 * struct_mag)
-            self.gain_class[k] = float(np.exp(rng.normal(0, 0.10)))
+            self.gain_class[k] = float(np.exp(rng.normal(0, 0.08)))
         # motor brush noise (0.006 rms over its band) plus white sensor noise (0.002 rms)
         motor = _band(self._f_table, 150.0, 2500.0) * (0.6 + 0.4 * struct_mag)
         motor *= 0.004 / np.sqrt(np.mean(motor**2))
