@@ -36,9 +36,12 @@ def _frame(seed: int):
     labels = np.zeros((_H, _W), np.int64)
     labels[:, _W // 3:2 * _W // 3] = 1
     labels[:, 2 * _W // 3:] = 2
-    base = np.array([[170, 160, 140], [190, 120, 70], [90, 110, 50]], float)
-    noise = np.array([4.0, 15.0, 35.0])
-    img = base[labels] + rng.normal(0, 1, (_H, _W, 1)) * noise[labels][..., None]
+    # overlapping colours and textures, so that the SVMs need hundreds of support vectors,
+    # as on real terrain (the baseline's per-pixel cost grows with them, the compiled one not)
+    base = np.array([[150, 135, 115], [165, 125, 90], [120, 120, 80]], float)
+    noise = np.array([18.0, 26.0, 34.0])
+    img = (base[labels] + rng.normal(0, 1, (_H, _W, 1)) * noise[labels][..., None]
+           + rng.normal(0, 10, (_H, _W, 3)))
     img = np.clip(img, 0, 255).astype(np.uint8)
     theta = np.radians(30.0)
     c, s = np.cos(theta), np.sin(theta)
@@ -228,6 +231,7 @@ def run(quick: bool, seed: int) -> dict:
         "baseline_fusion_s": float(base_parts[3]),
         "speedup_x": baseline_s / fast_s,
         "retrain_3_modes_400_per_class_s": retrain_s,
+        "support_vectors": ", ".join(f"{m} {len(v.support_vectors_)}" for m, v in model.svms_.items()),
         "fast_patch_agreement_with_truth": float(
             (np.nan_to_num(fused_fast).argmax(axis=1)[patch_label >= 0] == patch_label[patch_label >= 0]).mean()),
         "repeats": repeats,

@@ -68,6 +68,9 @@ def add_arguments(parser):
                    help="averaging windows (px) of the Haar magnitudes, one per scale")
     t.add_argument("--intensity-windows", default="15",
                    help="windows (px) of the intensity mode's local mean and standard deviation")
+    t.add_argument("--prior-weight", type=float, default=1.0,
+                   help="exponent of the --prior train class frequencies (1 = plain naive Bayes; >1 leans harder on "
+                        "the frequent classes: higher accuracy, lower balanced accuracy)")
     t.add_argument("--seed", type=int, default=0, help="seed of sampling and of LIBSVM's probability CV")
     t.add_argument("--out", type=Path, required=True, help="model file to write")
     _add_patch_rule(t, defaults_from_model=False)
@@ -262,6 +265,8 @@ def _train(args) -> int:
             if ps.patch_label is not None:
                 counts += np.bincount(ps.patch_label[ps.patch_label >= 0], minlength=len(classes))
         prior = (counts + 1.0) / (counts.sum() + len(classes))  # add-one: no class has prior 0
+        prior = prior**args.prior_weight
+        prior /= prior.sum()
     from classifiers.visual import PIXEL_MODES
 
     kernel = {m: (args.kernel if m in PIXEL_MODES else args.patch_kernel) for m in modes}
@@ -273,6 +278,7 @@ def _train(args) -> int:
         "source": source, "patch_px": args.patch_px, "cell_m": args.cell_m, "min_labelled": args.min_labelled,
         "min_purity": args.min_purity, "ignore": args.ignore, "samples_per_class": args.samples_per_class,
         "pixel_rule": args.pixel_rule, "prior": args.prior,
+        "prior_weight": args.prior_weight, "feature_params": {k: list(v) for k, v in feature_params.items()},
     }
     _save(model, args.out)
     counts = ", ".join(f"{m}: {sum(c.values())}" for m, c in model.n_samples_.items())
