@@ -98,6 +98,8 @@ def add_arguments(parser):
     _add_data(p)
     _add_training(p)
     p.add_argument("--folds", type=int, default=5, help="number of folds (whole runs per fold)")
+    p.add_argument("--predictions", metavar="FILE.csv",
+                   help="also write the held-out prediction of every window (predict's columns plus 'fold')")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", metavar="DIR", help="write roc.png and confusion.png into DIR")
 
@@ -112,6 +114,7 @@ def add_arguments(parser):
 # ---------------------------------------------------------------------------------------------
 
 
+SWEEP_THRESHOLDS = (0.75, 0.9, 0.95, 0.975, 0.995)
 AUDIO_MIN_FS_HZ = 1000.0
 AUDIO_WINDOW_S = 1.0
 IMU_WINDOW_S = 5.0
@@ -185,6 +188,13 @@ def _metrics(model_classes, y, proba, threshold):
         "confusion": gated["confusion"],
         "unknown_per_class": gated["unknown_per_class"],
     }
+    # the paper's sweep of the supervisor confidence (DESIGN: 0.75, 0.90, 0.95, 0.975, 0.995)
+    top, right = proba.max(axis=1), proba.argmax(axis=1) == y_idx
+    out["threshold_sweep"] = [
+        {"threshold": t, "coverage": float((top >= t).mean()),
+         "accuracy_of_confident": float(right[top >= t].mean()) if (top >= t).any() else None}
+        for t in SWEEP_THRESHOLDS
+    ]
     return out, y_idx
 
 
@@ -206,6 +216,10 @@ def _print_metrics(m, out=None):
     g = m["gated"]
     acc = "n/a" if g["accuracy_of_confident"] is None else f"{g['accuracy_of_confident']:.4f}"
     print(f"threshold {m['threshold']:g}: {g['coverage']:.1%} of windows confident, accuracy of those {acc}", file=out)
+    sweep = "; ".join(
+        f"{r['threshold']:g}: {r['coverage']:.1%} at {r['accuracy_of_confident']:.3f}" if r["accuracy_of_confident"] is not None
+        else f"{r['threshold']:g}: none" for r in m["threshold_sweep"])
+    print(f"confidence sweep (coverage at accuracy): {sweep}", file=out)
     width = max(len(c) for c in m["classes"])
     print("confusion (rows true, columns predicted):", file=out)
     print(" " * (width + 2) + " ".join(f"{c[:8]:>8s}" for c in m["classes"]), file=out)
@@ -302,7 +316,10 @@ def cross_validate(clf: VibrationClassifier, table, n_folds: int, seed: int, pro
         })
         if progress is not None:
             progress.update(1)
-    return {"classes": classes, "proba": proba, "folds": per_fold}
+    fold_of = np.empty(table.y.size, dtype=np.int64)
+    for f, test in enumerate(folds):
+        fold_of[test] = f
+    return {"classes": classes, "proba": proba, "folds": per_fold, "fold_of_window": fold_of}
 
 
 def _cv(args) -> int:
@@ -325,6 +342,9 @@ def _cv(args) -> int:
     metrics["n_features"] = int(table.X.shape[1])
     if args.plots:
         metrics["plots"] = _plots(args.plots, y_idx, res["proba"], metrics, f"vibration {args.folds}-fold run-grouped CV")
+    if args.predictions:
+        write_predictions_csv(args.predictions, table, res["classes"], res["proba"], clf.threshold, fold=res["fold_of_window"])
+        metrics["predictions"] = str(args.predictions)
     if args.json:
         print(json.dumps(metrics, sort_keys=True))
     else:
@@ -335,6 +355,30 @@ def _cv(args) -> int:
     return 0
 
 
+def write_predictions_csv(path, table, classes, proba, threshold, fold=None) -> np.ndarray:
+    """One row per window (see ``predict``); ``fold`` adds a column. Returns the gated names."""
+    classes = [str(c) for c in classes]
+    conf = proba.max(axis=1)
+    predicted = np.array(classes, dtype=object)[proba.argmax(axis=1)]
+    predicted[conf < threshold] = UNKNOWN
+    has_truth = bool(table.labelled.any())
+    header = ["source", "t_start_s", "t_end_s"] + (["fold"] if fold is not None else [])
+    header += (["true"] if has_truth else []) + ["predicted", "confidence"] + [f"p_{c}" for c in classes]
+    with atomic_path(path, suffix=".csv") as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            for i in range(proba.shape[0]):
+                row = [table.source[i], f"{table.t_start_s[i]:.6f}", f"{table.t_end_s[i]:.6f}"]
+                if fold is not None:
+                    row.append(int(fold[i]))
+                if has_truth:
+                    row.append(table.y[i])
+                row += [predicted[i], f"{conf[i]:.9g}"] + [f"{v:.9g}" for v in proba[i]]
+                w.writerow(row)
+    return predicted
+
+
 def _predict(args) -> int:
     clf = _load_model(args.model)
     sources = _sources(args)
@@ -342,22 +386,7 @@ def _predict(args) -> int:
     _print_notes(table.notes)
     proba = clf.predict_proba(table.X)
     threshold = clf.threshold if args.threshold is None else args.threshold
-    predicted = clf.gate(proba, threshold)
-    has_truth = bool(table.labelled.any())
-    classes = [str(c) for c in clf.classes_]
-    header = ["source", "t_start_s", "t_end_s"] + (["true"] if has_truth else []) + ["predicted", "confidence"]
-    header += [f"p_{c}" for c in classes]
-    conf = proba.max(axis=1)
-    with atomic_path(args.out, suffix=".csv") as tmp:
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.writer(f)
-            w.writerow(header)
-            for i in range(proba.shape[0]):
-                row = [table.source[i], f"{table.t_start_s[i]:.6f}", f"{table.t_end_s[i]:.6f}"]
-                if has_truth:
-                    row.append(table.y[i])
-                row += [predicted[i], f"{conf[i]:.9g}"] + [f"{v:.9g}" for v in proba[i]]
-                w.writerow(row)
+    predicted = write_predictions_csv(args.out, table, clf.classes_, proba, threshold)
     n_unknown = int((predicted == UNKNOWN).sum())
     print(f"wrote {args.out}: {proba.shape[0]} windows, {n_unknown} below threshold {threshold:g} ('unknown')")
     return 0

@@ -76,9 +76,19 @@ def test_evaluate_json_and_plots(model, folder, tmp_path, capsys):
     assert "balanced accuracy" in capsys.readouterr().out
 
 
-def test_cv_grouped_by_run(folder, capsys):
-    assert main(["vibration", "cv", str(folder), "--folds", "3", "--C-grid", "1", "--coef0-grid", "1", "--json"]) == 0
+def test_cv_grouped_by_run(folder, tmp_path, capsys):
+    pred = tmp_path / "heldout.csv"
+    assert main(["vibration", "cv", str(folder), "--folds", "3", "--C-grid", "1", "--coef0-grid", "1", "--json",
+                 "--predictions", str(pred)]) == 0
     m = json.loads(capsys.readouterr().out)
+    with open(pred, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 45 and {r["fold"] for r in rows} == {"0", "1", "2"}
+    # a run's windows are all in one fold
+    fold_of_source = {}
+    for r in rows:
+        assert fold_of_source.setdefault(r["source"], r["fold"]) == r["fold"]
+    assert [s["threshold"] for s in m["threshold_sweep"]] == [0.75, 0.9, 0.95, 0.975, 0.995]
     assert m["classes"] == ["grass", "rock", "sand"] and m["n"] == 45 and m["n_runs"] == 9
     assert len(m["folds"]) == 3
     runs = [set(f["test_runs"]) for f in m["folds"]]
