@@ -129,3 +129,14 @@ def test_search_on_a_single_run_uses_time_blocks():
     clf.fit(X, y, groups=np.zeros(y.size))
     assert clf.search_groups_ == "time blocks of one run"
     assert len(clf.cv_results_) == 2
+
+
+def test_sklearn_search_backend_scores_like_libsvm():
+    clf, X, y, g = dataset()
+    a = VibrationClassifier(**{**clf.get_params(), "search_backend": "libsvm"}).fit(X, y, groups=g)
+    b = VibrationClassifier(**{**clf.get_params(), "search_backend": "sklearn"}).fit(X, y, groups=g)
+    for ra, rb in zip(a.cv_results_, b.cv_results_):
+        assert (ra["C"], ra["coef0"]) == (rb["C"], rb["coef0"])
+        assert abs(ra["accuracy"] - rb["accuracy"]) <= 0.05
+    with pytest.raises(ValueError, match="'search_backend' parameter"):
+        VibrationClassifier(**{**clf.get_params(), "search_backend": "gpu"}).fit(X, y, groups=g)
