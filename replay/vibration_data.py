@@ -39,6 +39,7 @@ __all__ = [
     "window_labels",
     "window_table",
     "companion_window_means",
+    "companion_names",
 ]
 
 STRADDLE_POLICIES = ("drop", "majority")
@@ -293,7 +294,7 @@ def companion_names(sources) -> list[str]:
     """Companion feature names of the sources (must agree across sources)."""
     names = None
     for src in sources:
-        _, n = companion_window_means(src.companions, np.zeros(1), np.ones(1)) if src.companions else (None, [])
+        n = [f"{prefix}_{c}" for prefix in sorted(src.companions) for c in src.companions[prefix][2]]
         if names is None:
             names = n
         elif n != names:
