@@ -81,8 +81,9 @@ def corrupt_depth(depth_m: np.ndarray, labels: np.ndarray, fx_px: float, rng: np
     hole[:, : int(round(params.border_fraction * W))] = True
     # low-texture holes: blobs of a smooth field, thresholded per class
     field = _blob_field((H, W), rng, max(8, W // 20))
-    sand_q = np.float32(np.quantile(field, 1 - min(0.9, params.sand_hole_fraction * low_texture_boost)))
-    other_q = np.float32(np.quantile(field, 1 - params.other_hole_fraction))
+    sub = field[::3, ::3].ravel()
+    sand_q = np.float32(np.quantile(sub, 1 - min(0.9, params.sand_hole_fraction * low_texture_boost)))
+    other_q = np.float32(np.quantile(sub, 1 - params.other_hole_fraction))
     hole |= (labels == 0) & (field > sand_q)
     hole |= (labels != 0) & (labels != 255) & (field > other_q)
     z[hole] = np.nan

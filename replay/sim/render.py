@@ -61,7 +61,16 @@ class RenderedFrame:
     colour_rgb: np.ndarray  # (H, W, 3) uint8
     depth_m: np.ndarray  # (H, W) float32 true z-depth, NaN = sky
     labels: np.ndarray  # (H, W) uint8 class index, 255 = sky / no ground
-    hit_xyz_m: np.ndarray  # (H, W, 3) float32 world points (NaN = sky)
+    _pts: np.ndarray  # (n_ground, 3) world points of the ground pixels
+    _ground: np.ndarray  # (n_ground,) flat pixel indices
+
+    @property
+    def hit_xyz_m(self) -> np.ndarray:
+        """(H, W, 3) float32 world point seen by each pixel (NaN = sky)."""
+        H, W = self.labels.shape
+        hit = np.full((H * W, 3), np.nan, dtype=np.float32)
+        hit[self._ground] = self._pts
+        return hit.reshape(H, W, 3)
 
 
 class Renderer:
@@ -292,6 +301,4 @@ class Renderer:
         labels = np.full(H * W, UNLABELLED, dtype=np.uint8)
         labels[ok] = cls
         depth = (rng_full * self._zfac_full).astype(np.float32)
-        hit = np.full((H * W, 3), np.nan, dtype=np.float32)
-        hit[ok] = pts
-        return RenderedFrame(colour, depth, labels.reshape(H, W), hit.reshape(H, W, 3))
+        return RenderedFrame(colour, depth, labels.reshape(H, W), pts, ok)

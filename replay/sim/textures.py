@@ -63,12 +63,12 @@ def _sand_tile(rng, s):
 
 def _rock_tile(rng, s):
     grain = 0.09 * _noise(rng, s, 0.7) + 0.05 * _noise(rng, s, 2.5)
-    ridge = np.abs(_noise(rng, s, 6))
-    cracks = np.clip(1 - ridge / 0.12, 0, 1)  # thin dark lines along zero crossings
+    ridge = np.abs(_noise(rng, s, 6)) + 0.6 * np.abs(_noise(rng, s, 3))
+    cracks = np.clip(1 - ridge / 0.08, 0, 1) * (_noise(rng, s, 20) > 0.3)  # short thin dark cracks
     lum = 1 + grain
     orange = 0.06 * _noise(rng, s, 12)
     rgb = np.stack([lum + orange, lum, lum - 1.5 * orange], axis=-1)
-    return rgb, np.clip(0.8 * cracks + 0.2 * np.clip(-grain * 5, 0, 1), 0, 1)
+    return rgb, np.clip(0.6 * cracks + 0.3 * np.clip(-grain * 5, 0, 1), 0, 1)
 
 
 def _grass_tile(rng, s):

@@ -98,7 +98,7 @@ def simulate_traverse(
     traj = simulate_motion(world, rover, float(length_m), float(speed_m_s), rngs["motion"], telemetry_hz)
     tel = telemetry(traj, len(rover.wheel_names), rngs["telemetry"])
     fixes = position_fixes(traj, rngs["fixes"])
-    synth = VibrationSynth(vibration_fs_hz, traj, rngs["vibration"])
+    synth = VibrationSynth(vibration_fs_hz, traj, rngs["vibration"], rover.wheel_radius_m)
     range_params = RangeNoise()
     low_texture = 1.0 + 0.8 * (1.0 - min(light.sun_irradiance, 1.0))  # flat light: less stereo texture
     tm["world_s"] = time.perf_counter() - t0

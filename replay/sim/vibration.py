@@ -4,7 +4,8 @@ A physical-looking, cheap model (self-supervised paper Sec. II.B; vibration sens
 refs. [14, 15]): the microphone on the right-front suspension hears
 
 - grouser impacts, one per grouser passing under the wheel (period from the wheel rate), and
-  random micro-impacts from the ground's texture (rate proportional to speed): on rock, sharp
+  random micro-impacts from the ground's texture (rate proportional to the wheel's rim speed
+  r omega, which rolls and slides over it): on rock, sharp
   (a ~0.1 ms contact) so they ring the rover's structural resonances up to 12 kHz; on sand, soft
   (~2.5 ms contact: only the low modes); on grass, softer still and damped;
 - continuous contact noise: sand's grain hiss, grass's rustle, rock's scraping, each a band of
@@ -55,14 +56,15 @@ def _band(f, lo, hi):
 class VibrationSynth:
     """Stateful block synthesiser for one traverse; call ``block`` for consecutive spans."""
 
-    def __init__(self, fs_hz: float, traj, rng: np.random.Generator):
+    def __init__(self, fs_hz: float, traj, rng: np.random.Generator, wheel_radius_m: float = 0.10):
         self.fs = float(fs_hz)
+        self.wheel_radius_m = float(wheel_radius_m)
         self.traj = traj
         self.rng = rng
         fs = self.fs
         nyq = 0.5 * fs
         # per-log structure: resonances shifted (common + individual), damping and weights
-        shift = (1 + rng.normal(0, 0.03)) * (1 + rng.normal(0, 0.015, _MODES_HZ.size))
+        shift = (1 + rng.normal(0, 0.008)) * (1 + rng.normal(0, 0.004, _MODES_HZ.size))
         freqs = _MODES_HZ * shift
         keep = freqs < 0.95 * nyq
         freqs = freqs[keep]
@@ -87,19 +89,19 @@ class VibrationSynth:
             pulse /= pulse.sum()
             self._ir_imp[k] = np.convolve(pulse, ir)[:_IR_LEN]
             self._noise_mag[k] = _band(self._f_table, *p["band"]) * (0.4 + 0.6 * struct_mag)
-            self.gain_class[k] = float(np.exp(rng.normal(0, 0.08)))
+            self.gain_class[k] = float(np.exp(rng.normal(0, 0.05)))
         # motor brush noise (0.006 rms over its band) plus white sensor noise (0.002 rms)
         motor = _band(self._f_table, 150.0, 2500.0) * (0.6 + 0.4 * struct_mag)
         motor *= 0.004 / np.sqrt(np.mean(motor**2))
         self._motor_mag = np.sqrt(motor**2 + 0.002**2)
-        self.gain = float(np.exp(rng.normal(0, 0.12)))
+        self.gain = float(np.exp(rng.normal(0, 0.05)))
         self.whine_hz_per_rad_s = rng.uniform(1150, 1350)  # ~370 Hz at 0.3 rad/s
         self.pwm_hz = rng.uniform(7600, 8000)
         self.n_grousers = 12
         # slow gain drift and terrain "character" along the wheel track (rough rock, thick grass)
         dur = traj.duration_s + 1.0
         self._drift_t = np.arange(0.0, dur + 20.0, 5.0)
-        self._drift = np.exp(0.12 * _smooth_walk(rng, self._drift_t.size, 4))
+        self._drift = np.exp(0.06 * _smooth_walk(rng, self._drift_t.size, 4))
         self._char_x = np.arange(traj.vib_wheel_x_m.min() - 1, traj.vib_wheel_x_m.max() + 1, 0.1)
         self._char = {k: np.exp(0.35 * _smooth_walk(rng, self._char_x.size, 8)) for k in range(len(TERRAIN_NAMES))}
         # look-alike stretches along the track: pebbles in sand sound like rock, sand-dusted rock
@@ -135,7 +137,8 @@ class VibrationSynth:
         n0 = self._n_done
         t_start, t_end = n0 / fs, (n0 + n) / fs
         tc = (n0 + np.arange(0, n, step) + step / 2) / fs
-        speed = self._envelope(tc, tr.speed_m_s, n, step)
+        # rim speed r omega: a slipping wheel still scrapes the ground at its rim speed
+        speed = self._envelope(tc, tr.omega_rad_s * self.wheel_radius_m, n, step)
         omega = self._envelope(tc, tr.omega_rad_s, n, step)
         wx = np.interp(tc, tr.t_s, tr.vib_wheel_x_m)
         frac_true = {k: np.interp(tc, tr.t_s, tr.contact_fractions[:, k]) for k in range(len(TERRAIN_NAMES))}

@@ -113,6 +113,9 @@ def make_world(
     ``terrains``: terrain names in the order the path crosses them (2-3 of TERRAIN_NAMES).
     The vibration wheel (at body x=``wheel_x_m``, y=``track_y_m``) crosses each in turn.
     """
+    bad = [t for t in terrains if t not in TERRAIN_NAMES]
+    if bad or not terrains:
+        raise ValueError(f"make_world: terrains must be names from {TERRAIN_NAMES}; got {list(terrains)}")
     class_ids = [TERRAIN_NAMES.index(t) for t in terrains]
     present = sorted(set(class_ids))
     res = resolution_m
@@ -151,7 +154,7 @@ def make_world(
     # sand ripples (~12 cm wavelength, a few mm) with a wandering phase
     theta = rng.uniform(0, np.pi)
     phase = 2.5 * smooth_field((rows, cols), res, 1.0, rng)
-    ripple = 0.003 * np.sin(2 * np.pi * (X * np.cos(theta) + Y * np.sin(theta)) / 0.12 + phase)
+    ripple = 0.0015 * np.sin(2 * np.pi * (X * np.cos(theta) + Y * np.sin(theta)) / 0.12 + phase)
     height += ripple.astype(np.float32) * (class_map == SAND)
     del ripple, phase
 
