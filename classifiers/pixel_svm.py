@@ -27,7 +27,7 @@ from classifiers.svm import LibsvmClassifier, class_pairs, pairwise_probabilitie
 
 __all__ = ["PixelSVM", "couple_pairwise"]
 
-_CHUNK = 8192
+_CHUNK = 16384
 
 
 def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) -> np.ndarray:
@@ -35,7 +35,10 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) ->
 
     ``r_pairs[:, p]`` is ``r_ij`` for pair ``p = (i, j)`` in LIBSVM's order. Same updates in
     the same order as LIBSVM, each sample stopping when its error falls below ``0.005 / k``
-    (at most ``max(100, k)`` sweeps). Returns (n, k) float64.
+    (at most ``max(100, k)`` sweeps); the divisions by ``1 + diff`` are multiplications by its
+    reciprocal, so results differ from LIBSVM's in the last bits only. Samples are processed in
+    cache-sized chunks; stopped samples are dropped once they are a quarter of a chunk.
+    Returns (n, k) float64.
     """
     r_pairs = np.asarray(r_pairs, dtype=np.float64)
     k = int(n_classes)
@@ -66,33 +69,53 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) ->
                 Q[t, j] = -rr[j][t] * rr[t][j]
                 Q[j, t] = Q[t, j]
         p = np.full((k, m), 1.0 / k)
-        index = np.arange(start, stop)
+        index = np.arange(start, stop)  # samples still iterating (columns of Q, p)
+        done = np.zeros(m, dtype=bool)  # stopped but not yet dropped from the arrays
         for _ in range(max_iter):
-            Qp = np.einsum("tjm,jm->tm", Q, p)
-            pQp = np.einsum("tm,tm->m", p, Qp)
-            dev = np.abs(Qp - pQp)
-            err = dev[0]
+            Qp = Q[:, 0] * p[0]
+            for j in range(1, k):
+                Qp += Q[:, j] * p[j]
+            pQp = p[0] * Qp[0]
             for t in range(1, k):
-                err = np.maximum(err, dev[t])  # elementwise: max over axis 0 is slow in numpy
+                pQp += p[t] * Qp[t]
+            err = np.abs(Qp[0] - pQp)
+            for t in range(1, k):
+                np.maximum(err, np.abs(Qp[t] - pQp), out=err)
             stopped = err < eps
-            if stopped.any():
-                out[:, index[stopped]] = p[:, stopped]
-                going = ~stopped
-                if not going.any():
+            newly = stopped & ~done
+            if newly.any():
+                out[:, index[newly]] = p[:, newly]
+                done |= newly
+                n_done = int(done.sum())
+                if n_done == done.size:
                     index = index[:0]
                     break
-                index, Q, p, Qp, pQp = index[going], Q[:, :, going], p[:, going], Qp[:, going], pQp[going]
+                if n_done * 4 >= done.size:  # drop stopped samples once they are a quarter
+                    going = ~done
+                    index, Q, p, Qp, pQp = index[going], Q[:, :, going], p[:, going], Qp[:, going], pQp[going]
+                    done = np.zeros(index.size, dtype=bool)
             for t in range(k):
                 Qtt = Q[t, t]
-                diff = (pQp - Qp[t]) / Qtt
+                diff = pQp - Qp[t]
+                diff /= Qtt
                 p[t] += diff
-                one_plus = 1.0 + diff
-                pQp = (pQp + diff * (diff * Qtt + 2.0 * Qp[t])) / one_plus / one_plus
+                inv = diff + 1.0
+                np.reciprocal(inv, out=inv)
+                # LIBSVM: pQp = (pQp + diff * (diff * Qtt + 2 Qp[t])) / (1 + diff) / (1 + diff)
+                tmp = diff * Qtt
+                tmp += 2.0 * Qp[t]
+                tmp *= diff
+                tmp += pQp
+                tmp *= inv
+                tmp *= inv
+                pQp = tmp
                 Qp += diff * Q[t]
-                Qp /= one_plus
-                p /= one_plus
-        if index.size:
-            out[:, index] = p
+                Qp *= inv
+                p *= inv
+            # samples that stopped keep iterating until dropped; their output is already written
+        if index.size:  # reached max_iter (LIBSVM warns and returns p as it is)
+            live = ~done
+            out[:, index[live]] = p[:, live]
     return out.T
 
 
@@ -165,10 +188,20 @@ class PixelSVM:
             dec += Y.sum(axis=1)
         return dec.T
 
-    def predict_proba(self, X) -> np.ndarray:
-        """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding."""
-        r = pairwise_probabilities(self.decision_function(X), self.probA_, self.probB_)
-        return couple_pairwise(r, len(self.classes_))
+    def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
+        """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding.
+
+        Samples are processed in chunks of ``chunk`` so that every intermediate array stays in
+        the CPU cache (the whole path is memory-bound otherwise).
+        """
+        X = self._check(X)
+        k = len(self.classes_)
+        out = np.empty((X.shape[0], k))
+        for start in range(0, X.shape[0], chunk):
+            part = X[start:start + chunk]
+            r = pairwise_probabilities(self.decision_function(part), self.probA_, self.probB_)
+            out[start:start + part.shape[0]] = couple_pairwise(r, k, chunk=chunk)
+        return out
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:
         """(H, W, k) probabilities from an (H, W, d) feature image."""

@@ -51,7 +51,8 @@ def _frame(seed: int):
     cam = CameraModel(_W, _H, 500.0, 500.0, _W / 2, _H / 2, T)
     d = cam.rays_camera() @ T[:3, :3].T
     depth = np.where(d[..., 2] < -1e-3, -0.9 / np.minimum(d[..., 2], -1e-3), np.nan)
-    depth *= 1.0 + rng.normal(0, 0.005, depth.shape)
+    roughness = np.array([0.002, 0.02, 0.008])  # relative range noise: smooth sand, rough rock, grass
+    depth *= 1.0 + rng.normal(0, 1, depth.shape) * roughness[labels]
     depth[rng.random(depth.shape) < 0.01] *= 0.3  # outliers
     depth[depth > 20] = np.nan
     return img, depth.astype(np.float32), labels, cam
