@@ -53,13 +53,19 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     idx = idx.reshape(-1)
     if idx.size and idx.max() >= n_patches:
         raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
-    use = (idx >= 0) & np.isfinite(p).all(axis=1)
-    idx_u = idx[use]
-    logp = log_likelihoods(p[use], floor)
+    if np.isfinite(p).all():  # the usual case: no per-row check (slow along a short axis)
+        use = idx >= 0
+    else:
+        use = (idx >= 0) & np.isfinite(p).all(axis=1)
+    if use.all():
+        idx_u, logp = idx, log_likelihoods(p, floor)
+    else:
+        idx_u, logp = idx[use], log_likelihoods(p[use], floor)
     counts = np.bincount(idx_u, minlength=n_patches).astype(np.int64)
     sums = np.empty((n_patches, k))
+    logp_t = np.ascontiguousarray(logp.T)  # one contiguous row per class for bincount
     for c in range(k):
-        sums[:, c] = np.bincount(idx_u, weights=logp[:, c], minlength=n_patches)
+        sums[:, c] = np.bincount(idx_u, weights=logp_t[c], minlength=n_patches)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = sums / counts[:, None]
     out[counts == 0] = np.nan

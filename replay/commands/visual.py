@@ -27,6 +27,16 @@ def _add_split(p):
                    help="use all images, or one side of a seeded split by image (same --split-* on train and evaluate)")
     p.add_argument("--split-fraction", type=float, default=0.25, help="fraction of images in the test side of --split")
     p.add_argument("--split-seed", type=int, default=0, help="seed of the split by image")
+    p.add_argument("--inner-split", choices=("all", "train", "validation"), default="all",
+                   help="split the --split side once more (for choosing settings by validation inside the training part)")
+    p.add_argument("--inner-fraction", type=float, default=0.25, help="fraction of images in the validation side")
+    p.add_argument("--inner-seed", type=int, default=1, help="seed of the inner split")
+
+
+def _select(items, args):
+    items = split_items(items, args.split, args.split_fraction, args.split_seed)
+    inner = {"all": "all", "train": "train", "validation": "test"}[args.inner_split]
+    return split_items(items, inner, args.inner_fraction, args.inner_seed)
 
 
 def _add_patch_rule(p, defaults_from_model: bool):
@@ -236,7 +246,7 @@ def _train(args) -> int:
         if args.labels is None or args.classes is None:
             raise ValueError("--images needs --labels and --classes")
         classes = [c.strip() for c in args.classes.split(",") if c.strip()]
-        items = split_items(vd.find_images(args.images, args.labels), args.split, args.split_fraction, args.split_seed)
+        items = _select(vd.find_images(args.images, args.labels), args)
         if not items:
             raise ValueError(f"{args.images}: no images in the '{args.split}' split")
         first, gray = vd.read_image(items[0].image_path)
@@ -249,7 +259,8 @@ def _train(args) -> int:
                 yield vd.image_patches(it, len(classes), args.patch_px, args.ignore, args.min_labelled, args.min_purity)
 
         source = {"images": str(args.images), "labels": str(args.labels), "n_images": len(items), "split": args.split,
-                  "split_fraction": args.split_fraction, "split_seed": args.split_seed}
+                  "split_fraction": args.split_fraction, "split_seed": args.split_seed, "inner_split": args.inner_split,
+                  "inner_fraction": args.inner_fraction, "inner_seed": args.inner_seed}
     feature_params = {"texture_scales_px": _ints(args.texture_scales, "--texture-scales"),
                       "texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
                       "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows")}
@@ -324,7 +335,7 @@ def _evaluate(args) -> int:
     patch_px = args.patch_px or info.get("patch_px", 32)
     min_lab = args.min_labelled if args.min_labelled is not None else info.get("min_labelled", 0.5)
     min_pur = args.min_purity if args.min_purity is not None else info.get("min_purity", 0.5)
-    items = split_items(vd.find_images(args.images, args.labels), args.split, args.split_fraction, args.split_seed)
+    items = _select(vd.find_images(args.images, args.labels), args)
     if not items:
         raise ValueError(f"{args.images}: no images in the '{args.split}' split")
     y_true, fused, per_mode = [], [], {m: [] for m in model.trained_modes_}
