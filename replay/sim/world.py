@@ -130,18 +130,23 @@ def make_world(
     segments = _segments(length_m, class_ids, rng, wheel_x_m)
 
     # --- terrain classes: arg-max of smooth potentials, with a bonus along the path
-    near_path = np.exp(-((Y - track_y_m) / 2.0) ** 2).astype(np.float32)
+    # the path bonus is domain-warped (by up to ~1 m) so that boundaries wander naturally
+    warp_x = 0.7 * smooth_field((rows, cols), res, 2.5, rng) * smoothstep((np.abs(Y - track_y_m) - 0.3) / 1.5)
+    warp_y = 0.8 * smooth_field((rows, cols), res, 3.0, rng)
+    near_path = np.exp(-((Y - track_y_m + warp_y) / 2.0) ** 2).astype(np.float32)
+    XW = X + warp_x  # wheel track itself (|y - track| < 0.3 m) is not warped along x
     potentials = np.full((len(TERRAIN_NAMES), rows, cols), -np.inf, dtype=np.float32)
     for c in present:
-        pot = fractal_field((rows, cols), res, (1.2, 3.0, 7.0), (0.35, 0.6, 1.0), rng)
+        pot = fractal_field((rows, cols), res, (0.6, 1.5, 4.0, 9.0), (0.25, 0.45, 0.7, 1.0), rng)
         if c == SAND:
             pot += 0.6  # beach: sand is the background
-        along = np.zeros(cols, dtype=np.float32)
+        along = np.zeros((rows, cols), dtype=np.float32)
         for xa, xb, cid in segments:
             if cid == c:
                 edge = 0.25
-                along = np.maximum(along, smoothstep((xs - xa) / edge + 0.5) * smoothstep((xb - xs) / edge + 0.5))
-        potentials[c] = pot + 3.5 * along[None, :] * near_path
+                along = np.maximum(along, smoothstep((XW - xa) / edge + 0.5) * smoothstep((xb - XW) / edge + 0.5))
+        potentials[c] = pot + 3.5 * along * near_path
+    del warp_x, warp_y, XW
     class_map = np.argmax(potentials, axis=0).astype(np.uint8)
     del potentials
 
