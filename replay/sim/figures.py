@@ -79,14 +79,15 @@ def fig_frame(out: Path, seed: int):
     plt.close(fig)
 
     # world map
-    fig, ax = plt.subplots(2, 1, figsize=(12, 6.5), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(10, 10), sharex=True, constrained_layout=True)
     ext = [world.origin_xy_m[0], world.origin_xy_m[0] + world.shape[1] * world.resolution_m,
            world.origin_xy_m[1], world.origin_xy_m[1] + world.shape[0] * world.resolution_m]
     ax[0].imshow(_label_rgb(world.class_map[::4, ::4]), origin="lower", extent=ext)
     ax[0].plot([0, 20], [0, 0], "k--", lw=1)
     ax[0].set_title("terrain map (sand, rock, grass) and the 20 m path (dashed)")
     im = ax[1].imshow(world.height_m[::4, ::4], origin="lower", extent=ext, cmap="terrain")
-    fig.colorbar(im, ax=ax, fraction=0.02, label="height (m)")
+    fig.colorbar(im, ax=ax[1], fraction=0.03, label="height (m)")
+    ax[1].set_title("heightmap")
     ax[1].set_xlabel("world x (m)")
     for a in ax:
         a.set_ylabel("y (m)")
