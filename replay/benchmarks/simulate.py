@@ -3,13 +3,15 @@
 Full mode simulates the 35 m, 640x480 traverse once (about 1170 s of driving, ~590 frames,
 ~52 M vibration samples) and reports the total wall and CPU time with the breakdown into world
 building, rendering (ray casting + shading + range corruption), vibration synthesis and writing
-(PNG, FLAC, CSV). Quick mode simulates a 3 m traverse three times and reports medians. The
+(PNG, FLAC, CSV). Quick mode simulates a 3 m traverse three times and reports medians. ``peak_rss_mb`` is the
+process's peak resident memory (the whole run, including the benchmark's own imports). The
 baseline, run side by side, is a fixed numpy workload of the same kind (a 640x480 float32
 gather-and-blend repeated), so a loaded machine shows up as a lower baseline rate too.
 """
 
 from __future__ import annotations
 
+import resource
 import statistics
 import tempfile
 import time
@@ -71,6 +73,7 @@ def run(quick: bool, seed: int) -> dict:
         "vibration_s": med("vibration_s"),
         "writing_s": med("writing_s"),
         "realtime_factor": summary["duration_s"] / wall,
+        "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
         "baseline_s": statistics.median(baselines),
         "goal_s": 120.0 if not quick else None,
         "within_goal": (wall <= 120.0) if not quick else None,

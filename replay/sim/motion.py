@@ -120,7 +120,7 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     omega0 = speed_m_s / r
     tau = 6.0
     x, s_est = 0.0, 0.0
-    n_max = int(np.ceil(length_m / speed_m_s * 1.6 / dt)) + 10
+    n_max = int(np.ceil(length_m / speed_m_s * 5.0 / dt)) + 10  # room for long stalls on steep rock
     X = np.empty(n_max)
     OM = np.empty(n_max)
     V = np.empty(n_max)
