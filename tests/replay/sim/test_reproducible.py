@@ -52,3 +52,16 @@ def test_log_reads_back_with_provenance(tiny_logs):
     assert summary["n_frames"] == len(log.frames)
     t0, samples = log.vibration(0.0, 1.0)
     assert samples.shape == (22050, 1) and 0 < float(abs(samples).max()) < 1.0
+
+
+def test_ground_truth_terrain_is_the_map_under_the_vibration_wheel(tiny_logs):
+    a, _, _ = tiny_logs
+    log = TraverseLog.open(a)
+    gt, tm = log.ground_truth(), log.terrain_map()
+    wheel = log.rover.wheel_position(log.rover.vibration_wheel)
+    x = gt["x_m"] + wheel[0]
+    y = gt["y_m"] + wheel[1]
+    res, (x0, y0) = float(tm["resolution_m"]), tm["origin_xy_m"]
+    under = tm["class_map"][((y - y0) / res).round().astype(int), ((x - x0) / res).round().astype(int)]
+    assert (under == gt["terrain"]).mean() > 0.9
+    assert set(gt["terrain"].astype(int)) == {0, 1}  # sand and rock, as asked
