@@ -88,8 +88,11 @@ def add_arguments(parser):
 
     e = sub.add_parser("evaluate", help="per-patch accuracy, balanced accuracy and ROC AUC on labelled images")
     e.add_argument("--model", type=Path, required=True, help="model file written by `tortoise visual train`")
-    e.add_argument("--images", type=Path, required=True, help="folder of images")
-    e.add_argument("--labels", type=Path, required=True, help="folder of label images (same stems)")
+    e.add_argument("--images", type=Path, help="folder of images")
+    e.add_argument("--labels", type=Path, help="folder of label images (same stems)")
+    e.add_argument("--log", type=Path, help="traverse log instead of --images/--labels (patches = ground cells)")
+    e.add_argument("--frames", help="frames of --log: 'all' or indices like 0,4,10-20 (default all labelled)")
+    e.add_argument("--cell-m", type=float, default=None, help="ground cell side for --log (default: the model's)")
     e.add_argument("--ignore", type=int, default=255, help="label value meaning unlabelled")
     e.add_argument("--patch-px", type=int, default=None, help="tile side in px (default: the model's)")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -335,29 +338,51 @@ def _evaluate(args) -> int:
     patch_px = args.patch_px or info.get("patch_px", 32)
     min_lab = args.min_labelled if args.min_labelled is not None else info.get("min_labelled", 0.5)
     min_pur = args.min_purity if args.min_purity is not None else info.get("min_purity", 0.5)
-    items = _select(vd.find_images(args.images, args.labels), args)
-    if not items:
-        raise ValueError(f"{args.images}: no images in the '{args.split}' split")
+    if (args.log is None) == (args.images is None) or (args.images is not None and args.labels is None):
+        raise ValueError("give either --images and --labels, or --log")
+    if args.log is not None:
+        from replay.log_reader import TraverseLog
+
+        log = TraverseLog.open(args.log)
+        if list(log.terrain_names) != classes:
+            raise ValueError(f"{args.log}: terrain names {list(log.terrain_names)} differ from the model's classes {classes}")
+        frames = _parse_frames(args.frames, [r.index for r in log.frames if r.labels])
+        cell_m = args.cell_m or info.get("cell_m", 0.2)
+        sources = [(f"frame {i}", lambda i=i: vd.log_frame_patches(log, i, cell_m, min_lab, min_pur)) for i in frames]
+        n_items = len(frames)
+    else:
+        items = _select(vd.find_images(args.images, args.labels), args)
+        if not items:
+            raise ValueError(f"{args.images}: no images in the '{args.split}' split")
+        sources = [(str(it.image_path), lambda it=it: vd.image_patches(it, len(classes), patch_px, args.ignore, min_lab, min_pur))
+                   for it in items]
+        n_items = len(items)
     y_true, fused, per_mode = [], [], {m: [] for m in model.trained_modes_}
-    for it in tqdm(items, desc="images", disable=None, file=sys.stderr, leave=False):
-        ps = vd.image_patches(it, len(classes), patch_px, args.ignore, min_lab, min_pur)
+    for name, load in tqdm(sources, desc="images", disable=None, file=sys.stderr, leave=False):
+        ps = load()
         if "colour" in model.trained_modes_ and ps.grayscale:
-            raise ValueError(f"{it.image_path}: grayscale image, but the model uses the colour mode")
-        proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, return_modes=True)
+            raise ValueError(f"{name}: grayscale image, but the model uses the colour mode")
+        proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, points_m=ps.points_m,
+                                           return_modes=True)
         ok = (ps.patch_label >= 0) & np.isfinite(proba).all(axis=1)
         y_true.append(ps.patch_label[ok])
         fused.append(proba[ok])
         for m in per_mode:
-            per_mode[m].append(modes[m][ok])
+            per_mode[m].append(modes[m][ok] if m in modes else np.full((int(ok.sum()), len(classes)), np.nan))
     y = np.concatenate(y_true)
     if y.size == 0:
         raise ValueError("no labelled patches to evaluate (check --labels, --min-labelled, --min-purity)")
     P = np.concatenate(fused)
     metrics = classification_metrics(y, P, classes)
-    mode_auc = {m: classification_metrics(y, np.concatenate(v), classes)["roc_auc"] for m, v in per_mode.items()}
-    mode_acc = {m: float((np.concatenate(v).argmax(axis=1) == y).mean()) for m, v in per_mode.items()}
+    mode_auc, mode_acc = {}, {}
+    for m, v in per_mode.items():
+        pm = np.concatenate(v)
+        seen = np.isfinite(pm).all(axis=1)  # geometry is missing for cells with too few points
+        if seen.any():
+            mode_auc[m] = classification_metrics(y[seen], pm[seen], classes)["roc_auc"]
+            mode_acc[m] = float((pm[seen].argmax(axis=1) == y[seen]).mean())
     result = {
-        "model": str(args.model), "n_images": len(items), "n_patches": int(y.size), "patch_px": patch_px,
+        "model": str(args.model), "n_images": n_items, "n_patches": int(y.size), "patch_px": patch_px,
         "classes": classes, "patch_accuracy": metrics["accuracy"], "balanced_accuracy": metrics["balanced_accuracy"],
         "roc_auc": metrics["roc_auc"], "confusion": metrics["confusion"],
         "class_counts": {c: int((y == i).sum()) for i, c in enumerate(classes)},
@@ -368,12 +393,16 @@ def _evaluate(args) -> int:
         save_roc_png(y, P, classes, args.plots / "roc_fused.png", title="Visual classifier, fused (per patch)")
         save_confusion_png(metrics["confusion"], classes, args.plots / "confusion_fused.png")
         for m, v in per_mode.items():
-            save_roc_png(y, np.concatenate(v), classes, args.plots / f"roc_{m}.png", title=f"Visual classifier, {m} mode")
+            pm = np.concatenate(v)
+            seen = np.isfinite(pm).all(axis=1)
+            if seen.any():
+                save_roc_png(y[seen], pm[seen], classes, args.plots / f"roc_{m}.png", title=f"Visual classifier, {m} mode")
         result["plots"] = str(args.plots)
     if args.json:
         print(json.dumps(result, sort_keys=True))
         return 0
-    print(f"{result['n_patches']} labelled patches in {len(items)} images ({patch_px} px tiles), modes {', '.join(result['modes'])}")
+    what = "ground cells" if args.log is not None else f"{patch_px} px tiles"
+    print(f"{result['n_patches']} labelled patches in {n_items} images ({what}), modes {', '.join(result['modes'])}")
     print(f"patch accuracy     {result['patch_accuracy']:.4f}")
     print(f"balanced accuracy  {result['balanced_accuracy']:.4f}")
     for c in classes:

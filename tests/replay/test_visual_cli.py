@@ -133,6 +133,11 @@ def test_train_from_a_traverse_log(tmp_path, capsys):
                  "--out", str(tmp_path / "m.pkl")]) == 0
     out = capsys.readouterr().out
     assert "colour, texture, geometry" in out
+    assert main(["visual", "evaluate", "--model", str(tmp_path / "m.pkl"), "--log", str(log), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["n_images"] == 2 and result["n_patches"] > 10
+    assert set(result["mode_roc_auc"]) == {"colour", "texture", "geometry"}
+    assert result["patch_accuracy"] >= 0.9  # sand and rock differ in colour and texture
 
 
 def _ai4mars() -> Path | None:
