@@ -71,13 +71,17 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) ->
         p = np.full((k, m), 1.0 / k)
         index = np.arange(start, stop)  # samples still iterating (columns of Q, p)
         done = np.zeros(m, dtype=bool)  # stopped but not yet dropped from the arrays
+        # LIBSVM recomputes Qp and pQp from p at every iteration "for numerical accuracy"; here
+        # they are computed once and then carried by the sweep's own update formulas, which
+        # agree to rounding (1e-16): only a sample whose error lies within rounding of eps could
+        # stop one sweep earlier or later.
+        Qp = Q[:, 0] * p[0]
+        for j in range(1, k):
+            Qp += Q[:, j] * p[j]
+        pQp = p[0] * Qp[0]
+        for t in range(1, k):
+            pQp += p[t] * Qp[t]
         for _ in range(max_iter):
-            Qp = Q[:, 0] * p[0]
-            for j in range(1, k):
-                Qp += Q[:, j] * p[j]
-            pQp = p[0] * Qp[0]
-            for t in range(1, k):
-                pQp += p[t] * Qp[t]
             err = np.abs(Qp[0] - pQp)
             for t in range(1, k):
                 np.maximum(err, np.abs(Qp[t] - pQp), out=err)
