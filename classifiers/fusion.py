@@ -53,19 +53,18 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     idx = idx.reshape(-1)
     if idx.size and idx.max() >= n_patches:
         raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
-    if np.isfinite(p).all():  # the usual case: no per-row check (slow along a short axis)
-        use = idx >= 0
-    else:
-        use = (idx >= 0) & np.isfinite(p).all(axis=1)
-    if use.all():
-        idx_u, logp = idx, log_likelihoods(p, floor)
-    else:
-        idx_u, logp = idx[use], log_likelihoods(p[use], floor)
-    counts = np.bincount(idx_u, minlength=n_patches).astype(np.int64)
+    # pixels in no patch, or without finite probabilities, go to an extra bin that is dropped
+    # (cheaper than copying the used pixels out)
+    use = idx >= 0
+    if not np.isfinite(p).all():  # rare: checking per row is slow along a short axis
+        use &= np.isfinite(p).all(axis=1)
+        p = np.where(use[:, None], p, 1.0)
+    bins = np.where(use, idx, n_patches)
+    logp_t = log_likelihoods(np.ascontiguousarray(p.T), floor)  # one contiguous row per class
+    counts = np.bincount(bins, minlength=n_patches + 1)[:n_patches].astype(np.int64)
     sums = np.empty((n_patches, k))
-    logp_t = np.ascontiguousarray(logp.T)  # one contiguous row per class for bincount
     for c in range(k):
-        sums[:, c] = np.bincount(idx_u, weights=logp_t[c], minlength=n_patches)
+        sums[:, c] = np.bincount(bins, weights=logp_t[c], minlength=n_patches + 1)[:n_patches]
     with np.errstate(invalid="ignore", divide="ignore"):
         out = sums / counts[:, None]
     out[counts == 0] = np.nan

@@ -339,10 +339,13 @@ class VisualClassifier:
 
     def predict_proba_patches(self, patch_index, n_patches: int, pixel_features: dict | None = None,
                               patch_features: dict | None = None, return_modes: bool = False):
-        """(n_patches, k) fused probabilities (NaN rows for patches no mode could see).
+        """(n_patches, k) fused probabilities (NaN rows for patches no mode could see: an empty
+        patch has no likelihood, and is reported as such rather than guessed).
 
         With ``return_modes`` also returns {mode: (n_patches, k) probabilities} per mode.
         """
+        if int(n_patches) != n_patches or n_patches < 1:
+            raise ValueError(f"n_patches must be a positive integer (a frame with no patch has nothing to classify); got {n_patches}")
         per_mode = self.mode_log_likelihoods(patch_index, n_patches, pixel_features, patch_features)
         if not per_mode:
             raise ValueError(

@@ -110,3 +110,12 @@ def test_bad_input_is_a_clear_error(fitted):
         model.predict_proba_patches(np.zeros((4, 4), int), 1, pixel_features=pixel_features(img, ["colour"]))
     with pytest.raises(ValueError, match="no input"):
         model.predict_proba_patches(np.zeros((4, 4), int), 1)
+    with pytest.raises(ValueError, match="n_patches must be a positive"):
+        model.predict_proba_patches(np.full((48, 48), -1), 0, pixel_features=pixel_features(img, ["colour"]))
+
+
+def test_empty_patch_is_nan_not_a_guess(fitted):
+    model, img, _ = fitted
+    idx, _ = tile_patch_index(48, 48, 16)
+    proba = model.predict_image(img, idx, 10)  # patch 9 has no pixels
+    assert np.isnan(proba[9]).all() and np.isfinite(proba[:9]).all()
