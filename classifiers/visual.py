@@ -328,8 +328,14 @@ class VisualClassifier:
                     raise ValueError(
                         f"{mode} features {f.shape} do not match patch_index {patch_index.shape} (expected (H, W, d))"
                     )
-                proba = self.predict_proba_pixels(mode, f)
-                out[mode], _ = patch_log_likelihoods(proba, patch_index, n_patches, self.floor)
+                inside = patch_index.reshape(-1) >= 0
+                if inside.all():
+                    proba = self.predict_proba_pixels(mode, f)
+                    out[mode], _ = patch_log_likelihoods(proba, patch_index, n_patches, self.floor)
+                else:  # only pixels that belong to a patch need probabilities (sky, range holes)
+                    rows = f.reshape(-1, f.shape[-1])[inside]
+                    proba = self.predict_proba_pixels(mode, rows)
+                    out[mode], _ = patch_log_likelihoods(proba, patch_index.reshape(-1)[inside], n_patches, self.floor)
             elif mode in PATCH_MODES and mode in patch_features:
                 f = np.asarray(patch_features[mode], dtype=np.float64)
                 if f.shape[0] != n_patches:

@@ -119,3 +119,17 @@ def test_empty_patch_is_nan_not_a_guess(fitted):
     idx, _ = tile_patch_index(48, 48, 16)
     proba = model.predict_image(img, idx, 10)  # patch 9 has no pixels
     assert np.isnan(proba[9]).all() and np.isfinite(proba[:9]).all()
+
+
+def test_pixels_outside_patches_do_not_change_the_result(fitted):
+    from classifiers.fusion import patch_log_likelihoods
+
+    model, img, _ = fitted
+    idx, _ = tile_patch_index(48, 48, 16)
+    idx = idx.copy()
+    idx[:5] = -1  # e.g. sky or no range
+    feats = pixel_features(img, ["texture"])
+    got = model.mode_log_likelihoods(idx, 9, pixel_features=feats)["texture"]
+    full = model.predict_proba_pixels("texture", feats["texture"])
+    expected, _ = patch_log_likelihoods(full, idx, 9, model.floor)
+    np.testing.assert_allclose(got, expected, atol=1e-12)
