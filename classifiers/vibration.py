@@ -21,7 +21,7 @@ folds), with fast no-probability LIBSVM models (``search_backend="sklearn"`` use
 which embeds the same solver) trained on at most ``cv_max_windows`` windows per fold
 (a seeded, class-stratified subsample), scores pooled held-out accuracy, keeps the best point
 (ties: smaller C, then smaller coef0), and refits the probability model on all windows. With a
-single run (one traverse log) the search holds out contiguous time blocks of it instead
+single run (one traverse log) the search holds out interleaved time blocks of it instead
 (``search_groups_`` says which).
 """
 
@@ -374,13 +374,17 @@ class VibrationClassifier:
             n_groups = np.unique(groups).size
             self.search_groups_ = "runs"
             if n_groups < 2:
-                # one run only: hold out contiguous blocks of it (rows are in time order)
+                # one run only: hold out interleaved blocks of it (rows are in time order). A
+                # traverse crosses its terrains one after another, so one contiguous block per
+                # fold would hold out whole terrains; 4 blocks per fold, dealt round-robin, keep
+                # every terrain on both sides while neighbouring windows mostly stay together.
                 n_blocks = min(int(self.cv_folds), X.shape[0] // 2)
                 if n_blocks < 2:
                     raise ValueError("the hyper-parameter search needs at least 4 windows")
-                groups = (np.arange(X.shape[0]) * n_blocks) // X.shape[0]
+                block = (np.arange(X.shape[0]) * (4 * n_blocks)) // X.shape[0]
+                groups = block % n_blocks
                 n_groups = n_blocks
-                self.search_groups_ = "time blocks of one run"
+                self.search_groups_ = "interleaved time blocks of one run"
             folds = grouped_folds(groups, min(int(self.cv_folds), n_groups), seed=int(self.random_state))
             rng = np.random.default_rng(int(self.random_state))
             splits = []

@@ -127,7 +127,7 @@ def test_multichannel_and_extra_features():
 def test_search_on_a_single_run_uses_time_blocks():
     clf, X, y, g = dataset(n_runs=1)
     clf.fit(X, y, groups=np.zeros(y.size))
-    assert clf.search_groups_ == "time blocks of one run"
+    assert clf.search_groups_ == "interleaved time blocks of one run"
     assert len(clf.cv_results_) == 2
 
 
