@@ -107,7 +107,7 @@ class VibrationSynth:
         # look-alike stretches along the track: pebbles in sand sound like rock, sand-dusted rock
         # and thin grass over sand sound like sand (the label stays the true terrain)
         self._mimic = {0: 1, 1: 0, 2: 0}
-        self._mimic_amount = {k: 0.8 / (1 + np.exp(-5.0 * (_smooth_walk(rng, self._char_x.size, 6) - 1.5)))
+        self._mimic_amount = {k: 0.8 / (1 + np.exp(-5.0 * (_smooth_walk(rng, self._char_x.size, 6) - 1.3)))
                               for k in range(len(TERRAIN_NAMES))}
         self._tail = np.zeros(_IR_LEN - 1)
         self._mag_cache = {}
