@@ -9,25 +9,231 @@ features, so every pairwise decision value collapses to
 with ``A_p = gamma^2 sum_s w_sp sv_s sv_s^T``, ``b_p = 2 gamma coef0 sum_s w_sp sv_s`` and
 ``c_p = coef0^2 sum_s w_sp - rho_p`` (``w`` = :meth:`LibsvmClassifier.pair_weights`). A linear
 kernel (or a degree-1 polynomial) collapses to ``b_p^T z + c_p``. The cost per pixel is then
-independent of the number of support vectors.
+independent of the number of support vectors: one matrix product of the pair coefficients with
+the rows ``[z, 1, z_i z_j (i <= j)]``, in float64.
 
 Probabilities follow LIBSVM's ``svm_predict_probability`` exactly: Platt sigmoids per pair
-(:func:`classifiers.svm.pairwise_probabilities`, clipped to [1e-7, 1 - 1e-7]) and, for more than
-two classes, the Wu-Lin-Weng coupling iteration of LIBSVM's ``multiclass_probability`` with its
-per-sample stopping rule, here in a cache-friendly layout (one contiguous row per quantity, in
-chunks of pixels, converged pixels dropped as they stop). The results equal LIBSVM's ``-b 1``
-output to rounding (tested to 1e-6 against libsvm-official).
+(``r = 1 / (1 + exp(A f + B))``, the Platt parameters folded into the coefficients, clipped to
+[1e-7, 1 - 1e-7]) and, for more than two classes, the Wu-Lin-Weng coupling iteration of
+LIBSVM's ``multiclass_probability`` with its per-sample stopping rule, here in a cache-friendly
+layout (one contiguous row per quantity, in chunks of pixels, stopped pixels dropped as they
+stop; three classes have an unrolled, unnormalised form). The results equal LIBSVM's ``-b 1``
+output to rounding (tested to 1e-6 against libsvm-official; 1e-15 measured).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from classifiers.svm import LibsvmClassifier, class_pairs, pairwise_probabilities
+from classifiers.svm import LibsvmClassifier, class_pairs
 
 __all__ = ["PixelSVM", "couple_pairwise"]
 
-_CHUNK = 16384
+_CHUNK = 16384  # pixels per coupling chunk: its ~14 rows of float64 stay in a 2 MB L2 cache
+_DECISION_CHUNK = 4096  # pixels per decision-value block: the quadratic rows stay in cache
+_MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
+
+
+def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
+    """LIBSVM's ``multiclass_probability`` for three classes, on contiguous rows, into ``out`` (3, m).
+
+    Same fixed-point updates in the same order as LIBSVM, carried in unnormalised form: with
+    ``p = u / S`` (``S = sum u``), ``w = Q u`` and ``z = u^T Q u``, LIBSVM's step for class t,
+    ``diff = (pQp - Qp_t) / Q_tt``, ``p_t += diff``, ``p /= 1 + diff`` becomes
+    ``delta = (z / S - w_t) / Q_tt`` added to ``u_t`` and ``S`` (``delta = diff * S``), with
+    ``w += delta Q[:, t]`` and ``z += delta (2 w_t + delta Q_tt)``: the same numbers without
+    the per-step normalisation of every quantity. LIBSVM's stopping test
+    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t S - z| < 0.005 / k * S^2``. Samples that
+    stop are written out; they are dropped from the working set once they are a quarter of it.
+    Agrees with LIBSVM's own loop to about 1e-15.
+    """
+    m = r01.shape[0]
+    eps = 0.005 / 3
+    st = np.empty((14, m))
+    Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
+    t1 = np.empty(m)
+    t2 = np.empty(m)
+    # LIBSVM's Q: Q_tt = sum_{j != t} r_jt^2, Q_tj = -r_jt r_tj (r_10 = 1 - r_01, ...)
+    np.subtract(1.0, r01, out=t1)
+    np.multiply(t1, t1, out=Q00)
+    np.multiply(t1, r01, out=Q01)
+    np.subtract(1.0, r02, out=t1)
+    np.multiply(t1, t1, out=t2)
+    Q00 += t2
+    np.multiply(t1, r02, out=Q02)
+    np.multiply(r01, r01, out=Q11)
+    np.subtract(1.0, r12, out=t1)
+    np.multiply(t1, t1, out=t2)
+    Q11 += t2
+    np.multiply(t1, r12, out=Q12)
+    np.multiply(r02, r02, out=Q22)
+    np.multiply(r12, r12, out=t2)
+    Q22 += t2
+    np.negative(st[3:6], out=st[3:6])
+    # LIBSVM starts from p = 1/k: u = 1, S = 3
+    np.add(Q00, Q01, out=w0)
+    w0 += Q02
+    np.add(Q01, Q11, out=w1)
+    w1 += Q12
+    np.add(Q02, Q12, out=w2)
+    w2 += Q22
+    st[9:12] = 1.0
+    S[:] = 3.0
+    np.add(w0, w1, out=z)
+    z += w2
+    index = np.arange(m)
+    done = np.zeros(m, dtype=bool)  # stopped (written out) but not yet dropped
+    n_done = 0
+    for _ in range(max_iter):
+        mm = st.shape[1]
+        Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
+        e, f = t1[:mm], t2[:mm]
+        np.multiply(w0, S, out=e)
+        e -= z
+        np.abs(e, out=e)
+        for w in (w1, w2):
+            np.multiply(w, S, out=f)
+            f -= z
+            np.abs(f, out=f)
+            np.maximum(e, f, out=e)
+        np.multiply(S, S, out=f)
+        f *= eps
+        stopped = e < f
+        newly = stopped & ~done if n_done else stopped
+        n_new = int(np.count_nonzero(newly))
+        if n_new:
+            cols = index[newly]
+            Ss = S[newly]
+            out[0, cols] = u0[newly] / Ss
+            out[1, cols] = u1[newly] / Ss
+            out[2, cols] = u2[newly] / Ss
+            n_done += n_new
+            if n_done == mm:
+                return
+            if 4 * n_done >= mm:  # drop the stopped samples
+                going = ~(stopped | done) if n_done > n_new else ~stopped
+                index = index[going]
+                st = np.compress(going, st, axis=1)
+                done = np.zeros(st.shape[1], dtype=bool)
+                n_done = 0
+                mm = st.shape[1]
+                Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
+                e, f = t1[:mm], t2[:mm]
+            else:
+                done |= newly
+        delta = np.empty(mm)
+        for Qtt, wt, ut, Qa, wa, Qb, wb in ((Q00, w0, u0, Q01, w1, Q02, w2),
+                                            (Q11, w1, u1, Q01, w0, Q12, w2),
+                                            (Q22, w2, u2, Q02, w0, Q12, w1)):
+            np.divide(z, S, out=delta)
+            delta -= wt
+            delta /= Qtt
+            ut += delta
+            S += delta
+            np.multiply(delta, Qa, out=e)
+            wa += e
+            np.multiply(delta, Qb, out=e)
+            wb += e
+            np.multiply(delta, Qtt, out=f)
+            np.add(wt, wt, out=e)
+            e += f
+            wt += f
+            e *= delta
+            z += e
+    # reached max_iter (LIBSVM warns and returns p as it is)
+    Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
+    live = ~done
+    cols = index[live]
+    out[0, cols] = u0[live] / S[live]
+    out[1, cols] = u1[live] / S[live]
+    out[2, cols] = u2[live] / S[live]
+
+
+def _couple_general(rt: np.ndarray, k: int, out: np.ndarray) -> None:
+    """LIBSVM's ``multiclass_probability`` for any k on ``rt`` (n_pairs, m) into ``out`` (k, m).
+
+    Same updates in the same order as LIBSVM, each sample stopping when its error falls below
+    ``0.005 / k`` (at most ``max(100, k)`` sweeps); the divisions by ``1 + diff`` are
+    multiplications by its reciprocal, so results differ from LIBSVM's in the last bits only.
+    Stopped samples are dropped once they are a quarter of the chunk.
+    """
+    pairs = class_pairs(k)
+    m = rt.shape[1]
+    eps = 0.005 / k
+    max_iter = max(100, k)
+    # rr[i][j] = r_ij = P(i | i or j)
+    rr = [[None] * k for _ in range(k)]
+    for q, (i, j) in enumerate(pairs):
+        rr[i][j] = rt[q]
+        rr[j][i] = 1.0 - rt[q]
+    Q = np.zeros((k, k, m))
+    for t in range(k):
+        for j in range(k):
+            if j != t:
+                Q[t, t] += rr[j][t] * rr[j][t]
+        for j in range(t + 1, k):
+            Q[t, j] = -rr[j][t] * rr[t][j]
+            Q[j, t] = Q[t, j]
+    p = np.full((k, m), 1.0 / k)
+    index = np.arange(m)  # samples still iterating (columns of Q, p)
+    done = np.zeros(m, dtype=bool)  # stopped but not yet dropped from the arrays
+    # LIBSVM recomputes Qp and pQp from p at every iteration "for numerical accuracy"; here
+    # they are computed once and then carried by the sweep's own update formulas, which
+    # agree to rounding (1e-16): only a sample whose error lies within rounding of eps could
+    # stop one sweep earlier or later.
+    Qp = Q[:, 0] * p[0]
+    for j in range(1, k):
+        Qp += Q[:, j] * p[j]
+    pQp = p[0] * Qp[0]
+    for t in range(1, k):
+        pQp += p[t] * Qp[t]
+    for _ in range(max_iter):
+        err = np.abs(Qp[0] - pQp)
+        for t in range(1, k):
+            np.maximum(err, np.abs(Qp[t] - pQp), out=err)
+        stopped = err < eps
+        newly = stopped & ~done
+        if newly.any():
+            out[:, index[newly]] = p[:, newly]
+            done |= newly
+            n_done = int(done.sum())
+            if n_done == done.size:
+                return
+            if n_done * 4 >= done.size:  # drop stopped samples once they are a quarter
+                going = ~done
+                index, Q, p, Qp, pQp = index[going], Q[:, :, going], p[:, going], Qp[:, going], pQp[going]
+                done = np.zeros(index.size, dtype=bool)
+        for t in range(k):
+            Qtt = Q[t, t]
+            diff = pQp - Qp[t]
+            diff /= Qtt
+            p[t] += diff
+            inv = diff + 1.0
+            np.reciprocal(inv, out=inv)
+            # LIBSVM: pQp = (pQp + diff * (diff * Qtt + 2 Qp[t])) / (1 + diff) / (1 + diff)
+            tmp = diff * Qtt
+            tmp += 2.0 * Qp[t]
+            tmp *= diff
+            tmp += pQp
+            tmp *= inv
+            tmp *= inv
+            pQp = tmp
+            Qp += diff * Q[t]
+            Qp *= inv
+            p *= inv
+    live = ~done  # reached max_iter (LIBSVM warns and returns p as it is)
+    out[:, index[live]] = p[:, live]
+
+
+def _couple_rows(rt: np.ndarray, k: int, out: np.ndarray) -> None:
+    """Coupling of ``rt`` (n_pairs, m) contiguous rows into ``out`` (k, m)."""
+    if k == 2:
+        out[0] = rt[0]
+        np.subtract(1.0, rt[0], out=out[1])
+    elif k == 3:
+        _couple3(rt[0], rt[1], rt[2], out)
+    else:
+        _couple_general(rt, k, out)
 
 
 def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) -> np.ndarray:
@@ -35,10 +241,8 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) ->
 
     ``r_pairs[:, p]`` is ``r_ij`` for pair ``p = (i, j)`` in LIBSVM's order. Same updates in
     the same order as LIBSVM, each sample stopping when its error falls below ``0.005 / k``
-    (at most ``max(100, k)`` sweeps); the divisions by ``1 + diff`` are multiplications by its
-    reciprocal, so results differ from LIBSVM's in the last bits only. Samples are processed in
-    cache-sized chunks; stopped samples are dropped once they are a quarter of a chunk.
-    Returns (n, k) float64.
+    (at most ``max(100, k)`` sweeps), so results differ from LIBSVM's in the last bits only.
+    Samples are processed in cache-sized chunks of ``chunk``. Returns (n, k) float64.
     """
     r_pairs = np.asarray(r_pairs, dtype=np.float64)
     k = int(n_classes)
@@ -46,80 +250,10 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) ->
     if k < 2 or r_pairs.ndim != 2 or r_pairs.shape[1] != len(pairs):
         raise ValueError(f"couple_pairwise: expected r_pairs of shape (n, {len(pairs)}) for {k} classes; got {r_pairs.shape}")
     n = r_pairs.shape[0]
-    if k == 2:
-        return np.column_stack([r_pairs[:, 0], 1.0 - r_pairs[:, 0]])
     out = np.empty((k, n))
-    eps = 0.005 / k
-    max_iter = max(100, k)
     for start in range(0, n, chunk):
         stop = min(n, start + chunk)
-        rt = r_pairs[start:stop].T  # (n_pairs, m)
-        m = stop - start
-        # rr[i][j] = r_ij = P(i | i or j)
-        rr = [[None] * k for _ in range(k)]
-        for q, (i, j) in enumerate(pairs):
-            rr[i][j] = rt[q]
-            rr[j][i] = 1.0 - rt[q]
-        Q = np.zeros((k, k, m))
-        for t in range(k):
-            for j in range(k):
-                if j != t:
-                    Q[t, t] += rr[j][t] * rr[j][t]
-            for j in range(t + 1, k):
-                Q[t, j] = -rr[j][t] * rr[t][j]
-                Q[j, t] = Q[t, j]
-        p = np.full((k, m), 1.0 / k)
-        index = np.arange(start, stop)  # samples still iterating (columns of Q, p)
-        done = np.zeros(m, dtype=bool)  # stopped but not yet dropped from the arrays
-        # LIBSVM recomputes Qp and pQp from p at every iteration "for numerical accuracy"; here
-        # they are computed once and then carried by the sweep's own update formulas, which
-        # agree to rounding (1e-16): only a sample whose error lies within rounding of eps could
-        # stop one sweep earlier or later.
-        Qp = Q[:, 0] * p[0]
-        for j in range(1, k):
-            Qp += Q[:, j] * p[j]
-        pQp = p[0] * Qp[0]
-        for t in range(1, k):
-            pQp += p[t] * Qp[t]
-        for _ in range(max_iter):
-            err = np.abs(Qp[0] - pQp)
-            for t in range(1, k):
-                np.maximum(err, np.abs(Qp[t] - pQp), out=err)
-            stopped = err < eps
-            newly = stopped & ~done
-            if newly.any():
-                out[:, index[newly]] = p[:, newly]
-                done |= newly
-                n_done = int(done.sum())
-                if n_done == done.size:
-                    index = index[:0]
-                    break
-                if n_done * 4 >= done.size:  # drop stopped samples once they are a quarter
-                    going = ~done
-                    index, Q, p, Qp, pQp = index[going], Q[:, :, going], p[:, going], Qp[:, going], pQp[going]
-                    done = np.zeros(index.size, dtype=bool)
-            for t in range(k):
-                Qtt = Q[t, t]
-                diff = pQp - Qp[t]
-                diff /= Qtt
-                p[t] += diff
-                inv = diff + 1.0
-                np.reciprocal(inv, out=inv)
-                # LIBSVM: pQp = (pQp + diff * (diff * Qtt + 2 Qp[t])) / (1 + diff) / (1 + diff)
-                tmp = diff * Qtt
-                tmp += 2.0 * Qp[t]
-                tmp *= diff
-                tmp += pQp
-                tmp *= inv
-                tmp *= inv
-                pQp = tmp
-                Qp += diff * Q[t]
-                Qp *= inv
-                p *= inv
-            # samples that stopped keep iterating until dropped; their output is already written
-        if index.size:  # reached max_iter (LIBSVM warns and returns p as it is)
-            live = ~done
-            out[:, index[live]] = p[:, live]
+        _couple_rows(np.ascontiguousarray(r_pairs[start:stop].T), k, out[:, start:stop])
     return out.T
 
 
@@ -155,8 +289,7 @@ class PixelSVM:
                 b = g * (sv.T @ W)
                 c = c0 * W.sum(axis=0) - rho
             else:
-                # A[p] = g^2 sum_s w_sp sv_s sv_s^T ; stored as (d, P * d) for one matrix product
-                A = g * g * np.einsum("sp,si,sj->pij", W, sv, sv)
+                A = g * g * np.einsum("sp,si,sj->pij", W, sv, sv)  # A[p] = g^2 sum_s w_sp sv_s sv_s^T
                 b = 2.0 * g * c0 * (sv.T @ W)
                 c = c0 * c0 * W.sum(axis=0) - rho
         self.classes_ = classifier.classes_
@@ -165,11 +298,20 @@ class PixelSVM:
         self.mean_ = np.asarray(classifier.mean_, dtype=np.float64)
         self.inv_scale_ = 1.0 / np.asarray(classifier.scale_, dtype=np.float64)
         self.A_ = A
-        self._A_stacked = None if A is None else np.ascontiguousarray(A.transpose(1, 0, 2).reshape(d, P * d))
         self.b_ = np.ascontiguousarray(b)
         self.c_ = np.asarray(c, dtype=np.float64)
         self.probA_ = np.asarray(classifier.probA_, dtype=np.float64)
         self.probB_ = np.asarray(classifier.probB_, dtype=np.float64)
+        # f = coef @ [z, 1, z_i z_j for i <= j] (z_i z_j twice for i < j: A is symmetric)
+        rows = [self.b_.T, self.c_[:, None]]
+        if A is not None:
+            iu, ju = np.triu_indices(d)
+            rows.append(A[:, iu, ju] * np.where(iu == ju, 1.0, 2.0))
+        self._coef = np.ascontiguousarray(np.concatenate(rows, axis=1))  # (P, n_rows)
+        # Platt's A f + B folded in: the same product gives the sigmoid's argument
+        platt = self._coef * self.probA_[:, None]
+        platt[:, d] += self.probB_
+        self._platt_coef = np.ascontiguousarray(platt)
 
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X)
@@ -177,20 +319,37 @@ class PixelSVM:
             raise ValueError(f"PixelSVM: expected samples of shape (n, {self.n_features_in_}); got {X.shape}")
         return X
 
+    def _linear_forms(self, X: np.ndarray, coef: np.ndarray, out: np.ndarray, block=None) -> None:
+        """``out`` (P, n) = coef @ [z, 1, z_i z_j] for the rows of X, in cache-sized blocks."""
+        d = self.n_features_in_
+        quadratic = self.A_ is not None
+        n_rows = coef.shape[1]
+        block = _DECISION_CHUNK if block is None else block
+        if out.shape[1] < block:
+            block = out.shape[1]
+        buf = np.empty((n_rows, block))
+        mean, inv_scale = self.mean_[:, None], self.inv_scale_[:, None]
+        for start in range(0, X.shape[0], block):
+            part = X[start:start + block]
+            m = part.shape[0]
+            rows = buf[:, :m]
+            z = rows[:d]
+            np.subtract(part.T, mean, out=z)
+            z *= inv_scale
+            rows[d] = 1.0
+            if quadratic:
+                o = d + 1
+                for i in range(d):
+                    np.multiply(z[i], z[i:], out=rows[o:o + d - i])
+                    o += d - i
+            np.matmul(coef, rows, out=out[:, start:start + m])
+
     def decision_function(self, X) -> np.ndarray:
         """(n, n_pairs) pairwise decision values, LIBSVM's pair order."""
         X = self._check(X)
-        # one contiguous row per feature: all reductions below run over whole rows
-        Zt = X.T - self.mean_[:, None]
-        Zt *= self.inv_scale_[:, None]
-        dec = self.b_.T @ Zt  # (P, n)
-        dec += self.c_[:, None]
-        if self._A_stacked is not None:
-            d, n = Zt.shape
-            Y = (self._A_stacked.T @ Zt).reshape(self.n_pairs_, d, n)  # Y[p, i] = (A_p z)_i
-            Y *= Zt[None]
-            dec += Y.sum(axis=1)
-        return dec.T
+        out = np.empty((self.n_pairs_, X.shape[0]))
+        self._linear_forms(X, self._coef, out)
+        return out.T
 
     def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
         """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding.
@@ -198,13 +357,27 @@ class PixelSVM:
         Samples are processed in chunks of ``chunk`` so that every intermediate array stays in
         the CPU cache (the whole path is memory-bound otherwise).
         """
-        X = self._check(X)
+        return self._predict_proba_t(self._check(X), chunk).T
+
+    def _predict_proba_t(self, X: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
+        """(k, n) probabilities of the rows of X (one contiguous row per class)."""
         k = len(self.classes_)
-        out = np.empty((X.shape[0], k))
-        for start in range(0, X.shape[0], chunk):
-            part = X[start:start + chunk]
-            r = pairwise_probabilities(self.decision_function(part), self.probA_, self.probB_)
-            out[start:start + part.shape[0]] = couple_pairwise(r, k, chunk=chunk)
+        n = X.shape[0]
+        out = np.empty((k, n))
+        if n == 0:
+            return out
+        r = np.empty((self.n_pairs_, min(chunk, n)))
+        with np.errstate(over="ignore"):  # exp overflow -> r = 0 -> clipped, as LIBSVM's branch gives
+            for start in range(0, n, chunk):
+                part = X[start:start + chunk]
+                rc = r[:, :part.shape[0]]
+                self._linear_forms(part, self._platt_coef, rc)
+                # LIBSVM's sigmoid_predict, 1 / (1 + exp(A f + B)) (its two branches only avoid overflow)
+                np.exp(rc, out=rc)
+                rc += 1.0
+                np.reciprocal(rc, out=rc)
+                np.clip(rc, _MIN_PROB, 1.0 - _MIN_PROB, out=rc)
+                _couple_rows(rc, k, out[:, start:start + part.shape[0]])
         return out
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:

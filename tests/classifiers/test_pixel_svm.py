@@ -45,6 +45,18 @@ def test_coupling_matches_the_reference_loop_for_any_chunking():
         np.testing.assert_allclose(couple_pairwise(r, 4, chunk=chunk), ref, atol=1e-12)
 
 
+def test_three_class_coupling_matches_the_reference_loop_including_clipped_rows():
+    rng = np.random.default_rng(4)
+    r = rng.uniform(0.001, 0.999, (6000, 3))
+    r[:500] = rng.choice([1e-7, 1 - 1e-7], (500, 3))  # every pairwise probability at a clip bound
+    r[500:1000, 1] = 1 - 1e-7
+    ref = pairwise_coupling(r, 3)
+    for chunk in (5, 999, 100000):
+        got = couple_pairwise(r, 3, chunk=chunk)
+        np.testing.assert_allclose(got, ref, atol=1e-12)
+        np.testing.assert_allclose(got.sum(axis=1), 1.0, atol=1e-12)
+
+
 def test_unsupported_kernels_and_shapes_are_clear_errors():
     X, y = blobs(3, 4)
     with pytest.raises(ValueError, match="degree"):
@@ -58,3 +70,14 @@ def test_unsupported_kernels_and_shapes_are_clear_errors():
         compiled.predict_proba(np.zeros((3, 5)))
     with pytest.raises(ValueError, match=r"\(H, W, 4\)"):
         compiled.predict_proba_image(np.zeros((3, 4)))
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_prediction_does_not_depend_on_chunking(k):
+    X, y = blobs(k, 9)
+    compiled = PixelSVM(LibsvmClassifier(random_state=0).fit(X, y))
+    Xt = np.random.default_rng(5).normal(1.0, 1.5, (5000, 9)).astype(np.float32)
+    whole = compiled.predict_proba(Xt)
+    for chunk in (7, 4097, 100000):
+        np.testing.assert_allclose(compiled.predict_proba(Xt, chunk=chunk), whole, atol=1e-13)
+    assert compiled.predict_proba(Xt[:0]).shape == (0, k)
