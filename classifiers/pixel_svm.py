@@ -43,14 +43,15 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     ``delta = (z / S - w_t) / Q_tt`` added to ``u_t`` and ``S`` (``delta = diff * S``), with
     ``w += delta Q[:, t]`` and ``z += delta (2 w_t + delta Q_tt)``: the same numbers without
     the per-step normalisation of every quantity. LIBSVM's stopping test
-    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t S - z| < 0.005 / k * S^2``. Samples that
-    stop are written out; they are dropped from the working set once they are a quarter of it.
+    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t S - z| < 0.005 / k * S^2``. A sample
+    that stops is frozen (its ``1 / Q_tt`` set to 0, so every later step adds exactly 0);
+    once half the working set has stopped, it is written out and the rest compacted.
     Agrees with LIBSVM's own loop to about 1e-15.
     """
     m = r01.shape[0]
     eps = 0.005 / 3
-    st = np.empty((14, m))
-    Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
+    st = np.empty((17, m))
+    Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
     t1 = np.empty(m)
     t2 = np.empty(m)
     # LIBSVM's Q: Q_tt = sum_{j != t} r_jt^2, Q_tj = -r_jt r_tj (r_10 = 1 - r_01, ...)
@@ -70,6 +71,7 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     np.multiply(r12, r12, out=t2)
     Q22 += t2
     np.negative(st[3:6], out=st[3:6])
+    np.reciprocal(st[0:3], out=st[6:9])
     # LIBSVM starts from p = 1/k: u = 1, S = 3
     np.add(Q00, Q01, out=w0)
     w0 += Q02
@@ -77,16 +79,22 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     w1 += Q12
     np.add(Q02, Q12, out=w2)
     w2 += Q22
-    st[9:12] = 1.0
+    st[12:15] = 1.0
     S[:] = 3.0
     np.add(w0, w1, out=z)
     z += w2
-    index = np.arange(m)
-    done = np.zeros(m, dtype=bool)  # stopped (written out) but not yet dropped
-    n_done = 0
+    index = None  # columns of ``out`` of the working set (None: all, in order)
+
+    def write_out(u0, u1, u2, S):
+        target = out if index is None else np.empty((3, S.shape[0]))
+        np.divide(u0, S, out=target[0])
+        np.divide(u1, S, out=target[1])
+        np.divide(u2, S, out=target[2])
+        if index is not None:
+            out[:, index] = target
+
     for _ in range(max_iter):
         mm = st.shape[1]
-        Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
         e, f = t1[:mm], t2[:mm]
         np.multiply(w0, S, out=e)
         e -= z
@@ -99,35 +107,28 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
         np.multiply(S, S, out=f)
         f *= eps
         stopped = e < f
-        newly = stopped & ~done if n_done else stopped
-        n_new = int(np.count_nonzero(newly))
-        if n_new:
-            cols = index[newly]
-            Ss = S[newly]
-            out[0, cols] = u0[newly] / Ss
-            out[1, cols] = u1[newly] / Ss
-            out[2, cols] = u2[newly] / Ss
-            n_done += n_new
-            if n_done == mm:
-                return
-            if 4 * n_done >= mm:  # drop the stopped samples
-                going = ~(stopped | done) if n_done > n_new else ~stopped
-                index = index[going]
-                st = np.compress(going, st, axis=1)
-                done = np.zeros(st.shape[1], dtype=bool)
-                n_done = 0
-                mm = st.shape[1]
-                Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
-                e, f = t1[:mm], t2[:mm]
-            else:
-                done |= newly
+        n_stopped = int(np.count_nonzero(stopped))
+        if n_stopped == mm:
+            write_out(u0, u1, u2, S)
+            return
+        if 2 * n_stopped >= mm:  # write everyone out (the stopped are final), keep the others
+            write_out(u0, u1, u2, S)
+            going = ~stopped
+            index = np.flatnonzero(going) if index is None else index[going]
+            st = np.compress(going, st, axis=1)
+            Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
+            mm = st.shape[1]
+            e, f = t1[:mm], t2[:mm]
+        elif n_stopped:  # freeze: every later update of these samples adds exactly 0
+            for inv in (i00, i11, i22):
+                np.copyto(inv, 0.0, where=stopped)
         delta = np.empty(mm)
-        for Qtt, wt, ut, Qa, wa, Qb, wb in ((Q00, w0, u0, Q01, w1, Q02, w2),
-                                            (Q11, w1, u1, Q01, w0, Q12, w2),
-                                            (Q22, w2, u2, Q02, w0, Q12, w1)):
+        for Qtt, itt, wt, ut, Qa, wa, Qb, wb in ((Q00, i00, w0, u0, Q01, w1, Q02, w2),
+                                                 (Q11, i11, w1, u1, Q01, w0, Q12, w2),
+                                                 (Q22, i22, w2, u2, Q02, w0, Q12, w1)):
             np.divide(z, S, out=delta)
             delta -= wt
-            delta /= Qtt
+            delta *= itt
             ut += delta
             S += delta
             np.multiply(delta, Qa, out=e)
@@ -140,13 +141,7 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
             wt += f
             e *= delta
             z += e
-    # reached max_iter (LIBSVM warns and returns p as it is)
-    Q00, Q11, Q22, Q01, Q02, Q12, w0, w1, w2, u0, u1, u2, S, z = st
-    live = ~done
-    cols = index[live]
-    out[0, cols] = u0[live] / S[live]
-    out[1, cols] = u1[live] / S[live]
-    out[2, cols] = u2[live] / S[live]
+    write_out(u0, u1, u2, S)  # reached max_iter (LIBSVM warns and returns p as it is)
 
 
 def _couple_general(rt: np.ndarray, k: int, out: np.ndarray) -> None:
