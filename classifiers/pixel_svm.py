@@ -41,9 +41,10 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     ``p = u / S`` (``S = sum u``), ``w = Q u`` and ``z = u^T Q u``, LIBSVM's step for class t,
     ``diff = (pQp - Qp_t) / Q_tt``, ``p_t += diff``, ``p /= 1 + diff`` becomes
     ``delta = (z / S - w_t) / Q_tt`` added to ``u_t`` and ``S`` (``delta = diff * S``), with
-    ``w += delta Q[:, t]`` and ``z += delta (2 w_t + delta Q_tt)``: the same numbers without
-    the per-step normalisation of every quantity. LIBSVM's stopping test
-    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t S - z| < 0.005 / k * S^2``. A sample
+    ``w_j += delta Q_jt`` (j != t), ``w_t = z / S`` and ``z += delta (z / S + w_t)`` (the
+    identities LIBSVM's own update reduces to, since ``Qp_t + diff Q_tt = pQp``): the same
+    numbers without the per-step normalisation of every quantity. LIBSVM's stopping test
+    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t - z / S| < 0.005 / k * S``. A sample
     that stops is frozen (its ``1 / Q_tt`` set to 0, so every later step adds exactly 0);
     once half the working set has stopped, it is written out and the rest compacted.
     Agrees with LIBSVM's own loop to about 1e-15.
@@ -93,19 +94,19 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
         if index is not None:
             out[:, index] = target
 
+    zs = np.empty(m)  # z / S = pQp / sum(p) ... = LIBSVM's pQp times S
     for _ in range(max_iter):
         mm = st.shape[1]
-        e, f = t1[:mm], t2[:mm]
-        np.multiply(w0, S, out=e)
-        e -= z
+        e, f, zs = t1[:mm], t2[:mm], zs[:mm]
+        # LIBSVM's test max_t |Qp_t - pQp| < eps, i.e. max_t |w_t - z / S| < eps S
+        np.divide(z, S, out=zs)
+        np.subtract(w0, zs, out=e)
         np.abs(e, out=e)
         for w in (w1, w2):
-            np.multiply(w, S, out=f)
-            f -= z
+            np.subtract(w, zs, out=f)
             np.abs(f, out=f)
             np.maximum(e, f, out=e)
-        np.multiply(S, S, out=f)
-        f *= eps
+        np.multiply(S, eps, out=f)
         stopped = e < f
         n_stopped = int(np.count_nonzero(stopped))
         if n_stopped == mm:
@@ -117,17 +118,22 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
             index = np.flatnonzero(going) if index is None else index[going]
             st = np.compress(going, st, axis=1)
             Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
+            zs = zs[going]
             mm = st.shape[1]
             e, f = t1[:mm], t2[:mm]
         elif n_stopped:  # freeze: every later update of these samples adds exactly 0
             for inv in (i00, i11, i22):
                 np.copyto(inv, 0.0, where=stopped)
         delta = np.empty(mm)
-        for Qtt, itt, wt, ut, Qa, wa, Qb, wb in ((Q00, i00, w0, u0, Q01, w1, Q02, w2),
-                                                 (Q11, i11, w1, u1, Q01, w0, Q12, w2),
-                                                 (Q22, i22, w2, u2, Q02, w0, Q12, w1)):
-            np.divide(z, S, out=delta)
-            delta -= wt
+        first = True
+        for itt, wt, ut, Qa, wa, Qb, wb in ((i00, w0, u0, Q01, w1, Q02, w2),
+                                            (i11, w1, u1, Q01, w0, Q12, w2),
+                                            (i22, w2, u2, Q02, w0, Q12, w1)):
+            if not first:
+                np.divide(z, S, out=zs)
+            first = False
+            # delta = diff S with diff = (pQp - Qp_t) / Q_tt
+            np.subtract(zs, wt, out=delta)
             delta *= itt
             ut += delta
             S += delta
@@ -135,12 +141,13 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
             wa += e
             np.multiply(delta, Qb, out=e)
             wb += e
-            np.multiply(delta, Qtt, out=f)
-            np.add(wt, wt, out=e)
-            e += f
-            wt += f
+            # LIBSVM: Qp_t <- (Qp_t + diff Q_tt) / (1 + diff) = pQp / (1 + diff), i.e. w_t <- z / S
+            # (old z and S), and pQp <- (pQp + diff (pQp + Qp_t)) / (1 + diff)^2, i.e.
+            # z <- z + delta (z / S + w_t)
+            np.add(wt, zs, out=e)
             e *= delta
             z += e
+            np.copyto(wt, zs)
     write_out(u0, u1, u2, S)  # reached max_iter (LIBSVM warns and returns p as it is)
 
 
