@@ -84,7 +84,7 @@ def run(quick: bool, seed: int) -> dict:
     from classifiers.fusion import fuse_log_likelihoods, patch_log_likelihoods
     from classifiers.geometry import patch_geometry_features
     from classifiers.patches import cell_patch_index
-    from classifiers.range_outliers import range_outlier_mask
+    from classifiers.range_outliers import accepted_points, range_outlier_mask
     from classifiers.texture import haar_features
     from classifiers.visual import VisualClassifier, set_libsvm_threads
 
@@ -96,7 +96,7 @@ def run(quick: bool, seed: int) -> dict:
     T = np.asarray(cam.T_body_camera)
     rays = cam.rays_camera()
 
-    def geometry_points(depth_m):
+    def geometry_points(depth_m):  # the straightforward expression (baseline)
         pts = rays * depth_m[..., None]
         keep = range_outlier_mask(np.sqrt((pts**2).sum(axis=2)), 0.5, 5)
         pts[~keep] = np.nan
@@ -131,7 +131,7 @@ def run(quick: bool, seed: int) -> dict:
             t0 = _clock()
             cf, tf = hsv_features(img), haar_features(img)
             t1 = _clock()
-            w = geometry_points(depth.astype(np.float64))
+            w = accepted_points(depth, rays, T)
             idx, cl = cell_patch_index(w, 0.2)
             gf, _ = patch_geometry_features(w.reshape(-1, 3), idx.ravel(), len(cl))
             t2 = _clock()

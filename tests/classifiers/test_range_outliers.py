@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from classifiers.range_outliers import range_outlier_mask, reject_range_outliers
+from classifiers.range_outliers import accepted_points, range_outlier_mask, reject_range_outliers
 
 
 def ground(h=40, w=6):
@@ -67,3 +67,28 @@ def test_bad_input():
         range_outlier_mask(np.zeros(5))
     with pytest.raises(ValueError, match="jump_m"):
         range_outlier_mask(ground(), jump_m=0)
+
+
+def test_accepted_points_equal_the_naive_path():
+    rng = np.random.default_rng(0)
+    h, w = 30, 8
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    rays = np.stack([(u - 4) / 10, (v - 15) / 10, np.ones_like(u)], axis=-1)
+    depth = (2.0 + 0.05 * (h - v)) * (1 + 0.01 * rng.normal(size=(h, w)))
+    depth[5, 3] = 0.5  # an outlier
+    depth[7, 1] = np.nan
+    a = np.radians(20.0)
+    T = np.eye(4)
+    T[:3, :3] = [[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]]
+    T[:3, 3] = (1.0, -2.0, 0.5)
+    pts = rays * depth[..., None]
+    keep = range_outlier_mask(np.sqrt((pts ** 2).sum(axis=2)))
+    pts[~keep] = np.nan
+    expected = pts @ T[:3, :3].T + T[:3, 3]
+    got = accepted_points(depth, rays, T)
+    assert not keep[5, 3] and not keep[7, 1]
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(expected))
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+    np.testing.assert_allclose(accepted_points(depth, rays), pts, atol=0)
+    with pytest.raises(ValueError, match="rays_camera"):
+        accepted_points(depth, rays[:, :-1])
