@@ -38,7 +38,7 @@ from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
 
 __all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "mode_dimension",
-           "pixel_features", "set_libsvm_threads"]
+           "pixel_features"]
 
 _KIND = "VisualClassifier"
 _STATE_VERSION = 1
@@ -51,26 +51,6 @@ DEFAULT_FEATURE_PARAMS = {
     "texture_windows_px": DEFAULT_WINDOWS_PX,
     "intensity_window_px": 15,
 }
-
-
-def set_libsvm_threads(n_threads: int = 1) -> bool:
-    """Limit the OpenMP threads LIBSVM (libsvm-official is built with OpenMP) uses in this thread.
-
-    On a shared machine LIBSVM's OpenMP threads compete with other processes and training
-    becomes 10-500x slower than single-threaded (measured: 180 samples, 0.6-1.9 s vs 3-40 ms
-    at load 8 on 2 cores). Call this before training; the setting applies to the calling
-    thread. Returns False when the OpenMP runtime cannot be found (nothing changed).
-    """
-    import ctypes
-
-    from libsvm import svm as _libsvm  # noqa: F401  (loads LIBSVM and its OpenMP runtime)
-
-    try:
-        gomp = ctypes.CDLL("libgomp.so.1")
-    except OSError:
-        return False
-    gomp.omp_set_num_threads(ctypes.c_int(int(n_threads)))
-    return True
 
 
 def mode_dimension(mode: str, feature_params: dict | None = None) -> int:

@@ -86,10 +86,9 @@ def run(quick: bool, seed: int) -> dict:
     from classifiers.patches import cell_patch_index
     from classifiers.range_outliers import accepted_points, range_outlier_mask
     from classifiers.texture import haar_features
-    from classifiers.visual import VisualClassifier, set_libsvm_threads
+    from classifiers.visual import VisualClassifier
 
     cv2.setNumThreads(1)
-    set_libsvm_threads(1)
     repeats = 3 if quick else 15
     img, depth, labels, cam = _frame(seed)
     rng = np.random.default_rng(seed)

@@ -444,7 +444,4 @@ def _predict(args) -> int:
 
 
 def run(args) -> int:
-    from classifiers.visual import set_libsvm_threads
-
-    set_libsvm_threads(1)  # LIBSVM's OpenMP threads slow training badly on a shared machine
     return {"train": _train, "evaluate": _evaluate, "predict": _predict, "baseline": _baseline}[args.visual_command](args)

@@ -3,9 +3,6 @@ import pytest
 
 from classifiers.pixel_svm import PixelSVM, couple_pairwise
 from classifiers.svm import LibsvmClassifier, pairwise_coupling
-from classifiers.visual import set_libsvm_threads
-
-set_libsvm_threads(1)  # LIBSVM's OpenMP threads are very slow on a shared machine
 
 
 def blobs(k, d, n=60, seed=0):

@@ -4,9 +4,7 @@ import pytest
 from classifiers.patches import tile_patch_index
 from classifiers.persistence import ModelFileError
 from classifiers.visual import VisualClassifier, pixel_features
-from classifiers.visual import set_libsvm_threads
 
-set_libsvm_threads(1)  # LIBSVM's OpenMP threads are very slow on a shared machine
 
 CLASSES = ["sand", "rock", "grass"]
 

@@ -7,9 +7,7 @@ import numpy as np
 import pytest
 
 from replay.cli import main
-from classifiers.visual import set_libsvm_threads
 
-set_libsvm_threads(1)  # LIBSVM's OpenMP threads are very slow on a shared machine
 
 CLASSES = "sand,rock"
 
