@@ -230,6 +230,12 @@ class VisualClassifier:
 
     def _compile(self) -> None:
         self._pixel_svms = {m: PixelSVM(s) for m, s in self.svms_.items() if m in PIXEL_MODES}
+        # patch modes with a compilable kernel too: same probabilities (to 1e-13), no LIBSVM
+        # call per frame (2256 geometry patches: 3 ms -> 0.2 ms)
+        self._compiled_svms = dict(self._pixel_svms)
+        for m, s in self.svms_.items():
+            if m not in self._compiled_svms and (s.kernel == "linear" or (s.kernel == "poly" and int(s.degree) in (1, 2))):
+                self._compiled_svms[m] = PixelSVM(s)
 
     @property
     def trained_modes_(self) -> tuple[str, ...]:
@@ -282,8 +288,8 @@ class VisualClassifier:
         out = np.full((X.shape[0], len(self.mode_classes_[mode])), np.nan)
         finite = np.isfinite(X).all(axis=1)
         if finite.any():
-            if mode in self._pixel_svms:
-                out[finite] = self._pixel_svms[mode].predict_proba(X[finite])
+            if mode in self._compiled_svms:
+                out[finite] = self._compiled_svms[mode].predict_proba(X[finite])
             else:
                 out[finite] = self.svms_[mode].predict_proba(X[finite])
         return self._expand(mode, out)
