@@ -29,6 +29,8 @@ __all__ = ["SIM_VERSION", "simulate_traverse", "STREAMS"]
 
 SIM_VERSION = "1.0.0"
 STREAMS = ("world", "albedo", "textures", "motion", "telemetry", "fixes", "vibration", "render", "range", "spare")
+"""Child streams of ``SeedSequence(seed)``, in spawn order. Never reorder (that would change every
+log); "textures" and "spare" are reserved (the detail textures are a fixed material library)."""
 
 
 def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz):
