@@ -129,6 +129,9 @@ class LogWriter:
             if self._n_vib == 0:  # libsndfile cannot write an empty FLAC: a log without vibration has no file
                 (self._tmp / "vibration.flac").unlink(missing_ok=True)
             (self._tmp / MANIFEST_NAME).write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
+            mask = os.umask(0)
+            os.umask(mask)
+            os.chmod(self._tmp, 0o777 & ~mask)  # mkdtemp makes an owner-only folder; give the usual mode
             if self.out_dir.exists():
                 old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
                 os.replace(self.out_dir, old)

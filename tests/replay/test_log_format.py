@@ -270,3 +270,12 @@ def test_log_without_vibration_and_with_a_late_vibration_start(tmp_path):
         w.write_vibration(np.zeros(int(FS)))
     chunks = list(TraverseLog.open(tmp_path / "late").events(vibration_chunk_s=0.5))
     assert [c.t for c in chunks] == [2.5, 3.0]
+
+
+def test_log_folder_gets_the_usual_permissions(tmp_path):
+    mask = os.umask(0o022)
+    try:
+        write_log(tmp_path / "log")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "log").stat().st_mode & 0o777 == 0o755
