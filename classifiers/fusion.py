@@ -17,6 +17,7 @@ import numpy as np
 __all__ = ["DEFAULT_FLOOR", "patch_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
 
 DEFAULT_FLOOR = 1e-6
+_CHUNK = 16384  # pixels per chunk of patch_log_likelihoods
 
 
 def _check_floor(floor: float) -> float:
@@ -60,11 +61,21 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
         use &= np.isfinite(p).all(axis=1)
         p = np.where(use[:, None], p, 1.0)
     bins = np.where(use, idx, n_patches)
-    logp_t = log_likelihoods(np.ascontiguousarray(p.T), floor)  # one contiguous row per class
+    p_t = np.asarray(p.T, dtype=np.float64)  # one row per class (contiguous for PixelSVM output)
     counts = np.bincount(bins, minlength=n_patches + 1)[:n_patches].astype(np.int64)
-    sums = np.empty((n_patches, k))
-    for c in range(k):
-        sums[:, c] = np.bincount(bins, weights=logp_t[c], minlength=n_patches + 1)[:n_patches]
+    sums = np.zeros((k, n_patches + 1))
+    # in cache-sized chunks: the floored logs never leave the cache
+    chunk = _CHUNK
+    buf = np.empty((k, min(chunk, p_t.shape[1])))
+    for start in range(0, p_t.shape[1], chunk):
+        part = p_t[:, start:start + chunk]
+        logp = buf[:, :part.shape[1]]
+        np.maximum(part, floor, out=logp)  # np.maximum keeps NaN (fmax would not)
+        np.log(logp, out=logp)
+        b = bins[start:start + chunk]
+        for c in range(k):
+            sums[c] += np.bincount(b, weights=logp[c], minlength=n_patches + 1)
+    sums = sums[:, :n_patches].T
     with np.errstate(invalid="ignore", divide="ignore"):
         out = sums / counts[:, None]
     out[counts == 0] = np.nan
