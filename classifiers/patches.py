@@ -47,7 +47,6 @@ def cell_patch_index(points_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)):
     ox, oy = (float(v) for v in origin_xy_m)
     ci = np.floor((x[valid] - ox) / cell_m).astype(np.int64)
     cj = np.floor((y[valid] - oy) / cell_m).astype(np.int64)
-    cells = np.stack([ci, cj], axis=1)
     lo = (int(ci.min()), int(cj.min()))
     span = (int(ci.max()) - lo[0] + 1, int(cj.max()) - lo[1] + 1)
     if span[0] * span[1] <= 4 * ci.size + 1024:
@@ -61,7 +60,7 @@ def cell_patch_index(points_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)):
     else:  # sparse: sort the 64-bit keys
         keys = ((ci - lo[0]) << 32) + (cj - lo[1])
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-        cells_hit = cells[first]
+        cells_hit = np.stack([ci[first], cj[first]], axis=1)
     patch_index[valid] = inverse
     return patch_index.reshape(pts.shape[:-1]), cells_hit.astype(np.int64)
 
