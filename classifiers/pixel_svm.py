@@ -51,8 +51,10 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     """
     m = r01.shape[0]
     eps = 0.005 / 3
-    st = np.empty((17, m))
-    Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
+    # the working set, one row per quantity (Q_tt itself is only needed through 1 / Q_tt)
+    st = np.empty((14, m))
+    Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
+    Q00, Q11, Q22 = diag = np.empty((3, m))
     t1 = np.empty(m)
     t2 = np.empty(m)
     # LIBSVM's Q: Q_tt = sum_{j != t} r_jt^2, Q_tj = -r_jt r_tj (r_10 = 1 - r_01, ...)
@@ -71,8 +73,8 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     np.multiply(r02, r02, out=Q22)
     np.multiply(r12, r12, out=t2)
     Q22 += t2
-    np.negative(st[3:6], out=st[3:6])
-    np.reciprocal(st[0:3], out=st[6:9])
+    np.negative(st[0:3], out=st[0:3])
+    np.reciprocal(diag, out=st[3:6])
     # LIBSVM starts from p = 1/k: u = 1, S = 3
     np.add(Q00, Q01, out=w0)
     w0 += Q02
@@ -80,7 +82,7 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
     w1 += Q12
     np.add(Q02, Q12, out=w2)
     w2 += Q22
-    st[12:15] = 1.0
+    st[9:12] = 1.0
     S[:] = 3.0
     np.add(w0, w1, out=z)
     z += w2
@@ -117,7 +119,7 @@ def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
             going = ~stopped
             index = np.flatnonzero(going) if index is None else index[going]
             st = np.compress(going, st, axis=1)
-            Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
+            Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
             zs = zs[going]
             mm = st.shape[1]
             e, f = t1[:mm], t2[:mm]
