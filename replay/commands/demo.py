@@ -140,6 +140,9 @@ def _print_summary(report: dict, out: Path) -> None:
     for key, label in (("manual", "trained on the start of day 2"), ("manual_prior_data_set", "trained on day 1 (a)")):
         r = report["visual"][key]
         print(f"    {label:32s} accuracy {_pct(r['patch_accuracy'])}, balanced accuracy {_pct(r['balanced_accuracy'])}")
+        modes = ", ".join(f"{m} {_pct(a)}" for m, a in sorted(r.get("mode_patch_accuracy", {}).items()))
+        if modes:
+            print(f"    {'':32s} each mode alone: {modes}")
     print(f"  report: {out / 'report.html'} and {out / 'report.json'}")
 
 
@@ -174,6 +177,13 @@ def _html(report: dict, out: Path) -> str:
         rows.append([label, _pct(r["patch_accuracy"]), _pct(r["balanced_accuracy"])]
                     + ["-" if r["roc_auc"].get(c) is None else f"{r['roc_auc'][c]:.3f}" for c in classes])
     parts.append(_table(rows, ["classifier", "patch accuracy", "balanced accuracy"] + [f"AUC {c}" for c in classes]))
+    mode_names = sorted(report["visual"]["manual"].get("mode_patch_accuracy", {}))
+    if mode_names:
+        parts.append("<p>Patch accuracy of each mode alone (colour is the mode that suffers most from a change of light):</p>")
+        parts.append(_table(
+            [[key.replace("_", " ")] + [_pct(report["visual"][key]["mode_patch_accuracy"].get(m)) for m in mode_names]
+             for key in ("manual", "manual_prior_data_set")],
+            ["classifier"] + mode_names))
     parts.append("<p>For context only (a different measure on real data): Table I of the self-supervised paper "
                  "reports a mean true-positive rate of 76.6 % for the manually trained classifier and 55.2 % for "
                  "the manual classifier trained on a prior data set.</p>")
