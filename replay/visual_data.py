@@ -28,7 +28,7 @@ import numpy as np
 from classifiers.colour import is_grayscale
 from classifiers.geometry import patch_geometry_features
 from classifiers.patches import cell_patch_index, tile_patch_index
-from classifiers.range_outliers import range_outlier_mask
+from classifiers.range_outliers import accepted_points
 from classifiers.visual import PIXEL_MODES, patch_texture_features, pixel_features
 
 __all__ = [
@@ -184,12 +184,8 @@ def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float 
         raise ValueError(f"{log.path}: has no ground_truth.csv; poses are needed to place pixels on the ground")
     frame = log.frame(index)
     cam = log.camera
-    pts_cam = cam.points_camera(frame.depth_m)
-    range_m = np.sqrt((pts_cam**2).sum(axis=2))
-    keep = range_outlier_mask(range_m, jump_m, n_rows)
-    pts_cam[~keep] = np.nan
     T = _pose_at(gt, frame.t) @ np.asarray(cam.T_body_camera)
-    pts_world = pts_cam @ T[:3, :3].T + T[:3, 3]
+    pts_world = accepted_points(frame.depth_m, cam.rays_camera(), T, jump_m, n_rows)
     patch_index, cells = cell_patch_index(pts_world, cell_m)
     n_patches = cells.shape[0]
     labels = log.labels(index)
