@@ -8,6 +8,7 @@ fusion of the modes. See ``docs/visual.md``.
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -54,7 +55,7 @@ def add_arguments(parser):
     t.add_argument("--images", type=Path, help="folder of images (colour or grayscale)")
     t.add_argument("--labels", type=Path, help="folder of label images (same stems; value i = i-th class)")
     t.add_argument("--log", type=Path, help="traverse log folder instead of --images/--labels")
-    t.add_argument("--frames", help="frames of --log to train on: 'all' or indices like 0,4,10-20 (default all labelled)")
+    t.add_argument("--frames", help="frames of --log to train on: 'all' or indices and inclusive ranges like 0,4,10-20,30-90:5 (default all labelled)")
     t.add_argument("--classes", help="comma-separated class names (index order); default: the log's terrain names")
     t.add_argument("--ignore", type=int, default=255, help="label value meaning unlabelled")
     t.add_argument("--modes", default=None,
@@ -91,7 +92,7 @@ def add_arguments(parser):
     e.add_argument("--images", type=Path, help="folder of images")
     e.add_argument("--labels", type=Path, help="folder of label images (same stems)")
     e.add_argument("--log", type=Path, help="traverse log instead of --images/--labels (patches = ground cells)")
-    e.add_argument("--frames", help="frames of --log: 'all' or indices like 0,4,10-20 (default all labelled)")
+    e.add_argument("--frames", help="frames of --log: 'all' or indices and inclusive ranges like 0,4,10-20,30-90:5 (default all labelled)")
     e.add_argument("--cell-m", type=float, default=None, help="ground cell side for --log (default: the model's)")
     e.add_argument("--ignore", type=int, default=255, help="label value meaning unlabelled")
     e.add_argument("--patch-px", type=int, default=None, help="tile side in px (default: the model's)")
@@ -204,17 +205,26 @@ def split_items(items, split: str, fraction: float, seed: int):
     return [it for i, it in enumerate(items) if (i in test) == (split == "test")]
 
 
+_FRAME_RANGE = re.compile(r"^(\d+)(?:-(\d+)(?::(\d+))?)?$")
+
+
 def _parse_frames(text, available):
+    """Frame indices from 'all' or a list like 0,4,10-20,30-90:5 (ranges inclusive, optional step)."""
     if text is None or text == "all":
         return list(available)
     chosen = []
-    for part in text.split(","):
-        part = part.strip()
-        if "-" in part:
-            a, b = part.split("-", 1)
-            chosen.extend(range(int(a), int(b) + 1))
-        elif part:
-            chosen.append(int(part))
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        m = _FRAME_RANGE.match(part)
+        if m is None or (m.group(3) is not None and int(m.group(3)) < 1):
+            raise ValueError(f"--frames: {part!r} is not an index, a range A-B or a range with a step A-B:S")
+        a = int(m.group(1))
+        b = int(m.group(2)) if m.group(2) is not None else a
+        if b < a:
+            raise ValueError(f"--frames: range {part!r} ends before it starts")
+        chosen.extend(range(a, b + 1, int(m.group(3) or 1)))
+    chosen = list(dict.fromkeys(chosen))
     missing = sorted(set(chosen) - set(available))
     if missing:
         raise ValueError(f"--frames: frame(s) {missing[:5]} are not labelled frames of the log")

@@ -167,3 +167,17 @@ def test_ai4mars_small_subset(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["n_images"] == 6 and result["n_patches"] > 50
     assert result["patch_accuracy"] > 0.5  # far above chance on real NAVCAM texture
+
+
+def test_frame_lists_accept_ranges_with_steps_and_reject_nonsense():
+    import pytest
+
+    from replay.commands.visual import _parse_frames
+
+    available = list(range(100))
+    assert _parse_frames("0,4,10-13,20-30:5,4", available) == [0, 4, 10, 11, 12, 13, 20, 25, 30]
+    assert _parse_frames("all", available) == available
+    for bad, message in (("x", "is not an index"), ("5-2", "ends before it starts"), ("1-9:0", "is not an index"),
+                         ("200", "not labelled frames")):
+        with pytest.raises(ValueError, match=message):
+            _parse_frames(bad, available)
