@@ -21,9 +21,10 @@ import numpy as np
 import soundfile as sf
 
 from agent.rover import CameraModel, RoverGeometry
+from classifiers.persistence import _umask
 from replay.log_manifest import MANIFEST_NAME, manifest_dict
 
-__all__ = ["LogWriter", "TELEMETRY_BASE_COLUMNS", "FIX_COLUMNS", "GROUND_TRUTH_COLUMNS"]
+__all__ = ["LogWriter", "check_destination", "TELEMETRY_BASE_COLUMNS", "FIX_COLUMNS", "GROUND_TRUTH_COLUMNS"]
 
 TELEMETRY_BASE_COLUMNS = ("t_s", "pitch_rad", "roll_rad", "yaw_rate_rad_s")
 FIX_COLUMNS = ("t_s", "x_m", "y_m", "z_m", "sigma_m")
@@ -45,6 +46,17 @@ def _rows(*columns) -> np.ndarray:
     if len(n) != 1:
         raise ValueError(f"columns must have equal lengths; got {[len(c) for c in columns]}")
     return np.column_stack(columns)
+
+
+def check_destination(out_dir, overwrite: bool) -> None:
+    """Refuse to write a log onto an existing path unless asked, and never onto a non-log."""
+    out_dir = Path(out_dir)
+    if not out_dir.exists():
+        return
+    if not overwrite:
+        raise FileExistsError(f"{out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
+    if not (out_dir / MANIFEST_NAME).is_file():
+        raise FileExistsError(f"{out_dir}: exists and is not a traverse log (no {MANIFEST_NAME}); refusing to replace it")
 
 
 class LogWriter:
@@ -93,21 +105,33 @@ class LogWriter:
 
     # -- lifecycle -------------------------------------------------------------------------
     def __enter__(self) -> "LogWriter":
-        if self.out_dir.exists() and not self.overwrite:
-            raise FileExistsError(f"{self.out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
-        if self.vibration_scale <= 0 or self.vibration_fs_hz <= 0:
-            raise ValueError("vibration_fs_hz and vibration_scale must be positive")
+        check_destination(self.out_dir, self.overwrite)
+        fs = self.vibration_fs_hz
+        if not (np.isfinite(fs) and fs == round(fs) and 1 <= fs <= 655350):
+            raise ValueError(f"vibration_fs_hz must be a whole number of Hz from 1 to 655350 (FLAC); got {fs}")
+        if not (np.isfinite(self.vibration_scale) and self.vibration_scale > 0):
+            raise ValueError(f"vibration_scale must be positive; got {self.vibration_scale}")
         if not self.vibration_channels:
             raise ValueError("vibration_channels must name at least one channel")
+        names = self.terrain_names
+        if not names or len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names) or len(names) > 255:
+            raise ValueError(f"terrain_names must be 1-255 distinct non-empty names; got {names}")
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.out_dir.name}.", suffix=".partial", dir=self.out_dir.parent))
-        (self._tmp / "frames").mkdir()
-        self._vib = sf.SoundFile(
-            self._tmp / "vibration.flac", mode="w", samplerate=int(round(self.vibration_fs_hz)),
-            channels=len(self.vibration_channels), format="FLAC", subtype=_FLAC_SUBTYPE,
-        )
-        self._open_csv("telemetry.csv", telemetry_columns(self.rover))
-        self._open_csv("fixes.csv", FIX_COLUMNS)
+        try:
+            (self._tmp / "frames").mkdir()
+            self._vib = sf.SoundFile(
+                self._tmp / "vibration.flac", mode="w", samplerate=int(fs),
+                channels=len(self.vibration_channels), format="FLAC", subtype=_FLAC_SUBTYPE,
+            )
+            self._open_csv("telemetry.csv", telemetry_columns(self.rover))
+            self._open_csv("fixes.csv", FIX_COLUMNS)
+        except BaseException:
+            for f in self._files.values():
+                f.close()
+            shutil.rmtree(self._tmp, ignore_errors=True)
+            self._tmp = None
+            raise
         return self
 
     def __exit__(self, exc_type, exc, tb):
@@ -129,9 +153,7 @@ class LogWriter:
             if self._n_vib == 0:  # libsndfile cannot write an empty FLAC: a log without vibration has no file
                 (self._tmp / "vibration.flac").unlink(missing_ok=True)
             (self._tmp / MANIFEST_NAME).write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
-            mask = os.umask(0)
-            os.umask(mask)
-            os.chmod(self._tmp, 0o777 & ~mask)  # mkdtemp makes an owner-only folder; give the usual mode
+            os.chmod(self._tmp, 0o777 & ~_umask())  # mkdtemp makes an owner-only folder; give the usual mode
             if self.out_dir.exists():
                 old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
                 os.replace(self.out_dir, old)
@@ -205,7 +227,10 @@ class LogWriter:
         """Append position fixes of the body origin in the world frame."""
         t = self._check_times("fixes.csv", t_s)
         xyz = np.asarray(xyz_m, dtype=float).reshape(len(t), 3)
-        rows = np.column_stack([t, xyz, np.ravel(sigma_m)])
+        sigma = np.asarray(sigma_m, dtype=float).ravel()
+        if sigma.size and not np.all(sigma > 0):
+            raise ValueError("fixes.csv: sigma_m must be positive")
+        rows = np.column_stack([t, xyz, sigma])
         self._append("fixes.csv", rows, ["%.6f"] + ["%.9g"] * 4)
 
     def write_ground_truth(self, t_s, xyz_m, rpy_rad, speed_m_s, slip, slope_deg, terrain) -> None:

@@ -42,6 +42,7 @@ import numpy as np
 
 from agent.rover import CameraModel
 from replay.topic_map import AUDIO_SAMPLE_FORMATS, TopicMap
+from replay.log_writer import check_destination
 
 __all__ = [
     "BagImportError",
@@ -572,8 +573,7 @@ def import_rosbag(bag, tmap: TopicMap, out_dir, *, overwrite: bool = False, prog
     a progress bar on a terminal, False never.
     """
     out_dir = Path(out_dir)
-    if out_dir.exists() and not overwrite:
-        raise FileExistsError(f"{out_dir}: already exists (use --overwrite to replace it)")
+    check_destination(out_dir, overwrite)
     with _Bag(bag, tmap.typestore) as b:
         window = _window_ns(b, start_s, end_s)
         return _Importer(b, tmap, window).run(out_dir, overwrite=overwrite, progress=progress)

@@ -76,13 +76,12 @@ def simulate_traverse(
     preset name ("overcast", "hazy", "sun") or a ``Lighting``. ``timings``, if given, is filled
     with seconds spent in world building, rendering, vibration synthesis and writing.
     """
-    from replay.log_writer import LogWriter
+    from replay.log_writer import LogWriter, check_destination
 
     terrains, (width, height) = _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz)
     light = lighting_preset(lighting) if isinstance(lighting, str) else lighting
     out_dir = Path(out_dir)
-    if out_dir.exists() and not overwrite:
-        raise FileExistsError(f"{out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
+    check_destination(out_dir, overwrite)
     seed = int(seed)
     rngs = dict(zip(STREAMS, (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(len(STREAMS)))))
     tm = {"world_s": 0.0, "render_s": 0.0, "vibration_s": 0.0, "writing_s": 0.0}

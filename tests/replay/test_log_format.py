@@ -279,3 +279,26 @@ def test_log_folder_gets_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "log").stat().st_mode & 0o777 == 0o755
+
+
+def test_overwrite_replaces_only_a_log(tmp_path):
+    precious = tmp_path / "thesis"
+    precious.mkdir()
+    (precious / "thesis.tex").write_text("years of work")
+    with pytest.raises(FileExistsError, match="is not a traverse log"):
+        write_log(precious, overwrite=True)
+    assert (precious / "thesis.tex").read_text() == "years of work"
+
+
+def test_writer_refuses_what_the_reader_would_reject_and_leaves_nothing(tmp_path):
+    with pytest.raises(ValueError, match="distinct"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["s", "s"], vibration_fs_hz=FS):
+            pass
+    with pytest.raises(ValueError, match="sigma_m must be positive"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["s"], vibration_fs_hz=FS) as w:
+            w.write_fixes([0.0], [[0, 0, 0]], [0.0])
+    for fs in (2_000_000.0, 44100.5, float("inf")):
+        with pytest.raises(ValueError, match="whole number of Hz"):
+            with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["s"], vibration_fs_hz=fs):
+                pass
+    assert list(tmp_path.iterdir()) == []

@@ -33,6 +33,13 @@ def test_refuses_to_overwrite_unless_asked(tmp_path, capsys):
     assert main(args) == 1
     assert "already exists" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "mine"
+    # --overwrite replaces a log, never a folder that is not one
+    assert main(args + ["--overwrite"]) == 1
+    assert "is not a traverse log" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine"
+    (out / "keep.txt").unlink()
+    out.rmdir()
+    assert main(args) == 0
     assert main(args + ["--overwrite"]) == 0
     assert not (out / "keep.txt").exists() and (out / "manifest.json").exists()
 
