@@ -34,10 +34,20 @@ def _add_split(p):
     p.add_argument("--inner-seed", type=int, default=1, help="seed of the inner split")
 
 
+def _refuse_split_with_log(args):
+    """Splits are by image file; a log is split with --frames, so a split option there would be ignored."""
+    given = [o for o, v, d in (("--split", args.split, "all"), ("--inner-split", args.inner_split, "all"),
+                               ("--split-fraction", args.split_fraction, 0.25), ("--split-seed", args.split_seed, 0),
+                               ("--inner-fraction", args.inner_fraction, 0.25), ("--inner-seed", args.inner_seed, 1))
+             if v != d]
+    if given:
+        raise ValueError(f"{', '.join(given)} apply to --images only; choose the frames of --log with --frames")
+
+
 def _select(items, args):
     items = split_items(items, args.split, args.split_fraction, args.split_seed)
     inner = {"all": "all", "train": "train", "validation": "test"}[args.inner_split]
-    return split_items(items, inner, args.inner_fraction, args.inner_seed)
+    return split_items(items, inner, args.inner_fraction, args.inner_seed, option="--inner-fraction")
 
 
 def _add_patch_rule(p, defaults_from_model: bool):
@@ -193,12 +203,12 @@ def _baseline(args) -> int:
     return 0
 
 
-def split_items(items, split: str, fraction: float, seed: int):
+def split_items(items, split: str, fraction: float, seed: int, option: str = "--split-fraction"):
     """A seeded split by image: a permutation of the stems (sorted), the first fraction is test."""
     if split == "all":
         return items
     if not 0 < fraction < 1:
-        raise ValueError(f"--split-fraction must be in (0, 1); got {fraction}")
+        raise ValueError(f"{option} must be in (0, 1); got {fraction}")
     order = np.random.default_rng(seed).permutation(len(items))
     n_test = int(round(fraction * len(items)))
     test = set(order[:n_test].tolist())
@@ -238,6 +248,7 @@ def _train(args) -> int:
     if (args.log is None) == (args.images is None):
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:
+        _refuse_split_with_log(args)
         from replay.log_reader import TraverseLog
 
         log = TraverseLog.open(args.log)
@@ -351,6 +362,7 @@ def _evaluate(args) -> int:
     if (args.log is None) == (args.images is None) or (args.images is not None and args.labels is None):
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:
+        _refuse_split_with_log(args)
         from replay.log_reader import TraverseLog
 
         log = TraverseLog.open(args.log)
@@ -428,6 +440,8 @@ def _predict(args) -> int:
     from classifiers.persistence import atomic_path
     from replay import visual_data as vd
 
+    if Path(args.out).resolve() == Path(args.images).resolve():
+        raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
     model = _load(args.model)
     patch_px = args.patch_px or model.training_info_.get("patch_px", 32)
     items = vd.find_images(args.images, None, require_labels=False)

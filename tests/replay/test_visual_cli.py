@@ -181,3 +181,27 @@ def test_frame_lists_accept_ranges_with_steps_and_reject_nonsense():
                          ("200", "not labelled frames")):
         with pytest.raises(ValueError, match=message):
             _parse_frames(bad, available)
+
+
+def test_split_options_are_refused_with_a_log_and_predict_never_overwrites_its_images(tmp_path, capsys):
+    from types import SimpleNamespace
+
+    import pytest
+
+    from replay.commands.visual import _refuse_split_with_log
+
+    defaults = dict(split="all", inner_split="all", split_fraction=0.25, split_seed=0, inner_fraction=0.25, inner_seed=1)
+    _refuse_split_with_log(SimpleNamespace(**defaults))
+    with pytest.raises(ValueError, match="--split, --split-fraction apply to --images only"):
+        _refuse_split_with_log(SimpleNamespace(**{**defaults, "split": "test", "split_fraction": 0.5}))
+
+    from replay.cli import main
+
+    images = tmp_path / "images"
+    images.mkdir()
+    (images / "a.png").write_bytes(b"precious")
+    (tmp_path / "m.model").write_bytes(b"")
+    assert main(["visual", "predict", "--model", str(tmp_path / "m.model"), "--images", str(images),
+                 "--out", str(images)]) == 1
+    assert "is the --images folder" in capsys.readouterr().err
+    assert (images / "a.png").read_bytes() == b"precious"
