@@ -108,8 +108,12 @@ def read_labels_csv(path, terrain_names=None) -> list[tuple[float, float, str]]:
                 name = terrain_names[i]
             if not name:
                 raise ValueError(f"{path}: line {line}: empty terrain")
-            out.append((a, b, name))
-    return out
+            out.append((a, b, name, line))
+    out.sort()
+    for (a0, b0, n0, l0), (a1, b1, n1, l1) in zip(out, out[1:]):
+        if a1 < b0 and n0 != n1:
+            raise ValueError(f"{path}: lines {l0} and {l1}: intervals overlap with different terrains ({n0}, {n1})")
+    return [(a, b, name) for a, b, name, _ in out]
 
 
 def _merge_intervals(t_s, labels) -> list[tuple[float, float, str]]:

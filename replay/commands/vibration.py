@@ -33,9 +33,9 @@ def _floats(text: str) -> tuple[float, ...]:
     try:
         values = tuple(float(v) for v in text.split(",") if v.strip())
     except ValueError:
-        raise ValueError(f"expected comma-separated numbers; got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers; got {text!r}") from None
     if not values:
-        raise ValueError(f"expected at least one number; got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected at least one number; got {text!r}")
     return values
 
 
@@ -70,8 +70,18 @@ def _add_training(p):
     p.add_argument("--search-folds", type=int, default=3, help="folds of the run-grouped hyper-parameter search")
     p.add_argument("--search-max-windows", type=int, default=3000,
                    help="training windows per search fold (class-stratified subsample; keeps the search cheap)")
-    p.add_argument("--threshold", type=float, default=0.95, help="confidence below which a window is 'unknown'")
+    p.add_argument("--threshold", type=_probability, default=0.95, help="confidence below which a window is 'unknown'")
     p.add_argument("--seed", type=int, default=0, help="seed for folds, subsamples and LIBSVM's probability cross-validation")
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1; got {text!r}") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number from 0 to 1; got {text!r}")
+    return value
 
 
 def add_arguments(parser):
@@ -89,7 +99,7 @@ def add_arguments(parser):
                        description="Accuracy, balanced accuracy, confusion matrix and per-class ROC AUC of a saved model.")
     p.add_argument("--model", required=True, metavar="MODEL", help="model file written by 'train'")
     _add_data(p)
-    p.add_argument("--threshold", type=float, default=None, help="confidence gate (default: the model's)")
+    p.add_argument("--threshold", type=_probability, default=None, help="confidence gate; None: the model's")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--plots", metavar="DIR", help="write roc.png and confusion.png into DIR")
 
@@ -107,7 +117,7 @@ def add_arguments(parser):
                        description="One row per window: source, t_start_s, t_end_s, true (when labelled), predicted ('unknown' below the threshold), confidence, p_<class>.")
     p.add_argument("--model", required=True, metavar="MODEL", help="model file written by 'train'")
     _add_data(p)
-    p.add_argument("--threshold", type=float, default=None, help="confidence gate (default: the model's)")
+    p.add_argument("--threshold", type=_probability, default=None, help="confidence gate; None: the model's")
     p.add_argument("--out", required=True, metavar="FILE.csv", help="CSV file to write (atomically)")
 
 

@@ -149,3 +149,20 @@ def test_borealtc_cv_smoke(capsys):
     assert m["classes"] == ["ASPHALT", "FLOORING", "ICE", "SANDY_LOAM", "SNOW"]
     assert m["n_runs"] >= 40 and m["n"] > 3000
     assert m["accuracy"] > 0.8 and m["macro_roc_auc"] > 0.9
+
+
+def test_overlapping_label_intervals_and_bad_thresholds_are_refused(tmp_path, capsys):
+    import pytest
+
+    from replay.cli import main
+    from replay.vibration_data import read_labels_csv
+
+    labels = tmp_path / "labels.csv"
+    labels.write_text("t_start_s,t_end_s,terrain\n0,10,sand\n5,20,rock\n")
+    with pytest.raises(ValueError, match="lines 2 and 3: intervals overlap with different terrains"):
+        read_labels_csv(labels)
+    labels.write_text("t_start_s,t_end_s,terrain\n10,20,rock\n0,10,sand\n")
+    assert read_labels_csv(labels) == [(0.0, 10.0, "sand"), (10.0, 20.0, "rock")]
+    with pytest.raises(SystemExit):
+        main(["vibration", "evaluate", "--model", "m", "d", "--threshold", "5"])
+    assert "expected a number from 0 to 1" in capsys.readouterr().err
