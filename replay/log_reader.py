@@ -109,6 +109,7 @@ class TraverseLog:
         self._frames_by_index = {r.index: r for r in self.frames}
         gt = self.path / "ground_truth.csv"
         self.has_ground_truth = gt.is_file()
+        self._ground_truth = None
         if self.has_ground_truth:
             _read_header(gt, GROUND_TRUTH_COLUMNS)
 
@@ -353,9 +354,17 @@ class TraverseLog:
 
     # -- ground truth ----------------------------------------------------------------------
     def ground_truth(self) -> dict | None:
-        """Ground-truth columns as arrays (``terrain`` as int), or None when the log has none."""
+        """Ground-truth columns as read-only arrays (``terrain`` as int), or None when the log has none.
+
+        Read once and kept: evaluation asks for it for every frame.
+        """
         if not self.has_ground_truth:
             return None
+        if self._ground_truth is None:
+            self._ground_truth = self._read_ground_truth()
+        return dict(self._ground_truth)
+
+    def _read_ground_truth(self) -> dict:
         path = self.path / "ground_truth.csv"
         rows = [v for _, v in _stream_csv(path, GROUND_TRUTH_COLUMNS)]
         a = np.array(rows, dtype=float).reshape(-1, len(GROUND_TRUTH_COLUMNS))
@@ -364,6 +373,8 @@ class TraverseLog:
         if terrain.size and (np.any(terrain != np.round(terrain)) or terrain.min() < 0 or terrain.max() >= len(self.terrain_names)):
             raise LogFormatError(f"{path}: field 'terrain' must hold class indices 0..{len(self.terrain_names) - 1}")
         out["terrain"] = terrain.astype(int)
+        for a in out.values():
+            a.setflags(write=False)
         return out
 
     def terrain_map(self) -> dict | None:
