@@ -60,6 +60,23 @@ def _cli(argv: list[str], want_json: bool = False):
     return json.loads(buf.getvalue())
 
 
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--image-size must look like 640x480; got {text!r}") from None
+    return w, h
+
+
+def _made_as(log, wanted: dict) -> bool:
+    """Whether a log was simulated with exactly these settings (so the report describes it truly)."""
+    prov = log.manifest.get("provenance", {})
+    params = prov.get("parameters", {})
+    found = {"seed": prov.get("seed"), "length_m": params.get("length_m"), "terrains": params.get("terrains"),
+             "lighting": (params.get("lighting") or {}).get("name"), "image_size": params.get("image_size")}
+    return prov.get("source") == "tortoise simulate" and found == wanted
+
+
 def _frames_spec(indices) -> str:
     return ",".join(str(i) for i in indices)
 
@@ -79,10 +96,14 @@ def run(args) -> int:
     paths = {}
     for name, (terrains, lighting, seed) in logs.items():
         paths[name] = out / "logs" / name
-        if paths[name].exists() and not args.overwrite:
-            TraverseLog.open(paths[name])  # reuse it, but only if it is a valid log
-            print(f"reusing {paths[name]} (pass --overwrite to simulate it again)", file=sys.stderr)
+        wanted = {"seed": seed, "length_m": float(args.length_m), "terrains": terrains.split(","),
+                  "lighting": lighting, "image_size": list(_size(args.image_size))}
+        if paths[name].exists() and not args.overwrite and _made_as(TraverseLog.open(paths[name]), wanted):
+            print(f"reusing {paths[name]}, simulated with the same settings (--overwrite simulates it again)",
+                  file=sys.stderr)
             continue
+        if paths[name].exists() and not args.overwrite:
+            print(f"simulating {paths[name]} again: it was made with other settings", file=sys.stderr)
         _cli(["simulate", "--length-m", f"{args.length_m:g}", "--terrains", terrains, "--lighting", lighting,
               "--seed", str(seed), "--image-size", args.image_size, "--out", str(paths[name]), "--overwrite"])
     day1, day1_b, day2 = (str(paths[k]) for k in ("day1_a_sun", "day1_b_sun", "day2_overcast"))
@@ -117,13 +138,12 @@ def run(args) -> int:
         "visual_test_frames": test_frames,
         "visual_manual_train_frames": train_frames,
         "visual": visual,
-        "elapsed_s": round(time.perf_counter() - t_start, 1),
     }
     with atomic_path(out / "report.json") as tmp:
         tmp.write_text(json.dumps(report, indent=2, sort_keys=True) + "\n")
     with atomic_path(out / "report.html") as tmp:
         tmp.write_text(_html(report, out))
-    _print_summary(report, out)
+    _print_summary(report, out, time.perf_counter() - t_start)
     return 0
 
 
@@ -131,9 +151,9 @@ def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.1f} %"
 
 
-def _print_summary(report: dict, out: Path) -> None:
+def _print_summary(report: dict, out: Path, elapsed_s: float) -> None:
     vib = report["vibration_on_day2"]
-    print(f"\nTortoise demo (seed {report['seed']}), {report['elapsed_s']:.0f} s")
+    print(f"\nTortoise demo (seed {report['seed']}), {elapsed_s:.0f} s")
     print(f"  vibration classifier, trained on day 1's two traverses (sun), tested on day 2 (overcast), 1 s windows:")
     print(f"    accuracy {_pct(vib['accuracy'])}, balanced accuracy {_pct(vib['balanced_accuracy'])}")
     print(f"  visual classifier on day 2's last {len(report['visual_test_frames'])} labelled frames (per patch):")
@@ -160,7 +180,7 @@ def _html(report: dict, out: Path) -> str:
         "<style>body{font-family:sans-serif;max-width:60em;margin:2em auto}table{border-collapse:collapse;margin:1em 0}"
         "td,th{border:1px solid #ccc;padding:.3em .6em;text-align:right}img{max-width:48%;margin:.5%}</style></head><body>",
         f"<h1>Tortoise demo report</h1><p>Seed {report['seed']}; logs: "
-        + ", ".join(html.escape(v) for v in report["logs"].values()) + f"; {report['elapsed_s']} s.</p>",
+        + ", ".join(html.escape(v) for v in report["logs"].values()) + ".</p>",
         "<h2>Vibration classifier</h2><p>Trained on day 1's two traverses (direct sun), tested on day 2 (overcast); 1 s windows.</p>",
         _table([["accuracy", _pct(vib["accuracy"])], ["balanced accuracy", _pct(vib["balanced_accuracy"])]]
                + [[f"ROC AUC {c}", "-" if vib["roc_auc"].get(c) is None else f"{vib['roc_auc'][c]:.3f}"] for c in classes],
