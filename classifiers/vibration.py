@@ -162,7 +162,7 @@ class VibrationClassifier:
         kernel="poly",
         degree=2,
         gamma="scale",
-        C_grid=(0.1, 1.0, 10.0, 100.0),
+        C_grid=(0.1, 1.0, 10.0),
         coef0_grid=(0.1, 1.0, 10.0),
         cv_folds=3,
         cv_max_windows=3000,

@@ -39,7 +39,7 @@ def classification_metrics(y_true_idx, proba, classes, predicted_idx=None) -> di
 
     ``predicted_idx`` defaults to the argmax of ``proba``; pass it when a gate (for example a
     confidence threshold) decides otherwise, with -1 for "unknown" (counted as wrong and shown in
-    the extra ``unknown`` column of ``confusion_with_unknown``). A class absent from ``y_true``
+    the per-class ``unknown_per_class`` counts, beside ``confusion``). A class absent from ``y_true``
     has ``roc_auc`` None: an AUC needs positives and negatives.
     """
     classes = list(classes)
