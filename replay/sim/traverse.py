@@ -10,6 +10,8 @@ manifest's provenance records everything needed to regenerate the log.
 
 from __future__ import annotations
 
+import math
+
 import sys
 import time
 from pathlib import Path
@@ -34,7 +36,7 @@ log); "textures" and "spare" are reserved (the detail textures are a fixed mater
 
 
 def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz):
-    if not (0.5 <= float(length_m) <= 100.0):
+    if not (math.isfinite(float(length_m)) and 0.5 <= float(length_m) <= 100.0):
         raise ValueError(f"length_m must be between 0.5 and 100 m; got {length_m}")
     terrains = [t.strip() for t in (terrains.split(",") if isinstance(terrains, str) else terrains)]
     bad = [t for t in terrains if t not in TERRAIN_NAMES]
@@ -45,8 +47,16 @@ def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibra
     w, h = (int(v) for v in image_size)
     if w < 32 or h < 24 or w > 4096 or h > 4096:
         raise ValueError(f"image_size must be (width, height) between 32x24 and 4096x4096; got {image_size}")
-    if frame_period_s <= 0 or speed_m_s <= 0 or vibration_fs_hz < 1000:
-        raise ValueError("frame_period_s and speed_m_s must be positive and vibration_fs_hz >= 1000")
+    checks = (
+        ("frame_period_s (--frame-period-s)", frame_period_s, 0.05, 3600.0, "s"),
+        ("speed_m_s (--speed-m-s)", speed_m_s, 0.001, 1.0, "m/s"),
+        ("vibration_fs_hz (--vibration-hz)", vibration_fs_hz, 1000.0, 192000.0, "Hz"),
+    )
+    for name, value, lo, hi, unit in checks:
+        if not (math.isfinite(float(value)) and lo <= float(value) <= hi):
+            raise ValueError(f"{name} must be from {lo:g} to {hi:g} {unit}; got {value}")
+    if float(vibration_fs_hz) != round(float(vibration_fs_hz)):
+        raise ValueError(f"vibration_fs_hz (--vibration-hz) must be a whole number of Hz; got {vibration_fs_hz}")
     return terrains, (w, h)
 
 
