@@ -47,7 +47,7 @@ class FrameRecord:
     right: str = ""  # the right image of a stereo pair; "" for a depth log
 
 
-def _read_header(path: Path, expected: tuple[str, ...], *, prefix_only=False) -> list[str]:
+def _read_header(path: Path, expected: tuple[str, ...]) -> list[str]:
     if not path.is_file():
         raise LogFormatError(f"{path}: missing")
     with open(path, newline="") as f:
@@ -168,6 +168,16 @@ class TraverseLog:
             f.seek(i0)
             x = f.read(i1 - i0, dtype="float32", always_2d=True)
         return self._vib_t0 + i0 / self.vibration_fs_hz, x * np.float32(self._vib_scale)
+
+    def vibration_samples(self, i0: int, i1: int) -> np.ndarray:
+        """Samples i0 to i1 (exclusive, clipped to the recording) as (n, ch) float32 physical values."""
+        i0, i1 = max(int(i0), 0), min(int(i1), self.n_vibration_samples)
+        if i1 <= i0:
+            return np.zeros((0, len(self.vibration_channels)), np.float32)
+        with sf.SoundFile(str(self._vib_path)) as f:
+            f.seek(i0)
+            x = f.read(i1 - i0, dtype="float32", always_2d=True)
+        return x * np.float32(self._vib_scale)
 
     def _vibration_events(self, chunk_s: float, start_s, end_s) -> Iterator[VibrationChunk]:
         fs = self.vibration_fs_hz

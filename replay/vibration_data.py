@@ -146,11 +146,8 @@ def sources_from_log(path, labels_csv=None) -> list[Source]:
     fs = log.vibration_fs_hz
     t0 = float(log.manifest["vibration"]["t0_s"])
 
-    def read(i0, i1, _log=log, _fs=fs, _t0=t0):
-        # ask for a span a little wider than [i0, i1) and cut exactly
-        start, x = _log.vibration(_t0 + i0 / _fs, _t0 + i1 / _fs)
-        first = int(round((start - _t0) * _fs))
-        return x[i0 - first : i0 - first + (i1 - i0)]
+    def read(i0, i1, _log=log):
+        return _log.vibration_samples(i0, i1)
 
     return [Source(str(path), str(path), fs, tuple(log.vibration_channels), log.n_vibration_samples, read,
                    t0, intervals, {}, [] if intervals else [f"{path}: no ground truth or labels; windows unlabelled"])]

@@ -221,7 +221,7 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
         return np.where((lab < n_classes) & (lab == pl), lab, -1)
 
     # pass 1: count eligible pixels and patches per class and image
-    pix_counts, geo_rows = [], []
+    pix_counts = []
     any_gray = False
     for ps in get():
         if ps.labels is None:

@@ -7,6 +7,7 @@ fusion of the modes. See ``docs/visual.md``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import re
 import sys
@@ -61,7 +62,7 @@ def _add_patch_rule(p, defaults_from_model: bool):
 
 def add_arguments(parser):
     sub = parser.add_subparsers(dest="visual_command", metavar="ACTION", required=True)
-    t = sub.add_parser("train", help="train a visual classifier from labelled images or a traverse log")
+    t = sub.add_parser("train", formatter_class=argparse.ArgumentDefaultsHelpFormatter, help="train a visual classifier from labelled images or a traverse log")
     t.add_argument("--images", type=Path, help="folder of images (colour or grayscale)")
     t.add_argument("--labels", type=Path, help="folder of label images (same stems; value i = i-th class)")
     t.add_argument("--log", type=Path, help="traverse log folder instead of --images/--labels")
@@ -97,7 +98,7 @@ def add_arguments(parser):
     _add_patch_rule(t, defaults_from_model=False)
     _add_split(t)
 
-    e = sub.add_parser("evaluate", help="per-patch accuracy, balanced accuracy and ROC AUC on labelled images")
+    e = sub.add_parser("evaluate", formatter_class=argparse.ArgumentDefaultsHelpFormatter, help="per-patch accuracy, balanced accuracy and ROC AUC on labelled images")
     e.add_argument("--model", type=Path, required=True, help="model file written by `tortoise visual train`")
     e.add_argument("--images", type=Path, help="folder of images")
     e.add_argument("--labels", type=Path, help="folder of label images (same stems)")
@@ -111,7 +112,7 @@ def add_arguments(parser):
     _add_patch_rule(e, defaults_from_model=True)
     _add_split(e)
 
-    p = sub.add_parser("predict", help="write per-image class maps (STEM.png) and probabilities (STEM.npy)")
+    p = sub.add_parser("predict", formatter_class=argparse.ArgumentDefaultsHelpFormatter, help="write per-image class maps (STEM.png) and probabilities (STEM.npy)")
     p.add_argument("--model", type=Path, required=True, help="model file written by `tortoise visual train`")
     p.add_argument("--images", type=Path, required=True, help="folder of images")
     p.add_argument("--patch-px", type=int, default=None, help="tile side in px (default: the model's)")
@@ -120,7 +121,7 @@ def add_arguments(parser):
 
 
 def _baseline_args(sub):
-    b = sub.add_parser("baseline", help="reference: Haar statistics per patch + RBF SVC (scikit-learn), train and test on one split")
+    b = sub.add_parser("baseline", formatter_class=argparse.ArgumentDefaultsHelpFormatter, help="reference: Haar statistics per patch + RBF SVC (scikit-learn), train and test on one split")
     b.add_argument("--images", type=Path, required=True, help="folder of images")
     b.add_argument("--labels", type=Path, required=True, help="folder of label images (same stems)")
     b.add_argument("--classes", required=True, help="comma-separated class names (index order)")

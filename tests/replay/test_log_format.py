@@ -302,3 +302,17 @@ def test_writer_refuses_what_the_reader_would_reject_and_leaves_nothing(tmp_path
             with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["s"], vibration_fs_hz=fs):
                 pass
     assert list(tmp_path.iterdir()) == []
+
+
+def test_index_reads_are_exact_for_a_late_start(tmp_path):
+    fs = 44100.0
+    x = np.arange(int(3 * fs)) / int(3 * fs) - 0.5
+    with LogWriter(tmp_path / "late", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=fs,
+                   vibration_t0_s=400.0) as w:
+        w.write_vibration(x)
+    log = TraverseLog.open(tmp_path / "late")
+    step = int(fs) // 7
+    for i0 in range(0, int(2 * fs), step):
+        got = log.vibration_samples(i0, i0 + int(fs))
+        assert got.shape == (int(fs), 1)
+        np.testing.assert_allclose(got[:, 0], x[i0:i0 + int(fs)], atol=2.0**-22)
