@@ -52,7 +52,8 @@ def _add_training(p):
                    help=f"window length in seconds; None: {AUDIO_WINDOW_S:g} s (the paper) at >= {AUDIO_MIN_FS_HZ:g} Hz, "
                    f"{IMU_WINDOW_S:g} s below (IMU rates; measured on BorealTC, docs/vibration.md)")
     p.add_argument("--hop-s", type=float, default=None,
-                   help=f"spacing of windows in seconds; None: the window length at >= {AUDIO_MIN_FS_HZ:g} Hz, {IMU_HOP_S:g} s below")
+                   help=f"spacing of windows in seconds; None: the window length at >= {AUDIO_MIN_FS_HZ:g} Hz, "
+                   f"{IMU_HOP_S:g} s (or the window, if shorter) below")
     p.add_argument("--nperseg", type=int, default=None,
                    help="Welch segment length in samples; None: 2048 at 44.1 kHz, the same duration as a power of two (>= 32) elsewhere")
     p.add_argument("--noverlap", type=int, default=None, help="Welch segment overlap in samples; None: half a segment")
@@ -137,8 +138,8 @@ def default_window(fs_hz, window_s=None, hop_s=None) -> tuple[float, float | Non
     holds only 100 samples at 100 Hz)."""
     if window_s is None:
         window_s = AUDIO_WINDOW_S if fs_hz >= AUDIO_MIN_FS_HZ else IMU_WINDOW_S
-        if hop_s is None and fs_hz < AUDIO_MIN_FS_HZ:
-            hop_s = IMU_HOP_S
+    if hop_s is None and fs_hz < AUDIO_MIN_FS_HZ:
+        hop_s = min(IMU_HOP_S, window_s)
     return window_s, hop_s
 
 
