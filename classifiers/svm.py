@@ -53,6 +53,7 @@ __all__ = [
     "pairwise_coupling",
     "class_pairs",
     "set_libsvm_threads",
+    "standardisation",
 ]
 
 _KIND = "LibsvmClassifier"
@@ -205,6 +206,26 @@ _OMP = None
 
 def _is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def standardisation(X: np.ndarray, standardize: bool = True, gamma="scale") -> tuple[np.ndarray, np.ndarray, float]:
+    """Feature mean and scale (constant features get scale 1) and the kernel gamma they imply.
+
+    ``gamma="scale"`` is scikit-learn's rule, 1 / (n_features * variance of the standardised X).
+    Shared by the model and by anything that must train an equivalent one (the search backends).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if standardize:
+        mean = X.mean(axis=0)
+        scale = X.std(axis=0)
+        scale[~(scale > 1e-12 * np.maximum(1.0, np.abs(mean)))] = 1.0
+    else:
+        mean = np.zeros(X.shape[1])
+        scale = np.ones(X.shape[1])
+    if gamma == "scale":
+        var = ((X - mean) / scale).var()
+        return mean, scale, float(1.0 / (X.shape[1] * var)) if var > 0 else 1.0
+    return mean, scale, float(gamma)
 
 
 class LibsvmClassifier:
@@ -389,19 +410,8 @@ class LibsvmClassifier:
         index = {label: i for i, label in enumerate(classes.tolist())}
         y_idx = np.fromiter((index[label] for label in y.tolist()), dtype=np.int64, count=y.shape[0])
 
-        if self.standardize:
-            mean = X.mean(axis=0)
-            scale = X.std(axis=0)
-            scale[~(scale > 1e-12 * np.maximum(1.0, np.abs(mean)))] = 1.0
-        else:
-            mean = np.zeros(X.shape[1])
-            scale = np.ones(X.shape[1])
+        mean, scale, gamma = standardisation(X, self.standardize, self.gamma)
         Xs = (X - mean) / scale
-        if self.gamma == "scale":
-            var = Xs.var()
-            gamma = float(1.0 / (X.shape[1] * var)) if var > 0 else 1.0
-        else:
-            gamma = float(self.gamma)
 
         # Stable sort by class so that LIBSVM's labels (order of first appearance) are 0..k-1.
         order = np.argsort(y_idx, kind="stable")

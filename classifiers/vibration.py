@@ -429,15 +429,10 @@ class VibrationClassifier:
             return svm.predict(X_test)
         from sklearn.svm import SVC
 
-        mean = X_train.mean(axis=0)
-        scale = X_train.std(axis=0)
-        scale[~(scale > 1e-12 * np.maximum(1.0, np.abs(mean)))] = 1.0
+        from classifiers.svm import standardisation
+
+        mean, scale, gamma = standardisation(X_train, True, self.gamma)
         Xs = (X_train - mean) / scale
-        if self.gamma == "scale":
-            var = Xs.var()
-            gamma = float(1.0 / (Xs.shape[1] * var)) if var > 0 else 1.0
-        else:
-            gamma = float(self.gamma)
         svc = SVC(kernel=self.kernel, degree=int(self.degree), C=C, gamma=gamma, coef0=coef0,
                   tol=1e-3, cache_size=200, decision_function_shape="ovo")
         svc.fit(Xs, y_train)
