@@ -29,6 +29,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from classifiers.colour import _to_unit_float32
+
 __all__ = ["DEFAULT_SCALES_PX", "DEFAULT_WINDOWS_PX", "texture_feature_names", "gray_intensity", "haar_features"]
 
 DEFAULT_SCALES_PX = (2, 4, 8)
@@ -49,13 +51,8 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
         if image.dtype == np.uint16:
             rgb *= np.float32(1.0 / 65535.0)
         return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
-    if image.ndim == 2:
-        if image.dtype == np.uint8:
-            return image.astype(np.float32) * np.float32(1.0 / 255.0)
-        if image.dtype == np.uint16:
-            return image.astype(np.float32) * np.float32(1.0 / 65535.0)
-        if np.issubdtype(image.dtype, np.floating):
-            return np.ascontiguousarray(image, dtype=np.float32)
+    if image.ndim == 2 and (image.dtype in (np.uint8, np.uint16) or np.issubdtype(image.dtype, np.floating)):
+        return _to_unit_float32(image)
     raise ValueError(
         f"image must be (H, W) gray or (H, W, 3) RGB of dtype uint8, uint16 or float; "
         f"got shape {image.shape} dtype {image.dtype}"

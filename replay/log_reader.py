@@ -158,16 +158,15 @@ class TraverseLog:
     def duration_s(self) -> float:
         return self.n_vibration_samples / self.vibration_fs_hz
 
+    def _sample_index(self, t_s: float) -> int:
+        """Index of the first vibration sample at or after ``t_s``, clipped to the recording."""
+        i = int(math.ceil((t_s - self._vib_t0) * self.vibration_fs_hz - 1e-9))
+        return min(max(i, 0), self.n_vibration_samples)
+
     def vibration(self, start_s: float, end_s: float) -> tuple[float, np.ndarray]:
         """Samples from ``start_s`` to ``end_s`` (clipped to the recording): (t of first, (n, ch))."""
-        i0 = max(int(math.ceil((start_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), 0)
-        i1 = min(int(math.ceil((end_s - self._vib_t0) * self.vibration_fs_hz - 1e-9)), self.n_vibration_samples)
-        if i1 <= i0 or self.n_vibration_samples == 0:
-            return self._vib_t0 + i0 / self.vibration_fs_hz, np.zeros((0, len(self.vibration_channels)), np.float32)
-        with sf.SoundFile(str(self._vib_path)) as f:
-            f.seek(i0)
-            x = f.read(i1 - i0, dtype="float32", always_2d=True)
-        return self._vib_t0 + i0 / self.vibration_fs_hz, x * np.float32(self._vib_scale)
+        i0 = self._sample_index(start_s)
+        return self._vib_t0 + i0 / self.vibration_fs_hz, self.vibration_samples(i0, self._sample_index(end_s))
 
     def vibration_samples(self, i0: int, i1: int) -> np.ndarray:
         """Samples i0 to i1 (exclusive, clipped to the recording) as (n, ch) float32 physical values."""
@@ -182,9 +181,8 @@ class TraverseLog:
     def _vibration_events(self, chunk_s: float, start_s, end_s) -> Iterator[VibrationChunk]:
         fs = self.vibration_fs_hz
         n_chunk = max(int(round(chunk_s * fs)), 1)
-        i0 = 0 if start_s is None else max(int(math.ceil((start_s - self._vib_t0) * fs - 1e-9)), 0)
-        i_end = self.n_vibration_samples if end_s is None else min(
-            int(math.ceil((end_s - self._vib_t0) * fs - 1e-9)), self.n_vibration_samples)
+        i0 = 0 if start_s is None else self._sample_index(start_s)
+        i_end = self.n_vibration_samples if end_s is None else self._sample_index(end_s)
         scale = np.float32(self._vib_scale)
         if i_end <= i0:
             return

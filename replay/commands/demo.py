@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 
 from classifiers.persistence import atomic_path
+from replay.commands.simulate import _size
 
 NAME = "demo"
 HELP = "simulate three traverses, train and test the vibration and visual classifiers, write a report"
@@ -58,14 +59,6 @@ def _cli(argv: list[str], want_json: bool = False):
     if status:
         raise ValueError(f"'tortoise {argv[0]}' failed with status {status}")
     return json.loads(buf.getvalue())
-
-
-def _size(text: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--image-size must look like 640x480; got {text!r}") from None
-    return w, h
 
 
 def _made_as(log, wanted: dict) -> bool:
