@@ -50,7 +50,9 @@ def add_arguments(parser):
 
 
 def _summary(path: Path) -> dict:
-    manifest = json.loads((path / "manifest.json").read_text())
+    from replay.log_manifest import read_manifest
+
+    manifest, _, _ = read_manifest(path)
     prov = manifest["provenance"]
     s = prov["summary"]
     return {
