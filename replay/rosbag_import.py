@@ -203,16 +203,21 @@ class _Bag:
     def topics(self) -> dict:
         return self.reader.topics
 
-    def messages(self, connections, start_ns: int | None = None, stop_ns: int | None = None):
-        """Yield (connection, record_time_ns, message); reading errors name the bag and topic."""
+    def records(self, connections=(), start_ns: int | None = None, stop_ns: int | None = None):
+        """Yield (connection, record_time_ns, raw bytes); reading errors name the bag."""
         it = iter(self.reader.messages(connections=connections, start=start_ns, stop=stop_ns))
         while True:
             try:
-                conn, t_ns, raw = next(it)
+                record = next(it)
             except StopIteration:
                 return
             except Exception as exc:
                 raise _unreadable(self.label, exc) from None
+            yield record
+
+    def messages(self, connections, start_ns: int | None = None, stop_ns: int | None = None):
+        """Yield (connection, record_time_ns, message); reading errors name the bag and topic."""
+        for conn, t_ns, raw in self.records(connections, start_ns, stop_ns):
             try:
                 msg = self.reader.deserialize(raw, conn.msgtype)
             except Exception as exc:
@@ -234,15 +239,8 @@ def bag_info(bag, scan: bool = False, typestore: str = "ros2_humble") -> dict:
         if scan and r.message_count:
             from tqdm import tqdm
 
-            it = iter(r.messages())
             with tqdm(total=r.message_count, disable=None, file=sys.stderr, unit="msg", desc="scan") as bar:
-                while True:
-                    try:
-                        conn, t_ns, _ = next(it)
-                    except StopIteration:
-                        break
-                    except Exception as exc:
-                        raise _unreadable(b.label, exc) from None
+                for conn, t_ns, _ in b.records():
                     bar.update(1)
                     s = spans.setdefault(conn.topic, [t_ns, t_ns, 0])
                     s[0], s[1], s[2] = min(s[0], t_ns), max(s[1], t_ns), s[2] + 1
