@@ -24,23 +24,26 @@ DESCRIPTION = (
 )
 
 
+_SPLIT_DEFAULTS = {"split": "all", "split_fraction": 0.25, "split_seed": 0,
+                   "inner_split": "all", "inner_fraction": 0.25, "inner_seed": 1}
+
+
 def _add_split(p):
-    p.add_argument("--split", choices=("all", "train", "test"), default="all",
+    d = _SPLIT_DEFAULTS
+    p.add_argument("--split", choices=("all", "train", "test"), default=d["split"],
                    help="use all images, or one side of a seeded split by image (same --split-* on train and evaluate)")
-    p.add_argument("--split-fraction", type=float, default=0.25, help="fraction of images in the test side of --split")
-    p.add_argument("--split-seed", type=int, default=0, help="seed of the split by image")
-    p.add_argument("--inner-split", choices=("all", "train", "validation"), default="all",
+    p.add_argument("--split-fraction", type=float, default=d["split_fraction"],
+                   help="fraction of images in the test side of --split")
+    p.add_argument("--split-seed", type=int, default=d["split_seed"], help="seed of the split by image")
+    p.add_argument("--inner-split", choices=("all", "train", "validation"), default=d["inner_split"],
                    help="split the --split side once more (for choosing settings by validation inside the training part)")
-    p.add_argument("--inner-fraction", type=float, default=0.25, help="fraction of images in the validation side")
-    p.add_argument("--inner-seed", type=int, default=1, help="seed of the inner split")
+    p.add_argument("--inner-fraction", type=float, default=d["inner_fraction"], help="fraction of images in the validation side")
+    p.add_argument("--inner-seed", type=int, default=d["inner_seed"], help="seed of the inner split")
 
 
 def _refuse_split_with_log(args):
     """Splits are by image file; a log is split with --frames, so a split option there would be ignored."""
-    given = [o for o, v, d in (("--split", args.split, "all"), ("--inner-split", args.inner_split, "all"),
-                               ("--split-fraction", args.split_fraction, 0.25), ("--split-seed", args.split_seed, 0),
-                               ("--inner-fraction", args.inner_fraction, 0.25), ("--inner-seed", args.inner_seed, 1))
-             if v != d]
+    given = ["--" + k.replace("_", "-") for k, d in _SPLIT_DEFAULTS.items() if getattr(args, k) != d]
     if given:
         raise ValueError(f"{', '.join(given)} apply to --images only; choose the frames of --log with --frames")
 
