@@ -15,7 +15,7 @@ from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 
-__all__ = ["atomic_path", "save_state", "load_state", "library_version", "ModelFileError"]
+__all__ = ["atomic_path", "current_umask", "save_state", "load_state", "library_version", "ModelFileError"]
 
 _FORMAT = "tortoise-model/1"
 
@@ -31,7 +31,8 @@ def library_version() -> str:
         return "0+unknown"
 
 
-def _umask() -> int:
+def current_umask() -> int:
+    """The process's file-mode creation mask (read without changing it for good)."""
     mask = os.umask(0)
     os.umask(mask)
     return mask
@@ -47,7 +48,7 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(tmp)
-    os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes owner-only files; give the usual mode
+    os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes owner-only files; give the usual mode
     try:
         yield tmp
         os.replace(tmp, path)

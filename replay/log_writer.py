@@ -21,7 +21,7 @@ import numpy as np
 import soundfile as sf
 
 from agent.rover import CameraModel, RoverGeometry
-from classifiers.persistence import _umask
+from classifiers.persistence import current_umask
 from replay.log_manifest import MANIFEST_NAME, manifest_dict
 
 __all__ = ["LogWriter", "check_destination", "TELEMETRY_BASE_COLUMNS", "FIX_COLUMNS", "GROUND_TRUTH_COLUMNS"]
@@ -153,7 +153,7 @@ class LogWriter:
             if self._n_vib == 0:  # libsndfile cannot write an empty FLAC: a log without vibration has no file
                 (self._tmp / "vibration.flac").unlink(missing_ok=True)
             (self._tmp / MANIFEST_NAME).write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
-            os.chmod(self._tmp, 0o777 & ~_umask())  # mkdtemp makes an owner-only folder; give the usual mode
+            os.chmod(self._tmp, 0o777 & ~current_umask())  # mkdtemp makes an owner-only folder; give the usual mode
             if self.out_dir.exists():
                 old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
                 os.replace(self.out_dir, old)
