@@ -798,10 +798,9 @@ class _Importer:
                 bar.close()
             self._finish()
             summary = self._summary(out_dir)
-            if hasattr(w, "provenance"):
-                if self.camera.baseline_m is not None:
-                    w.provenance["stereo_baseline_m"] = self.camera.baseline_m
-                w.provenance["import_summary"] = {k: v for k, v in summary.items() if k not in ("log", "bag")}
+            if self.camera.baseline_m is not None:
+                w.provenance["stereo_baseline_m"] = self.camera.baseline_m
+            w.provenance["import_summary"] = {k: v for k, v in summary.items() if k not in ("log", "bag")}
         return summary
 
     def _stamp_in_order(self, msg, rec_ns: int, topic: str) -> int:
@@ -958,7 +957,7 @@ class _Importer:
         self.telemetry_rows = _write_telemetry(self.w, self.tmap, self.tilt, self.heading, self.wheels, self.warnings)
         if self.fix_t:
             self.w.write_fixes(np.asarray(self.fix_t), np.asarray(self.fix_xyz), np.asarray(self.fix_sigma))
-        if self.tmap.frame_period_s is None and len(self.frame_times) >= 2 and hasattr(self.w, "frame_period_s"):
+        if self.tmap.frame_period_s is None and len(self.frame_times) >= 2:
             self.w.frame_period_s = float(np.median(np.diff(self.frame_times)))
 
     def _summary(self, out_dir: Path) -> dict:
