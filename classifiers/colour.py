@@ -37,17 +37,19 @@ def _to_unit_float32(image: np.ndarray) -> np.ndarray:
 def hsv_features(image_rgb: np.ndarray) -> np.ndarray:
     """(H, W, 4) float32 per-pixel colour features [sin h, cos h, s, v].
 
-    ``image_rgb`` is (H, W, 3) RGB, uint8 (0-255), uint16, or float in [0, 1].
+    ``image_rgb`` is (H, W, 3) RGB, uint8 (0-255), uint16, or float in [0, 1]. Stored
+    feature-major (a view of a (4, H, W) array), so that each feature is contiguous for the
+    per-pixel classifiers.
     """
     rgb = _to_unit_float32(_check_rgb(image_rgb))
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # h in degrees [0, 360), s, v in [0, 1]
     h_rad = hsv[..., 0] * np.float32(np.pi / 180.0)
-    out = np.empty(rgb.shape[:2] + (4,), dtype=np.float32)
-    np.sin(h_rad, out=out[..., 0])
-    np.cos(h_rad, out=out[..., 1])
-    out[..., 2] = hsv[..., 1]
-    out[..., 3] = hsv[..., 2]
-    return out
+    out = np.empty((4,) + rgb.shape[:2], dtype=np.float32)  # feature-major, see below
+    np.sin(h_rad, out=out[0])
+    np.cos(h_rad, out=out[1])
+    out[2] = hsv[..., 1]
+    out[3] = hsv[..., 2]
+    return np.moveaxis(out, 0, -1)
 
 
 def is_grayscale(image_rgb: np.ndarray) -> bool:

@@ -14,10 +14,54 @@ from __future__ import annotations
 
 import numpy as np
 
+from classifiers.jit import jit
+
 __all__ = ["DEFAULT_FLOOR", "patch_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
 
 DEFAULT_FLOOR = 1e-6
-_CHUNK = 16384  # pixels per chunk of patch_log_likelihoods
+
+
+@jit
+def _patch_log_geometric_means(p, idx, n_patches, floor, out):
+    """``out`` (n_patches, k) = per patch, the mean over its pixels of ``log max(p, floor)``;
+    returns the pixel counts (pixels with index < 0 or a non-finite probability are skipped).
+
+    The logs of a patch's pixels are summed as the log of their product: the product is kept
+    as a mantissa times a power of two (rescaled exactly by 2^900 before it can underflow), so
+    that one ``log`` per patch and class replaces one per pixel and class; the result equals
+    the mean of the logs to rounding (~1e-16 per pixel).
+    """
+    k = p.shape[1]
+    counts = np.zeros(n_patches, dtype=np.int64)
+    mantissa = np.ones((n_patches, k))
+    exponent = np.zeros((n_patches, k), dtype=np.int64)
+    tiny = 2.0 ** -900  # with floor >= 1e-30, one more factor cannot underflow
+    huge = 2.0 ** 900
+    for i in range(p.shape[0]):
+        b = idx[i]
+        if b < 0:
+            continue
+        finite = True
+        for c in range(k):
+            finite = finite and np.isfinite(p[i, c])
+        if not finite:
+            continue
+        counts[b] += 1
+        for c in range(k):
+            v = p[i, c]
+            m = mantissa[b, c] * (v if v > floor else floor)
+            if m < tiny:
+                m *= huge
+                exponent[b, c] -= 900
+            mantissa[b, c] = m
+    ln2 = np.log(2.0)
+    for b in range(n_patches):
+        for c in range(k):
+            if counts[b] == 0:
+                out[b, c] = np.nan
+            else:
+                out[b, c] = (np.log(mantissa[b, c]) + exponent[b, c] * ln2) / counts[b]
+    return counts
 
 
 def _check_floor(floor: float) -> float:
@@ -54,31 +98,13 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     idx = idx.reshape(-1)
     if idx.size and idx.max() >= n_patches:
         raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
-    # pixels in no patch, or without finite probabilities, go to an extra bin that is dropped
-    # (cheaper than copying the used pixels out)
-    use = idx >= 0
-    if not np.isfinite(p).all():  # rare: checking per row is slow along a short axis
-        use &= np.isfinite(p).all(axis=1)
-        p = np.where(use[:, None], p, 1.0)
-    bins = np.where(use, idx, n_patches)
-    p_t = np.asarray(p.T, dtype=np.float64)  # one row per class (contiguous for PixelSVM output)
-    counts = np.bincount(bins, minlength=n_patches + 1)[:n_patches].astype(np.int64)
-    sums = np.zeros((k, n_patches + 1))
-    # in cache-sized chunks: the floored logs never leave the cache
-    chunk = _CHUNK
-    buf = np.empty((k, min(chunk, p_t.shape[1])))
-    for start in range(0, p_t.shape[1], chunk):
-        part = p_t[:, start:start + chunk]
-        logp = buf[:, :part.shape[1]]
-        np.maximum(part, floor, out=logp)  # np.maximum keeps NaN (fmax would not)
-        np.log(logp, out=logp)
-        b = bins[start:start + chunk]
-        for c in range(k):
-            sums[c] += np.bincount(b, weights=logp[c], minlength=n_patches + 1)
-    sums = sums[:, :n_patches].T
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out = sums / counts[:, None]
-    out[counts == 0] = np.nan
+    floor = _check_floor(floor)
+    if floor < 1e-30:  # the product's rescaling assumes factors above 2^-120
+        raise ValueError(f"floor must be at least 1e-30 for per-patch geometric means; got {floor}")
+    if not np.issubdtype(p.dtype, np.floating):
+        p = p.astype(np.float64)
+    out = np.empty((int(n_patches), k))
+    counts = _patch_log_geometric_means(p, idx, int(n_patches), floor, out)
     return out, counts
 
 

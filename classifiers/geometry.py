@@ -13,8 +13,8 @@ For every patch (a 20 cm x 20 cm ground cell in the pipeline) the points that fa
 * ``height_range_m``: highest minus lowest z.
 
 Points are in a frame with z up (the world frame). Everything is computed for all patches at
-once from per-patch moments (``np.bincount``), one batched 3x3 eigen-decomposition and
-``np.maximum.at`` / ``np.minimum.at`` for the extremes: no Python loop per patch. A patch with fewer than ``min_points`` points gets
+once: per-patch moments in two compiled passes over the points (means, then centred products
+and the z extremes) and one batched 3x3 eigen-decomposition. A patch with fewer than ``min_points`` points gets
 NaN features (its plane is undefined).
 """
 
@@ -22,9 +22,63 @@ from __future__ import annotations
 
 import numpy as np
 
+from classifiers.jit import jit
+
 __all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features"]
 
 GEOMETRY_FEATURE_NAMES = ("slope_deg", "plane_msd_m2", "height_var_m2", "height_range_m")
+
+
+@jit
+def _patch_moments(pts, idx, n_patches):
+    """Per patch: point count, 3x3 population covariance (two passes: means, then centred
+    products, for accuracy far from the origin) and lowest / highest z. Points with a negative
+    index or a non-finite coordinate are skipped."""
+    counts = np.zeros(n_patches, dtype=np.int64)
+    means = np.zeros((n_patches, 3))
+    for n in range(pts.shape[0]):
+        p = idx[n]
+        x = pts[n, 0]
+        y = pts[n, 1]
+        z = pts[n, 2]
+        if p < 0 or not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        counts[p] += 1
+        means[p, 0] += x
+        means[p, 1] += y
+        means[p, 2] += z
+    for p in range(n_patches):
+        if counts[p] > 0:
+            for a in range(3):
+                means[p, a] /= counts[p]
+    cov = np.zeros((n_patches, 3, 3))
+    z_min = np.full(n_patches, np.inf)
+    z_max = np.full(n_patches, -np.inf)
+    for n in range(pts.shape[0]):
+        p = idx[n]
+        x = pts[n, 0]
+        y = pts[n, 1]
+        z = pts[n, 2]
+        if p < 0 or not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+            continue
+        dx = x - means[p, 0]
+        dy = y - means[p, 1]
+        dz = z - means[p, 2]
+        cov[p, 0, 0] += dx * dx
+        cov[p, 0, 1] += dx * dy
+        cov[p, 0, 2] += dx * dz
+        cov[p, 1, 1] += dy * dy
+        cov[p, 1, 2] += dy * dz
+        cov[p, 2, 2] += dz * dz
+        z_min[p] = min(z_min[p], z)
+        z_max[p] = max(z_max[p], z)
+    for p in range(n_patches):
+        if counts[p] > 0:
+            for a in range(3):
+                for b in range(a, 3):
+                    cov[p, a, b] /= counts[p]
+                    cov[p, b, a] = cov[p, a, b]
+    return counts, cov, z_min, z_max
 
 
 def patch_geometry_features(points_m, patch_index, n_patches: int | None = None, min_points: int = 3):
@@ -43,38 +97,21 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
         raise ValueError(f"patch_index must be (N,) = ({pts.shape[0]},) integers; got shape {idx.shape} dtype {idx.dtype}")
     if min_points < 3:
         raise ValueError(f"min_points must be >= 3 (a plane needs three points); got {min_points}")
-    cols = [np.ascontiguousarray(pts[:, a]) for a in range(3)]  # column-wise: fast reductions
-    keep = (idx >= 0) & np.isfinite(cols[0]) & np.isfinite(cols[1]) & np.isfinite(cols[2])
-    if not keep.all():
-        cols = [c[keep] for c in cols]
-        idx = idx[keep]
     idx = idx.astype(np.int64, copy=False)
-    if n_patches is None:
-        n_patches = int(idx.max()) + 1 if idx.size else 0
+    if n_patches is None:  # the patches of the points that count
+        used = idx[(idx >= 0) & np.isfinite(pts).all(axis=1)]
+        n_patches = int(used.max()) + 1 if used.size else 0
     if idx.size and idx.max() >= n_patches:
         raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
     features = np.full((n_patches, 4), np.nan)
-    counts = np.bincount(idx, minlength=n_patches).astype(np.int64)
-    if n_patches == 0 or idx.size == 0:
-        return features, counts
-    safe = np.maximum(counts, 1).astype(np.float64)
-    d = [c - (np.bincount(idx, weights=c, minlength=n_patches) / safe)[idx] for c in cols]
-    cov = np.empty((n_patches, 3, 3))
-    for a in range(3):
-        for b in range(a, 3):
-            cov[:, a, b] = np.bincount(idx, weights=d[a] * d[b], minlength=n_patches) / safe
-            cov[:, b, a] = cov[:, a, b]
+    if n_patches == 0:
+        return features, np.zeros(0, dtype=np.int64)
+    counts, cov, z_min, z_max = _patch_moments(pts, idx, int(n_patches))
     ok = counts >= min_points
     evals, evecs = np.linalg.eigh(cov[ok])  # ascending eigenvalues
     normal_z = np.abs(evecs[:, 2, 0])
     features[ok, 0] = np.degrees(np.arccos(np.clip(normal_z, 0.0, 1.0)))
     features[ok, 1] = np.maximum(evals[:, 0], 0.0)
     features[ok, 2] = cov[ok, 2, 2]
-    # height range: unbuffered per-patch max and min (ufunc.at, O(N), no sort)
-    z_max = np.full(n_patches, -np.inf)
-    z_min = np.full(n_patches, np.inf)
-    np.maximum.at(z_max, idx, cols[2])
-    np.minimum.at(z_min, idx, cols[2])
-    height_range = z_max - z_min
-    features[ok, 3] = height_range[ok]
+    features[ok, 3] = (z_max - z_min)[ok]
     return features, counts

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from classifiers.jit import jit
+
 __all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_feature_statistics"]
 
 
@@ -26,6 +28,47 @@ def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np
     return np.floor((xy[:, :2] - np.asarray(origin_xy_m, dtype=np.float64)) / cell_m).astype(np.int64)
 
 
+@jit
+def _cell_coordinates(flat, cell_m, ox, oy, ci, cj):
+    """Cell (i, j) of every finite point into ``ci``, ``cj``; returns the validity mask and the
+    bounding box ``(i_min, j_min, i_max, j_max)`` of the cells hit."""
+    valid = np.zeros(flat.shape[0], dtype=np.bool_)
+    i_min = j_min = np.iinfo(np.int64).max
+    i_max = j_max = np.iinfo(np.int64).min
+    for n in range(flat.shape[0]):
+        x = flat[n, 0]
+        y = flat[n, 1]
+        if not (np.isfinite(x) and np.isfinite(y) and np.isfinite(flat[n, 2])):
+            continue
+        valid[n] = True
+        i = np.int64(np.floor((x - ox) / cell_m))
+        j = np.int64(np.floor((y - oy) / cell_m))
+        ci[n] = i
+        cj[n] = j
+        i_min = min(i_min, i)
+        i_max = max(i_max, i)
+        j_min = min(j_min, j)
+        j_max = max(j_max, j)
+    return valid, i_min, j_min, i_max, j_max
+
+
+@jit
+def _dense_cell_labels(ci, cj, valid, i_min, j_min, span_j, label, patch_index):
+    """Number the cells hit in row-major (i, j) order through a dense table over the bounding
+    box (``label`` holds one slot per cell of the box, all -1): O(N), no sort."""
+    for n in range(ci.shape[0]):
+        if valid[n]:
+            label[(ci[n] - i_min) * span_j + (cj[n] - j_min)] = 0
+    n_cells = 0
+    for key in range(label.shape[0]):
+        if label[key] == 0:
+            label[key] = n_cells
+            n_cells += 1
+    for n in range(ci.shape[0]):
+        patch_index[n] = label[(ci[n] - i_min) * span_j + (cj[n] - j_min)] if valid[n] else -1
+    return n_cells
+
+
 def cell_patch_index(points_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)):
     """Per-point patch index for points of any shape (..., 3), NaN points excluded.
 
@@ -37,31 +80,28 @@ def cell_patch_index(points_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)):
     if pts.ndim < 2 or pts.shape[-1] != 3:
         raise ValueError(f"points_m must be (..., 3); got shape {pts.shape}")
     flat = pts.reshape(-1, 3)
-    x, y, z = (np.ascontiguousarray(flat[:, a]) for a in range(3))
-    valid = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
-    patch_index = np.full(flat.shape[0], -1, dtype=np.int64)
-    if not valid.any():
-        return patch_index.reshape(pts.shape[:-1]), np.zeros((0, 2), dtype=np.int64)
     if not cell_m > 0:
         raise ValueError(f"cell_m must be > 0; got {cell_m}")
     ox, oy = (float(v) for v in origin_xy_m)
-    ci = np.floor((x[valid] - ox) / cell_m).astype(np.int64)
-    cj = np.floor((y[valid] - oy) / cell_m).astype(np.int64)
-    lo = (int(ci.min()), int(cj.min()))
-    span = (int(ci.max()) - lo[0] + 1, int(cj.max()) - lo[1] + 1)
-    if span[0] * span[1] <= 4 * ci.size + 1024:
-        # dense relabelling: key = row-major cell number inside the bounding box, O(N)
-        keys = (ci - lo[0]) * span[1] + (cj - lo[1])
-        hit = np.bincount(keys, minlength=int(span[0] * span[1])) > 0
-        label = np.cumsum(hit) - 1
-        inverse = label[keys]
-        first_keys = np.flatnonzero(hit)
-        cells_hit = np.stack([first_keys // span[1] + lo[0], first_keys % span[1] + lo[1]], axis=1)
+    ci = np.zeros(flat.shape[0], dtype=np.int64)
+    cj = np.zeros(flat.shape[0], dtype=np.int64)
+    valid, i_min, j_min, i_max, j_max = _cell_coordinates(flat, float(cell_m), ox, oy, ci, cj)
+    patch_index = np.full(flat.shape[0], -1, dtype=np.int64)
+    n_valid = int(np.count_nonzero(valid))
+    if n_valid == 0:
+        return patch_index.reshape(pts.shape[:-1]), np.zeros((0, 2), dtype=np.int64)
+    span = (int(i_max) - int(i_min) + 1, int(j_max) - int(j_min) + 1)
+    if span[0] * span[1] <= 4 * n_valid + 1024:
+        label = np.full(span[0] * span[1], -1, dtype=np.int64)
+        _dense_cell_labels(ci, cj, valid, i_min, j_min, span[1], label, patch_index)
+        first_keys = np.flatnonzero(label >= 0)
+        cells_hit = np.stack([first_keys // span[1] + i_min, first_keys % span[1] + j_min], axis=1)
     else:  # sparse: sort the 64-bit keys
-        keys = ((ci - lo[0]) << 32) + (cj - lo[1])
+        ci, cj = ci[valid], cj[valid]
+        keys = ((ci - i_min) << 32) + (cj - j_min)
         _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
         cells_hit = np.stack([ci[first], cj[first]], axis=1)
-    patch_index[valid] = inverse
+        patch_index[valid] = inverse
     return patch_index.reshape(pts.shape[:-1]), cells_hit.astype(np.int64)
 
 

@@ -9,255 +9,301 @@ features, so every pairwise decision value collapses to
 with ``A_p = gamma^2 sum_s w_sp sv_s sv_s^T``, ``b_p = 2 gamma coef0 sum_s w_sp sv_s`` and
 ``c_p = coef0^2 sum_s w_sp - rho_p`` (``w`` = :meth:`LibsvmClassifier.pair_weights`). A linear
 kernel (or a degree-1 polynomial) collapses to ``b_p^T z + c_p``. The cost per pixel is then
-independent of the number of support vectors: one matrix product of the pair coefficients with
-the rows ``[z, 1, z_i z_j (i <= j)]``, in float64.
+independent of the number of support vectors: one matrix product (BLAS) of the pair
+coefficients with the rows ``[z, 1, z_i z_j (i <= j)]``, in float64.
 
 Probabilities follow LIBSVM's ``svm_predict_probability`` exactly: Platt sigmoids per pair
 (``r = 1 / (1 + exp(A f + B))``, the Platt parameters folded into the coefficients, clipped to
 [1e-7, 1 - 1e-7]) and, for more than two classes, the Wu-Lin-Weng coupling iteration of
-LIBSVM's ``multiclass_probability`` with its per-sample stopping rule, here in a cache-friendly
-layout (one contiguous row per quantity, in chunks of pixels, stopped pixels dropped as they
-stop; three classes have an unrolled, unnormalised form). The results equal LIBSVM's ``-b 1``
-output to rounding (tested to 1e-6 against libsvm-official; 1e-15 measured).
+LIBSVM's ``multiclass_probability`` with its per-sample stopping rule. The loops are compiled
+(:mod:`classifiers.jit`) with the pixel as the innermost index, so that blocks of pixels iterate
+side by side in vector registers; three classes have an unrolled form. The results equal
+LIBSVM's ``-b 1`` output to rounding (tested to 1e-6 against libsvm-official; 1e-15 measured).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from classifiers.jit import jit
 from classifiers.svm import LibsvmClassifier, class_pairs
 
 __all__ = ["PixelSVM", "couple_pairwise"]
 
-_CHUNK = 16384  # pixels per coupling chunk: its ~14 rows of float64 stay in a 2 MB L2 cache
-_DECISION_CHUNK = 4096  # pixels per decision-value block: the quadratic rows stay in cache
+_CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in the L2 cache
+_BLOCK = 256  # pixels per block of quadratic rows (55 rows x 256 x 8 B = 110 kB)
+_COUPLE_BLOCK = 64  # pixels iterated together by the coupling: a few vector registers wide
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
 
 
-def _couple3(r01, r02, r12, out, max_iter: int = 100) -> None:
-    """LIBSVM's ``multiclass_probability`` for three classes, on contiguous rows, into ``out`` (3, m).
+@jit
+def _fill_rows(X, start, m, mean, inv_scale, quadratic, rows):
+    """``rows[:, :m]`` = ``[z, 1, z_i z_j (i <= j)]`` of samples ``start .. start + m`` of X."""
+    d = X.shape[1]
+    for i in range(d):  # contiguous reads for feature-major X (the feature images' layout)
+        mu = mean[i]
+        s = inv_scale[i]
+        for b in range(m):
+            rows[i, b] = (X[start + b, i] - mu) * s
+    for b in range(m):
+        rows[d, b] = 1.0
+    if quadratic:
+        o = d + 1
+        for i in range(d):
+            for j in range(i, d):
+                for b in range(m):
+                    rows[o, b] = rows[i, b] * rows[j, b]
+                o += 1
 
-    Same fixed-point updates in the same order as LIBSVM, carried in unnormalised form: with
-    ``p = u / S`` (``S = sum u``), ``w = Q u`` and ``z = u^T Q u``, LIBSVM's step for class t,
-    ``diff = (pQp - Qp_t) / Q_tt``, ``p_t += diff``, ``p /= 1 + diff`` becomes
-    ``delta = (z / S - w_t) / Q_tt`` added to ``u_t`` and ``S`` (``delta = diff * S``), with
-    ``w_j += delta Q_jt`` (j != t), ``w_t = z / S`` and ``z += delta (z / S + w_t)`` (the
-    identities LIBSVM's own update reduces to, since ``Qp_t + diff Q_tt = pQp``): the same
-    numbers without the per-step normalisation of every quantity. LIBSVM's stopping test
-    ``max_t |Qp_t - pQp| < 0.005 / k`` is ``max_t |w_t - z / S| < 0.005 / k * S``. A sample
-    that stops is frozen (its ``1 / Q_tt`` set to 0, so every later step adds exactly 0);
-    once half the working set has stopped, it is written out and the rest compacted.
-    Agrees with LIBSVM's own loop to about 1e-15.
+
+@jit
+def _linear_forms(X, mean, inv_scale, coef, quadratic, out):
+    """``out`` (P, n) = ``coef @ [z, 1, z_i z_j]`` for every row of X, in cache-sized blocks."""
+    n = X.shape[0]
+    rows = np.empty((coef.shape[1], _BLOCK))
+    part = np.empty((coef.shape[0], _BLOCK))
+    for start in range(0, n, _BLOCK):
+        m = min(_BLOCK, n - start)
+        _fill_rows(X, start, m, mean, inv_scale, quadratic, rows)
+        if m == _BLOCK:
+            np.dot(coef, rows, part)
+            out[:, start:start + m] = part
+        else:
+            out[:, start:start + m] = np.dot(coef, np.ascontiguousarray(rows[:, :m]))
+
+
+@jit
+def _sigmoid_from_exp(e, start, m, r):
+    """``r[:, :m]`` = LIBSVM's ``1 / (1 + exp(A f + B))`` clipped to [1e-7, 1 - 1e-7], from
+    ``e[:, start:start + m]`` = ``exp(A f + B)`` (an overflow to inf gives 0, then the clip, as
+    LIBSVM's overflow-avoiding branch gives)."""
+    for q in range(e.shape[0]):
+        for b in range(m):
+            v = 1.0 / (1.0 + e[q, start + b])
+            r[q, b] = min(max(v, _MIN_PROB), 1.0 - _MIN_PROB)
+
+
+@jit
+def _couple3(x, from_exp, out):
+    """LIBSVM's ``multiclass_probability`` for three classes, into ``out`` (3, n), from ``x``
+    (3, n) of the pairs (0, 1), (0, 2), (1, 2): either the pairwise probabilities r_ij, or
+    (``from_exp``) ``exp(A f + B)``, turned into LIBSVM's clipped sigmoid ``1 / (1 + x)`` here.
+
+    The same updates in the same order as LIBSVM's loop, unrolled for k = 3 and run on
+    ``_COUPLE_BLOCK`` samples side by side (vectorised); a sample whose error is below
+    ``0.005 / 3`` stops: its step becomes exactly 0 (``diff = 0``, ``1 / (1 + diff) = 1``) while
+    the rest of its block iterates. Divisions by ``Q_tt`` and by ``1 + diff`` are
+    multiplications by reciprocals (last-bit differences from LIBSVM only).
     """
-    m = r01.shape[0]
+    n = x.shape[1]
+    B = _COUPLE_BLOCK
     eps = 0.005 / 3
-    # the working set, one row per quantity (Q_tt itself is only needed through 1 / Q_tt)
-    st = np.empty((14, m))
-    Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
-    Q00, Q11, Q22 = diag = np.empty((3, m))
-    t1 = np.empty(m)
-    t2 = np.empty(m)
-    # LIBSVM's Q: Q_tt = sum_{j != t} r_jt^2, Q_tj = -r_jt r_tj (r_10 = 1 - r_01, ...)
-    np.subtract(1.0, r01, out=t1)
-    np.multiply(t1, t1, out=Q00)
-    np.multiply(t1, r01, out=Q01)
-    np.subtract(1.0, r02, out=t1)
-    np.multiply(t1, t1, out=t2)
-    Q00 += t2
-    np.multiply(t1, r02, out=Q02)
-    np.multiply(r01, r01, out=Q11)
-    np.subtract(1.0, r12, out=t1)
-    np.multiply(t1, t1, out=t2)
-    Q11 += t2
-    np.multiply(t1, r12, out=Q12)
-    np.multiply(r02, r02, out=Q22)
-    np.multiply(r12, r12, out=t2)
-    Q22 += t2
-    np.negative(st[0:3], out=st[0:3])
-    np.reciprocal(diag, out=st[3:6])
-    # LIBSVM starts from p = 1/k: u = 1, S = 3
-    np.add(Q00, Q01, out=w0)
-    w0 += Q02
-    np.add(Q01, Q11, out=w1)
-    w1 += Q12
-    np.add(Q02, Q12, out=w2)
-    w2 += Q22
-    st[9:12] = 1.0
-    S[:] = 3.0
-    np.add(w0, w1, out=z)
-    z += w2
-    index = None  # columns of ``out`` of the working set (None: all, in order)
-
-    def write_out(u0, u1, u2, S):
-        target = out if index is None else np.empty((3, S.shape[0]))
-        np.divide(u0, S, out=target[0])
-        np.divide(u1, S, out=target[1])
-        np.divide(u2, S, out=target[2])
-        if index is not None:
-            out[:, index] = target
-
-    zs = np.empty(m)  # z / S = pQp / sum(p) ... = LIBSVM's pQp times S
-    for _ in range(max_iter):
-        mm = st.shape[1]
-        e, f, zs = t1[:mm], t2[:mm], zs[:mm]
-        # LIBSVM's test max_t |Qp_t - pQp| < eps, i.e. max_t |w_t - z / S| < eps S
-        np.divide(z, S, out=zs)
-        np.subtract(w0, zs, out=e)
-        np.abs(e, out=e)
-        for w in (w1, w2):
-            np.subtract(w, zs, out=f)
-            np.abs(f, out=f)
-            np.maximum(e, f, out=e)
-        np.multiply(S, eps, out=f)
-        stopped = e < f
-        n_stopped = int(np.count_nonzero(stopped))
-        if n_stopped == mm:
-            write_out(u0, u1, u2, S)
-            return
-        if 2 * n_stopped >= mm:  # write everyone out (the stopped are final), keep the others
-            write_out(u0, u1, u2, S)
-            going = ~stopped
-            index = np.flatnonzero(going) if index is None else index[going]
-            st = np.compress(going, st, axis=1)
-            Q01, Q02, Q12, i00, i11, i22, w0, w1, w2, u0, u1, u2, S, z = st
-            zs = zs[going]
-            mm = st.shape[1]
-            e, f = t1[:mm], t2[:mm]
-        elif n_stopped:  # freeze: every later update of these samples adds exactly 0
-            for inv in (i00, i11, i22):
-                np.copyto(inv, 0.0, where=stopped)
-        delta = np.empty(mm)
-        first = True
-        for itt, wt, ut, Qa, wa, Qb, wb in ((i00, w0, u0, Q01, w1, Q02, w2),
-                                            (i11, w1, u1, Q01, w0, Q12, w2),
-                                            (i22, w2, u2, Q02, w0, Q12, w1)):
-            if not first:
-                np.divide(z, S, out=zs)
-            first = False
-            # delta = diff S with diff = (pQp - Qp_t) / Q_tt
-            np.subtract(zs, wt, out=delta)
-            delta *= itt
-            ut += delta
-            S += delta
-            np.multiply(delta, Qa, out=e)
-            wa += e
-            np.multiply(delta, Qb, out=e)
-            wb += e
-            # LIBSVM: Qp_t <- (Qp_t + diff Q_tt) / (1 + diff) = pQp / (1 + diff), i.e. w_t <- z / S
-            # (old z and S), and pQp <- (pQp + diff (pQp + Qp_t)) / (1 + diff)^2, i.e.
-            # z <- z + delta (z / S + w_t)
-            np.add(wt, zs, out=e)
-            e *= delta
-            z += e
-            np.copyto(wt, zs)
-    write_out(u0, u1, u2, S)  # reached max_iter (LIBSVM warns and returns p as it is)
+    third = 1.0 / 3
+    st = np.empty((13, B))
+    Q00, Q11, Q22, Q01, Q02, Q12, i00, i11, i22, p0, p1, p2, act = st
+    for start in range(0, n, B):
+        m = min(B, n - start)
+        for b in range(m):
+            r01 = x[0, start + b]
+            r02 = x[1, start + b]
+            r12 = x[2, start + b]
+            if from_exp:
+                r01 = min(max(1.0 / (1.0 + r01), _MIN_PROB), 1.0 - _MIN_PROB)
+                r02 = min(max(1.0 / (1.0 + r02), _MIN_PROB), 1.0 - _MIN_PROB)
+                r12 = min(max(1.0 / (1.0 + r12), _MIN_PROB), 1.0 - _MIN_PROB)
+            r10 = 1.0 - r01
+            r20 = 1.0 - r02
+            r21 = 1.0 - r12
+            # LIBSVM: Q_tt = sum_{j != t} r_jt^2, Q_tj = -r_jt r_tj
+            q00 = r10 * r10 + r20 * r20
+            q11 = r01 * r01 + r21 * r21
+            q22 = r02 * r02 + r12 * r12
+            Q00[b] = q00
+            Q11[b] = q11
+            Q22[b] = q22
+            Q01[b] = -r10 * r01
+            Q02[b] = -r20 * r02
+            Q12[b] = -r21 * r12
+            i00[b] = 1.0 / q00
+            i11[b] = 1.0 / q11
+            i22[b] = 1.0 / q22
+            p0[b] = third
+            p1[b] = third
+            p2[b] = third
+            act[b] = 1.0
+        for _ in range(100):  # LIBSVM's max_iter = max(100, k)
+            going = 0
+            for b in range(m):
+                q00 = Q00[b]
+                q11 = Q11[b]
+                q22 = Q22[b]
+                q01 = Q01[b]
+                q02 = Q02[b]
+                q12 = Q12[b]
+                P0 = p0[b]
+                P1 = p1[b]
+                P2 = p2[b]
+                # LIBSVM recomputes Qp and pQp from p at every iteration
+                Qp0 = q00 * P0 + q01 * P1 + q02 * P2
+                Qp1 = q01 * P0 + q11 * P1 + q12 * P2
+                Qp2 = q02 * P0 + q12 * P1 + q22 * P2
+                pQp = P0 * Qp0 + P1 * Qp1 + P2 * Qp2
+                err = max(abs(Qp0 - pQp), max(abs(Qp1 - pQp), abs(Qp2 - pQp)))
+                a = act[b] if err >= eps else 0.0
+                act[b] = a
+                going |= a != 0.0
+                # t = 0
+                diff = (pQp - Qp0) * i00[b] * a
+                P0 += diff
+                inv = 1.0 / (1.0 + diff)
+                pQp = (pQp + diff * (diff * q00 + 2.0 * Qp0)) * inv * inv
+                Qp0 = (Qp0 + diff * q00) * inv
+                Qp1 = (Qp1 + diff * q01) * inv
+                Qp2 = (Qp2 + diff * q02) * inv
+                P0 *= inv
+                P1 *= inv
+                P2 *= inv
+                # t = 1
+                diff = (pQp - Qp1) * i11[b] * a
+                P1 += diff
+                inv = 1.0 / (1.0 + diff)
+                pQp = (pQp + diff * (diff * q11 + 2.0 * Qp1)) * inv * inv
+                Qp0 = (Qp0 + diff * q01) * inv
+                Qp1 = (Qp1 + diff * q11) * inv
+                Qp2 = (Qp2 + diff * q12) * inv
+                P0 *= inv
+                P1 *= inv
+                P2 *= inv
+                # t = 2 (Qp and pQp are recomputed from p at the next iteration)
+                diff = (pQp - Qp2) * i22[b] * a
+                P2 += diff
+                inv = 1.0 / (1.0 + diff)
+                p0[b] = P0 * inv
+                p1[b] = P1 * inv
+                p2[b] = P2 * inv
+            if going == 0:
+                break
+        for b in range(m):
+            out[0, start + b] = p0[b]
+            out[1, start + b] = p1[b]
+            out[2, start + b] = p2[b]
 
 
-def _couple_general(rt: np.ndarray, k: int, out: np.ndarray) -> None:
-    """LIBSVM's ``multiclass_probability`` for any k on ``rt`` (n_pairs, m) into ``out`` (k, m).
+@jit
+def _couple_general(r, k, pair_i, pair_j, out):
+    """LIBSVM's ``multiclass_probability`` for any k from ``r`` (n_pairs, n) (clipped r_ij of
+    the pairs ``(pair_i[q], pair_j[q])``) into ``out`` (k, n).
 
-    Same updates in the same order as LIBSVM, each sample stopping when its error falls below
-    ``0.005 / k`` (at most ``max(100, k)`` sweeps); the divisions by ``1 + diff`` are
-    multiplications by its reciprocal, so results differ from LIBSVM's in the last bits only.
-    Stopped samples are dropped once they are a quarter of the chunk.
+    LIBSVM's loop with the sample as the innermost index, ``_COUPLE_BLOCK`` samples side by
+    side, a stopped sample's steps exactly 0 (as in :func:`_couple3`); at most
+    ``max(100, k)`` sweeps.
     """
-    pairs = class_pairs(k)
-    m = rt.shape[1]
+    n = r.shape[1]
+    B = _COUPLE_BLOCK
     eps = 0.005 / k
     max_iter = max(100, k)
-    # rr[i][j] = r_ij = P(i | i or j)
-    rr = [[None] * k for _ in range(k)]
-    for q, (i, j) in enumerate(pairs):
-        rr[i][j] = rt[q]
-        rr[j][i] = 1.0 - rt[q]
-    Q = np.zeros((k, k, m))
-    for t in range(k):
-        for j in range(k):
-            if j != t:
-                Q[t, t] += rr[j][t] * rr[j][t]
-        for j in range(t + 1, k):
-            Q[t, j] = -rr[j][t] * rr[t][j]
-            Q[j, t] = Q[t, j]
-    p = np.full((k, m), 1.0 / k)
-    index = np.arange(m)  # samples still iterating (columns of Q, p)
-    done = np.zeros(m, dtype=bool)  # stopped but not yet dropped from the arrays
-    # LIBSVM recomputes Qp and pQp from p at every iteration "for numerical accuracy"; here
-    # they are computed once and then carried by the sweep's own update formulas, which
-    # agree to rounding (1e-16): only a sample whose error lies within rounding of eps could
-    # stop one sweep earlier or later.
-    Qp = Q[:, 0] * p[0]
-    for j in range(1, k):
-        Qp += Q[:, j] * p[j]
-    pQp = p[0] * Qp[0]
-    for t in range(1, k):
-        pQp += p[t] * Qp[t]
-    for _ in range(max_iter):
-        err = np.abs(Qp[0] - pQp)
-        for t in range(1, k):
-            np.maximum(err, np.abs(Qp[t] - pQp), out=err)
-        stopped = err < eps
-        newly = stopped & ~done
-        if newly.any():
-            out[:, index[newly]] = p[:, newly]
-            done |= newly
-            n_done = int(done.sum())
-            if n_done == done.size:
-                return
-            if n_done * 4 >= done.size:  # drop stopped samples once they are a quarter
-                going = ~done
-                index, Q, p, Qp, pQp = index[going], Q[:, :, going], p[:, going], Qp[:, going], pQp[going]
-                done = np.zeros(index.size, dtype=bool)
+    rr = np.empty((k, k, B))
+    Q = np.empty((k, k, B))
+    iQ = np.empty((k, B))
+    p = np.empty((k, B))
+    Qp = np.empty((k, B))
+    pQp = np.empty(B)
+    act = np.empty(B)
+    diff = np.empty(B)
+    inv = np.empty(B)
+    for start in range(0, n, B):
+        m = min(B, n - start)
+        for q in range(pair_i.shape[0]):
+            i = pair_i[q]
+            j = pair_j[q]
+            for b in range(m):
+                v = r[q, start + b]
+                rr[i, j, b] = v
+                rr[j, i, b] = 1.0 - v
         for t in range(k):
-            Qtt = Q[t, t]
-            diff = pQp - Qp[t]
-            diff /= Qtt
-            p[t] += diff
-            inv = diff + 1.0
-            np.reciprocal(inv, out=inv)
-            # LIBSVM: pQp = (pQp + diff * (diff * Qtt + 2 Qp[t])) / (1 + diff) / (1 + diff)
-            tmp = diff * Qtt
-            tmp += 2.0 * Qp[t]
-            tmp *= diff
-            tmp += pQp
-            tmp *= inv
-            tmp *= inv
-            pQp = tmp
-            Qp += diff * Q[t]
-            Qp *= inv
-            p *= inv
-    live = ~done  # reached max_iter (LIBSVM warns and returns p as it is)
-    out[:, index[live]] = p[:, live]
+            for b in range(m):
+                Q[t, t, b] = 0.0
+                p[t, b] = 1.0 / k
+            for j in range(k):
+                if j != t:
+                    for b in range(m):
+                        Q[t, t, b] += rr[j, t, b] * rr[j, t, b]
+            for j in range(t + 1, k):
+                for b in range(m):
+                    v = -rr[j, t, b] * rr[t, j, b]
+                    Q[t, j, b] = v
+                    Q[j, t, b] = v
+            for b in range(m):
+                iQ[t, b] = 1.0 / Q[t, t, b]
+        for b in range(m):
+            act[b] = 1.0
+        for _ in range(max_iter):
+            for b in range(m):
+                pQp[b] = 0.0
+            for t in range(k):
+                for b in range(m):
+                    Qp[t, b] = 0.0
+                for j in range(k):
+                    for b in range(m):
+                        Qp[t, b] += Q[t, j, b] * p[j, b]
+                for b in range(m):
+                    pQp[b] += p[t, b] * Qp[t, b]
+            for b in range(m):
+                diff[b] = 0.0
+            for t in range(k):
+                for b in range(m):
+                    diff[b] = max(diff[b], abs(Qp[t, b] - pQp[b]))
+            going = 0
+            for b in range(m):
+                a = act[b] if diff[b] >= eps else 0.0
+                act[b] = a
+                going |= a != 0.0
+            if going == 0:
+                break
+            for t in range(k):
+                for b in range(m):
+                    d = (pQp[b] - Qp[t, b]) * iQ[t, b] * act[b]
+                    diff[b] = d
+                    p[t, b] += d
+                    iv = 1.0 / (1.0 + d)
+                    inv[b] = iv
+                    pQp[b] = (pQp[b] + d * (d * Q[t, t, b] + 2.0 * Qp[t, b])) * iv * iv
+                for j in range(k):
+                    for b in range(m):
+                        Qp[j, b] = (Qp[j, b] + diff[b] * Q[t, j, b]) * inv[b]
+                        p[j, b] *= inv[b]
+        for t in range(k):
+            for b in range(m):
+                out[t, start + b] = p[t, b]
 
 
-def _couple_rows(rt: np.ndarray, k: int, out: np.ndarray) -> None:
-    """Coupling of ``rt`` (n_pairs, m) contiguous rows into ``out`` (k, m)."""
-    if k == 2:
-        out[0] = rt[0]
-        np.subtract(1.0, rt[0], out=out[1])
-    elif k == 3:
-        _couple3(rt[0], rt[1], rt[2], out)
-    else:
-        _couple_general(rt, k, out)
+def _pair_arrays(k: int) -> tuple[np.ndarray, np.ndarray]:
+    pairs = np.array(class_pairs(k), dtype=np.int64).reshape(-1, 2)
+    return np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
 
 
-def couple_pairwise(r_pairs: np.ndarray, n_classes: int, chunk: int = _CHUNK) -> np.ndarray:
+def couple_pairwise(r_pairs: np.ndarray, n_classes: int) -> np.ndarray:
     """LIBSVM's ``multiclass_probability`` for every row of ``r_pairs`` (n, n_pairs) at once.
 
     ``r_pairs[:, p]`` is ``r_ij`` for pair ``p = (i, j)`` in LIBSVM's order. Same updates in
     the same order as LIBSVM, each sample stopping when its error falls below ``0.005 / k``
     (at most ``max(100, k)`` sweeps), so results differ from LIBSVM's in the last bits only.
-    Samples are processed in cache-sized chunks of ``chunk``. Returns (n, k) float64.
+    Returns (n, k) float64.
     """
     r_pairs = np.asarray(r_pairs, dtype=np.float64)
     k = int(n_classes)
     pairs = class_pairs(k)
     if k < 2 or r_pairs.ndim != 2 or r_pairs.shape[1] != len(pairs):
         raise ValueError(f"couple_pairwise: expected r_pairs of shape (n, {len(pairs)}) for {k} classes; got {r_pairs.shape}")
-    n = r_pairs.shape[0]
-    out = np.empty((k, n))
-    for start in range(0, n, chunk):
-        stop = min(n, start + chunk)
-        _couple_rows(np.ascontiguousarray(r_pairs[start:stop].T), k, out[:, start:stop])
+    out = np.empty((k, r_pairs.shape[0]))
+    rt = np.ascontiguousarray(r_pairs.T)
+    if k == 2:
+        out[0] = rt[0]
+        np.subtract(1.0, rt[0], out=out[1])
+    elif k == 3:
+        _couple3(rt, False, out)
+    else:
+        _couple_general(rt, k, *_pair_arrays(k), out)
     return out.T
 
 
@@ -323,36 +369,11 @@ class PixelSVM:
             raise ValueError(f"PixelSVM: expected samples of shape (n, {self.n_features_in_}); got {X.shape}")
         return X
 
-    def _linear_forms(self, X: np.ndarray, coef: np.ndarray, out: np.ndarray, block=None) -> None:
-        """``out`` (P, n) = coef @ [z, 1, z_i z_j] for the rows of X, in cache-sized blocks."""
-        d = self.n_features_in_
-        quadratic = self.A_ is not None
-        n_rows = coef.shape[1]
-        block = _DECISION_CHUNK if block is None else block
-        if out.shape[1] < block:
-            block = out.shape[1]
-        buf = np.empty((n_rows, block))
-        mean, inv_scale = self.mean_[:, None], self.inv_scale_[:, None]
-        for start in range(0, X.shape[0], block):
-            part = X[start:start + block]
-            m = part.shape[0]
-            rows = buf[:, :m]
-            z = rows[:d]
-            np.subtract(part.T, mean, out=z)
-            z *= inv_scale
-            rows[d] = 1.0
-            if quadratic:
-                o = d + 1
-                for i in range(d):
-                    np.multiply(z[i], z[i:], out=rows[o:o + d - i])
-                    o += d - i
-            np.matmul(coef, rows, out=out[:, start:start + m])
-
     def decision_function(self, X) -> np.ndarray:
         """(n, n_pairs) pairwise decision values, LIBSVM's pair order."""
         X = self._check(X)
         out = np.empty((self.n_pairs_, X.shape[0]))
-        self._linear_forms(X, self._coef, out)
+        _linear_forms(X, self.mean_, self.inv_scale_, self._coef, self.A_ is not None, out)
         return out.T
 
     def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
@@ -370,18 +391,30 @@ class PixelSVM:
         out = np.empty((k, n))
         if n == 0:
             return out
-        r = np.empty((self.n_pairs_, min(chunk, n)))
+        if X.dtype not in (np.float32, np.float64):
+            X = X.astype(np.float64)
+        quadratic = self.A_ is not None
+        e = np.empty((self.n_pairs_, min(chunk, n)))
+        r = np.empty_like(e) if k != 3 else None
+        pair_i, pair_j = _pair_arrays(k)
         with np.errstate(over="ignore"):  # exp overflow -> r = 0 -> clipped, as LIBSVM's branch gives
             for start in range(0, n, chunk):
                 part = X[start:start + chunk]
-                rc = r[:, :part.shape[0]]
-                self._linear_forms(part, self._platt_coef, rc)
-                # LIBSVM's sigmoid_predict, 1 / (1 + exp(A f + B)) (its two branches only avoid overflow)
-                np.exp(rc, out=rc)
-                rc += 1.0
-                np.reciprocal(rc, out=rc)
-                np.clip(rc, _MIN_PROB, 1.0 - _MIN_PROB, out=rc)
-                _couple_rows(rc, k, out[:, start:start + part.shape[0]])
+                m = part.shape[0]
+                ec = e[:, :m]
+                # Platt's A f + B in the same product, then numpy's vectorised exp
+                _linear_forms(part, self.mean_, self.inv_scale_, self._platt_coef, quadratic, ec)
+                np.exp(ec, out=ec)
+                target = out[:, start:start + m]
+                if k == 3:
+                    _couple3(ec, True, target)
+                    continue
+                _sigmoid_from_exp(e, 0, m, r)
+                if k == 2:
+                    target[0] = r[0, :m]
+                    np.subtract(1.0, r[0, :m], out=target[1])
+                else:
+                    _couple_general(r[:, :m], k, pair_i, pair_j, target)
         return out
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:

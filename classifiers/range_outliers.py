@@ -21,7 +21,49 @@ from __future__ import annotations
 
 import numpy as np
 
+from classifiers.jit import jit
+
 __all__ = ["range_outlier_mask", "reject_range_outliers", "accepted_points"]
+
+
+@jit
+def _reject_in_place(work, jump_m, n_rows):
+    """Both sweeps on ``work`` (H, W), NaN = no range; rejected points become NaN.
+
+    Column-parallel: the innermost loops run along a row, so every column advances together
+    (vectorised), while rows stay sequential as the rule requires.
+    """
+    height, width = work.shape
+    bound = np.empty(width)
+    # bottom-up: reject points much closer than the closest accepted point below
+    for i in range(height - 2, -1, -1):
+        bound[:] = np.inf
+        for r in range(i + 1, min(height, i + 1 + n_rows)):
+            for c in range(width):
+                v = work[r, c]
+                bound[c] = v if v < bound[c] else bound[c]  # NaN (rejected, no range) never wins
+        for c in range(width):
+            # inf: no accepted point in the window, kept (as numpy's fmin of all-NaN gives)
+            if bound[c] < np.inf and work[i, c] < bound[c] - jump_m:
+                work[i, c] = np.nan
+    # top-down: reject points much farther than the farthest accepted point above
+    for i in range(1, height):
+        bound[:] = -np.inf
+        for r in range(max(0, i - n_rows), i):
+            for c in range(width):
+                v = work[r, c]
+                bound[c] = v if v > bound[c] else bound[c]
+        for c in range(width):
+            if bound[c] > -np.inf and work[i, c] > bound[c] + jump_m:
+                work[i, c] = np.nan
+
+
+def _check_rule(jump_m, n_rows) -> int:
+    if not jump_m > 0:
+        raise ValueError(f"jump_m must be > 0; got {jump_m}")
+    if int(n_rows) != n_rows or n_rows < 1:
+        raise ValueError(f"n_rows must be an integer >= 1; got {n_rows}")
+    return int(n_rows)
 
 
 def range_outlier_mask(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int = 5) -> np.ndarray:
@@ -32,23 +74,9 @@ def range_outlier_mask(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int = 5
     r = np.asarray(range_m, dtype=np.float64)
     if r.ndim != 2 or r.size == 0:
         raise ValueError(f"range_m must be a non-empty (H, W) array; got shape {r.shape}")
-    if not jump_m > 0:
-        raise ValueError(f"jump_m must be > 0; got {jump_m}")
-    if int(n_rows) != n_rows or n_rows < 1:
-        raise ValueError(f"n_rows must be an integer >= 1; got {n_rows}")
-    n_rows = int(n_rows)
-    height = r.shape[0]
+    n_rows = _check_rule(jump_m, n_rows)
     work = np.where(np.isfinite(r) & (r > 0), r, np.nan)
-    # bottom-up: reject points much closer than the closest accepted point below
-    for i in range(height - 2, -1, -1):
-        closest = np.fmin.reduce(work[i + 1:i + 1 + n_rows], axis=0)  # NaN where none
-        row = work[i]
-        row[row < closest - jump_m] = np.nan  # comparisons with NaN are False: kept
-    # top-down: reject points much farther than the farthest accepted point above
-    for i in range(1, height):
-        farthest = np.fmax.reduce(work[max(0, i - n_rows):i], axis=0)
-        row = work[i]
-        row[row > farthest + jump_m] = np.nan
+    _reject_in_place(work, float(jump_m), n_rows)
     return ~np.isnan(work)
 
 
@@ -60,6 +88,39 @@ def reject_range_outliers(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int 
     return out
 
 
+@jit
+def _camera_range(depth, rays, work):
+    """``work`` = ``|ray * depth|`` where the depth is a positive finite range, NaN elsewhere."""
+    height, width = depth.shape
+    for i in range(height):
+        for c in range(width):
+            d = depth[i, c]
+            x = rays[i, c, 0] * d
+            y = rays[i, c, 1] * d
+            z = rays[i, c, 2] * d
+            r = np.sqrt(x * x + y * y + z * z)
+            work[i, c] = r if (np.isfinite(r) and r > 0.0) else np.nan
+
+
+@jit
+def _accepted_world_points(depth, rays, work, T, out):
+    """``out`` (H, W, 3) = ``R (ray * depth) + t`` where ``work`` kept the point, NaN elsewhere."""
+    height, width = depth.shape
+    for i in range(height):
+        for c in range(width):
+            if np.isnan(work[i, c]):
+                out[i, c, 0] = np.nan
+                out[i, c, 1] = np.nan
+                out[i, c, 2] = np.nan
+                continue
+            d = depth[i, c]
+            x = rays[i, c, 0] * d
+            y = rays[i, c, 1] * d
+            z = rays[i, c, 2] * d
+            for a in range(3):
+                out[i, c, a] = T[a, 0] * x + T[a, 1] * y + T[a, 2] * z + T[a, 3]
+
+
 def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera=None, jump_m: float = 0.5,
                     n_rows: int = 5) -> np.ndarray:
     """(H, W, 3) float64 points of a z-depth image that pass the outlier rule, NaN elsewhere.
@@ -67,22 +128,26 @@ def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera
     ``rays_camera`` (H, W, 3) is each pixel's ray for unit z-depth (points = ray * depth, as
     ``CameraModel.rays_camera``); the rule runs on the Euclidean range ``|ray * depth|``;
     ``T_world_camera`` (4x4, optional) maps the accepted points to the world frame. This is
-    the per-frame path depth -> outlier rule -> points, without the (H, W, 3) temporaries of
-    the naive expression (about 8 ms instead of 16 for 640x480).
+    the per-frame path depth -> outlier rule -> points in three compiled passes, without the
+    (H, W, 3) temporaries of the straightforward expression.
     """
-    depth = np.asarray(depth_m, dtype=np.float64)
-    rays = np.asarray(rays_camera, dtype=np.float64)
+    depth = np.asarray(depth_m)
+    rays = np.asarray(rays_camera)
     if depth.ndim != 2 or rays.shape != depth.shape + (3,):
         raise ValueError(f"rays_camera must be (H, W, 3) matching depth_m {depth.shape}; got {rays.shape}")
-    pts = rays * depth[..., None]
-    keep = range_outlier_mask(np.sqrt(np.einsum("ijk,ijk->ij", pts, pts)), jump_m, n_rows)
-    np.copyto(pts, np.nan, where=~keep[..., None])
-    if T_world_camera is None:
-        return pts
-    T = np.asarray(T_world_camera, dtype=np.float64)
+    if depth.size == 0:
+        raise ValueError("depth_m must be a non-empty (H, W) array")
+    n_rows = _check_rule(jump_m, n_rows)
+    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=np.float64)
     if T.shape != (4, 4):
         raise ValueError(f"T_world_camera must be a 4x4 transform; got shape {T.shape}")
-    import cv2
-
-    world = cv2.transform(pts.reshape(-1, 1, 3), np.ascontiguousarray(T[:3, :4]))  # R p + t, NaN stays NaN
-    return world.reshape(pts.shape)
+    if depth.dtype not in (np.float32, np.float64):
+        depth = depth.astype(np.float64)
+    if rays.dtype not in (np.float32, np.float64):
+        rays = rays.astype(np.float64)
+    work = np.empty(depth.shape)
+    _camera_range(depth, rays, work)
+    _reject_in_place(work, float(jump_m), n_rows)
+    out = np.empty(depth.shape + (3,))
+    _accepted_world_points(depth, rays, work, np.ascontiguousarray(T), out)
+    return out

@@ -20,8 +20,9 @@ vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 1
   (``n`` = 7, 9, 11 for s = 2, 4, 8: in the undecimated transform there is one wavelet per
   pixel, so a window of n wavelets is n px wide), again with ``BORDER_REFLECT_101``.
 
-Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``. Everything is box filters
-(``cv2.boxFilter``), so the cost is O(1) per pixel per feature, independent of the scale.
+Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``. Every mean is a box filter
+(``cv2.boxFilter``) and the coefficients one compiled pass, so the cost is O(1) per pixel and
+feature, independent of the scale and the window.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ import cv2
 import numpy as np
 
 from classifiers.colour import _to_unit_float32
+from classifiers.jit import jit
 
 __all__ = ["DEFAULT_SCALES_PX", "DEFAULT_WINDOWS_PX", "texture_feature_names", "gray_intensity", "haar_features"]
 
@@ -59,8 +61,29 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     )
 
 
+@jit
+def _haar_magnitudes(mean, h, height, width, out):
+    """``out`` (3, H, W) = |H|, |V|, |D| from ``mean`` = h x h block means of g / 2 anchored at
+    their top-left pixel in the image extended by h (quadrants A, B, C, D of pixel (y, x) are
+    ``mean`` at (y, x), (y, x + h), (y + h, x), (y + h, x + h)); one pass, vectorised along rows."""
+    for y in range(height):
+        for x in range(width):
+            a = mean[y, x]
+            b = mean[y, x + h]
+            c = mean[y + h, x]
+            d = mean[y + h, x + h]
+            out[0, y, x] = abs(a + b - c - d)
+            out[1, y, x] = abs(a - b + c - d)
+            out[2, y, x] = abs(a - b - c + d)
+
+
 def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEFAULT_WINDOWS_PX) -> np.ndarray:
-    """(H, W, 3 * len(scales_px)) float32 window-averaged Haar magnitudes (see module docstring)."""
+    """(H, W, 3 * len(scales_px)) float32 window-averaged Haar magnitudes (see module docstring).
+
+    Stored feature-major: the result is a view of a (3 * len(scales_px), H, W) array, so that
+    each feature is contiguous for the per-pixel classifiers (``np.ascontiguousarray`` gives
+    the pixel-major layout where needed).
+    """
     g = gray_intensity(image)
     height, width = g.shape
     if height == 0 or width == 0:
@@ -68,8 +91,9 @@ def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEF
     if len(scales_px) != len(windows_px) or len(scales_px) == 0:
         raise ValueError(f"scales_px and windows_px must be non-empty and of equal length; got {scales_px} and {windows_px}")
     g_half = g * np.float32(0.5)  # the 1/2 of every coefficient, applied once
-    channels = []
-    for s, n in zip(scales_px, windows_px):
+    out = np.empty((3 * len(scales_px), height, width), dtype=np.float32)
+    magnitudes = np.empty((3, height, width), dtype=np.float32)
+    for k, (s, n) in enumerate(zip(scales_px, windows_px)):
         s, n = int(s), int(n)
         if s < 2 or s % 2:
             raise ValueError(f"Haar scales must be even and >= 2 px; got {s}")
@@ -84,18 +108,8 @@ def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEF
         else:  # mean[r, c] = mean of padded[r:r+h, c:c+h]
             mean = cv2.boxFilter(padded, cv2.CV_32F, (h, h), anchor=(0, 0), normalize=True,
                                  borderType=cv2.BORDER_REFLECT_101)
-        a = mean[0:height, 0:width]
-        b = mean[0:height, h:h + width]
-        c = mean[h:h + height, 0:width]
-        d = mean[h:h + height, h:h + width]
-        ad = cv2.subtract(a, d)
-        bc = cv2.subtract(b, c)
-        magnitudes = (
-            cv2.absdiff(ad, cv2.multiply(bc, -1.0)),  # |H| = |A + B - C - D| / 2
-            cv2.absdiff(ad, bc),  # |V| = |A - B + C - D| / 2
-            cv2.absdiff(cv2.add(a, d), cv2.add(b, c)),  # |D| = |A - B - C + D| / 2
-        )
-        for m in magnitudes:
-            channels.append(cv2.boxFilter(m, cv2.CV_32F, (n, n), normalize=True, borderType=cv2.BORDER_REFLECT_101))
-    out = cv2.merge(channels)
-    return out.reshape(height, width, len(channels))
+        _haar_magnitudes(mean, h, height, width, magnitudes)
+        for j in range(3):
+            cv2.boxFilter(magnitudes[j], cv2.CV_32F, (n, n), dst=out[3 * k + j], normalize=True,
+                          borderType=cv2.BORDER_REFLECT_101)
+    return np.moveaxis(out, 0, -1)

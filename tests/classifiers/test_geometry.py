@@ -64,3 +64,22 @@ def test_cells_and_tiles():
     assert grid == (2, 2) and tiles[4, 6] == 3 and tiles[0, 3] == 0
     tiles, grid = tile_patch_index(5, 7, 4, drop_partial=True)
     assert grid == (1, 1) and tiles[4, 6] == -1
+
+
+def test_features_equal_a_per_patch_reference_far_from_the_origin():
+    rng = np.random.default_rng(7)
+    n, n_patches = 4000, 37
+    pts = rng.normal(0, 0.05, (n, 3)) + np.array([1500.0, -800.0, 30.0])  # far from the origin
+    idx = rng.integers(-1, n_patches, n)
+    pts[rng.random(n) < 0.05, rng.integers(0, 3)] = np.nan
+    feats, counts = patch_geometry_features(pts, idx, n_patches + 2)  # two empty patches at the end
+    for p in range(n_patches + 2):
+        q = pts[(idx == p) & np.isfinite(pts).all(axis=1)]
+        assert counts[p] == len(q)
+        if len(q) < 3:
+            assert np.isnan(feats[p]).all()
+            continue
+        cov = np.cov(q.T, bias=True)
+        evals, evecs = np.linalg.eigh(cov)
+        expected = [np.degrees(np.arccos(min(1.0, abs(evecs[2, 0])))), evals[0], q[:, 2].var(), np.ptp(q[:, 2])]
+        np.testing.assert_allclose(feats[p], expected, rtol=1e-7, atol=1e-12)

@@ -35,11 +35,13 @@ def test_image_layout_and_float32_input():
     np.testing.assert_allclose(p.sum(axis=2), 1.0, atol=1e-9)
 
 
-def test_coupling_matches_the_reference_loop_for_any_chunking():
+def test_coupling_matches_the_reference_loop_for_any_number_of_samples():
     r = np.random.default_rng(3).uniform(0.01, 0.99, (5000, 6))
     ref = pairwise_coupling(r, 4)
-    for chunk in (7, 1000, 100000):
-        np.testing.assert_allclose(couple_pairwise(r, 4, chunk=chunk), ref, atol=1e-12)
+    for n in (1, 63, 64, 65, 5000):  # samples are coupled in blocks of 64
+        np.testing.assert_allclose(couple_pairwise(r[:n], 4), ref[:n], atol=1e-12)
+    r5 = np.random.default_rng(5).uniform(0.01, 0.99, (300, 10))
+    np.testing.assert_allclose(couple_pairwise(r5, 5), pairwise_coupling(r5, 5), atol=1e-12)
 
 
 def test_three_class_coupling_matches_the_reference_loop_including_clipped_rows():
@@ -48,10 +50,20 @@ def test_three_class_coupling_matches_the_reference_loop_including_clipped_rows(
     r[:500] = rng.choice([1e-7, 1 - 1e-7], (500, 3))  # every pairwise probability at a clip bound
     r[500:1000, 1] = 1 - 1e-7
     ref = pairwise_coupling(r, 3)
-    for chunk in (5, 999, 100000):
-        got = couple_pairwise(r, 3, chunk=chunk)
-        np.testing.assert_allclose(got, ref, atol=1e-12)
+    for n in (5, 999, 6000):
+        got = couple_pairwise(r[:n], 3)
+        np.testing.assert_allclose(got, ref[:n], atol=1e-12)
         np.testing.assert_allclose(got.sum(axis=1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("n_classes", [2, 3, 4])
+def test_probabilities_do_not_depend_on_the_chunking(n_classes):
+    X, y = blobs(n_classes, 4)
+    compiled = PixelSVM(LibsvmClassifier(random_state=0).fit(X, y))
+    Xt = np.random.default_rng(6).normal(1, 2, (3000, 4))
+    whole = compiled.predict_proba(Xt)
+    for chunk in (1, 1000, 1025):
+        np.testing.assert_allclose(compiled.predict_proba(Xt, chunk=chunk), whole, atol=1e-14)
 
 
 def test_unsupported_kernels_and_shapes_are_clear_errors():

@@ -92,3 +92,26 @@ def test_accepted_points_equal_the_naive_path():
     np.testing.assert_allclose(accepted_points(depth, rays), pts, atol=0)
     with pytest.raises(ValueError, match="rays_camera"):
         accepted_points(depth, rays[:, :-1])
+
+
+def _reference_mask(r, jump_m=0.5, n_rows=5):
+    """The rule written row by row with numpy's NaN-ignoring reductions (the definition)."""
+    work = np.where(np.isfinite(r) & (r > 0), r, np.nan)
+    for i in range(r.shape[0] - 2, -1, -1):
+        closest = np.fmin.reduce(work[i + 1:i + 1 + n_rows], axis=0)
+        work[i][work[i] < closest - jump_m] = np.nan
+    for i in range(1, r.shape[0]):
+        farthest = np.fmax.reduce(work[max(0, i - n_rows):i], axis=0)
+        work[i][work[i] > farthest + jump_m] = np.nan
+    return ~np.isnan(work)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_mask_equals_the_row_by_row_definition_on_noisy_range_images(seed):
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(1.0, 8.0, (60, 37)) + np.linspace(0, 4, 60)[:, None]
+    r[rng.random(r.shape) < 0.1] *= rng.uniform(0.1, 3.0)  # jumps both ways
+    r[rng.random(r.shape) < 0.05] = np.nan
+    r[rng.random(r.shape) < 0.02] = -1.0
+    for jump_m, n_rows in ((0.5, 5), (0.2, 1), (1.0, 9)):
+        np.testing.assert_array_equal(range_outlier_mask(r, jump_m, n_rows), _reference_mask(r, jump_m, n_rows))

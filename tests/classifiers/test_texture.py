@@ -62,3 +62,29 @@ def test_bad_input():
         haar_features(np.zeros((3, 3, 2)))
     with pytest.raises(ValueError, match="even"):
         haar_features(np.zeros((20, 20)), scales_px=(3,), windows_px=(7,))
+
+
+def _box_filter_reference(g, scales_px, windows_px):
+    """The definition written with OpenCV box filters (reflect-101 borders everywhere)."""
+    import cv2
+
+    out = []
+    for s, n in zip(scales_px, windows_px):
+        h = s // 2
+        padded = cv2.copyMakeBorder(g * np.float32(0.5), h, h, h, h, cv2.BORDER_REFLECT_101)
+        mean = cv2.boxFilter(padded, cv2.CV_64F, (h, h), anchor=(0, 0), normalize=True, borderType=cv2.BORDER_REFLECT_101)
+        H, W = g.shape
+        a, b = mean[0:H, 0:W], mean[0:H, h:h + W]
+        c, d = mean[h:h + H, 0:W], mean[h:h + H, h:h + W]
+        for m in (np.abs(a + b - c - d), np.abs(a - b + c - d), np.abs(a - b - c + d)):
+            out.append(cv2.boxFilter(m, cv2.CV_64F, (n, n), normalize=True, borderType=cv2.BORDER_REFLECT_101))
+    return np.stack(out, axis=-1)
+
+
+@pytest.mark.parametrize("shape,scales,windows", [((48, 64), (2, 4, 8), (7, 9, 11)), ((37, 29), (2, 6), (4, 10)),
+                                                 ((64, 64), (2, 4, 8, 16), (14, 36, 88, 120))])
+def test_features_equal_the_box_filter_definition(shape, scales, windows):
+    g = np.random.default_rng(1).random(shape).astype(np.float32)
+    got = haar_features(g, scales, windows)
+    assert got.shape == shape + (3 * len(scales),) and got.dtype == np.float32
+    np.testing.assert_allclose(got, _box_filter_reference(g, scales, windows), atol=2e-6)
