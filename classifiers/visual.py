@@ -9,7 +9,9 @@ colour     pixel   [sin h, cos h, s, v]                    (:mod:`classifiers.co
 texture    pixel   9 window-averaged Haar magnitudes        (:mod:`classifiers.texture`)
 intensity  pixel   [g, local mean, local std]              (:func:`classifiers.colour.intensity_features`)
 geometry   patch   [slope, plane deviation, height var, range] (:mod:`classifiers.geometry`)
-patch_texture patch per-patch mean and std of the texture and intensity pixel features
+patch_texture patch per-patch mean and std of the texture and intensity pixel features; optionally
+                   uniform-LBP histograms and the same over a larger context window
+                   (:mod:`classifiers.patch_context`)
 ========== ======= ================================================================
 
 ``patch_texture`` is not in the paper: it summarises a patch's texture before classifying
@@ -21,7 +23,9 @@ by default, LIBSVM ``-b 1`` probabilities). Pixel modes are evaluated on whole i
 :class:`~classifiers.pixel_svm.PixelSVM`; a patch's likelihood for a pixel mode is the geometric
 mean of its pixels' likelihoods, and the fused patch probability is the normalised product over
 the modes available for that patch (:mod:`classifiers.fusion`). A mode trained on a subset of
-the classes gives the floor likelihood to the classes it never saw.
+the classes gives the floor likelihood to the classes it never saw. With ``neighbour_weight``
+w > 0 a patch's summed log-likelihood gains w times the mean of those of the patches touching it
+before the prior is applied (:func:`classifiers.patch_context.smooth_log_likelihoods`).
 """
 
 from __future__ import annotations
@@ -31,14 +35,16 @@ import numpy as np
 from classifiers.colour import hsv_features, intensity_features
 from classifiers.fusion import DEFAULT_FLOOR, fuse_log_likelihoods, log_likelihoods, patch_log_likelihoods
 from classifiers.geometry import patch_geometry_features
+from classifiers.patch_context import (context_statistics, lbp_histograms, lbp_n_codes, patch_adjacency,
+                                      smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import load_state, save_state
 from classifiers.pixel_svm import PixelSVM
 from classifiers.svm import LibsvmClassifier, NotFittedError
-from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
+from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, gray_intensity, haar_features
 
-__all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "mode_dimension",
-           "pixel_features"]
+__all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "check_feature_params",
+           "mode_dimension", "patch_texture_features", "pixel_features"]
 
 _KIND = "VisualClassifier"
 _STATE_VERSION = 1
@@ -50,7 +56,10 @@ DEFAULT_FEATURE_PARAMS = {
     "texture_scales_px": DEFAULT_SCALES_PX,
     "texture_windows_px": DEFAULT_WINDOWS_PX,
     "intensity_window_px": 15,
+    "lbp_radii_px": (),  # patch_texture: uniform-LBP histograms at these radii (none by default)
+    "context_px": 0,  # patch_texture: also the features over this window around each pixel (0: none)
 }
+_TUPLE_PARAMS = ("texture_scales_px", "texture_windows_px", "intensity_window_px", "lbp_radii_px")
 
 
 def mode_dimension(mode: str, feature_params: dict | None = None) -> int:
@@ -62,7 +71,9 @@ def mode_dimension(mode: str, feature_params: dict | None = None) -> int:
         w = params["intensity_window_px"]
         return 1 + 2 * (1 if np.isscalar(w) else len(w))
     if mode == "patch_texture":
-        return 2 * (mode_dimension("texture", params) + mode_dimension("intensity", params))
+        base = 2 * (mode_dimension("texture", params) + mode_dimension("intensity", params))
+        lbp = sum(lbp_n_codes(r) for r in params["lbp_radii_px"])
+        return (base + lbp) * (2 if params["context_px"] else 1)
     if mode not in MODE_DIMENSIONS:
         raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
     return MODE_DIMENSIONS[mode]
@@ -84,16 +95,64 @@ def pixel_features(image, modes, feature_params: dict | None = None) -> dict:
     return out
 
 
+def check_feature_params(feature_params: dict | None) -> dict:
+    """The defaults updated with ``feature_params``, sequences as tuples; ValueError on bad
+    LBP radii or context window (the other entries are checked where they are used)."""
+    params = dict(DEFAULT_FEATURE_PARAMS, **(feature_params or {}))
+    for key in _TUPLE_PARAMS:
+        if isinstance(params[key], (list, tuple)):
+            params[key] = tuple(params[key])
+    radii = params["lbp_radii_px"]
+    if not isinstance(radii, tuple) or any(int(r) != r or r < 1 for r in radii) or len(set(radii)) != len(radii):
+        raise ValueError(f"lbp_radii_px must be distinct positive integers (px); got {radii!r}")
+    params["lbp_radii_px"] = tuple(int(r) for r in radii)
+    c = params["context_px"]
+    if int(c) != c or c < 0:
+        raise ValueError(f"context_px must be an integer >= 0 (px; 0 = no context); got {c!r}")
+    params["context_px"] = int(c)
+    return params
+
+
 def patch_texture_features(image, patch_index, n_patches: int, feature_params: dict | None = None,
                            pixel: dict | None = None) -> np.ndarray:
-    """(n_patches, d) ``patch_texture`` features: per-patch mean and std of the texture and
-    intensity pixel features (reusing ``pixel`` features when already computed)."""
+    """(n_patches, d) ``patch_texture`` features (reusing ``pixel`` features when already computed).
+
+    Columns: per-patch mean and std of the texture and intensity pixel features; then, if
+    ``lbp_radii_px`` is set, the patch's uniform-LBP histogram per radius
+    (:func:`classifiers.patch_context.lbp_histograms`); then, if ``context_px`` > 0, the same
+    over a ``context_px`` window around every pixel: context mean and context std of the texture
+    and intensity features (:func:`~classifiers.patch_context.context_statistics`) and the
+    context LBP histograms.
+    """
+    params = check_feature_params(feature_params)
     pixel = dict(pixel or {})
     need = [m for m in ("texture", "intensity") if m not in pixel]
     if need:
-        pixel.update(pixel_features(image, need, feature_params))
+        pixel.update(pixel_features(image, need, params))
     stacked = np.concatenate([pixel["texture"], pixel["intensity"]], axis=-1)
-    return patch_feature_statistics(stacked, patch_index, n_patches)
+    blocks = [patch_feature_statistics(stacked, patch_index, n_patches)]
+    radii, context = params["lbp_radii_px"], params["context_px"]
+    gray = gray_intensity(image) if radii else None
+    if radii:
+        blocks.append(lbp_histograms(gray, patch_index, n_patches, radii))
+    if context:
+        blocks.append(context_statistics(stacked, patch_index, n_patches, context))
+        if radii:
+            blocks.append(lbp_histograms(gray, patch_index, n_patches, radii, context_px=context))
+    return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
+
+
+def _summed_log_likelihood(per_mode: dict) -> np.ndarray:
+    """Sum over the modes present for each patch (the fusion's rule); NaN rows where none is."""
+    arrays = list(per_mode.values())
+    total = np.zeros(arrays[0].shape)
+    n_modes = np.zeros(arrays[0].shape[0], dtype=np.int64)
+    for a in arrays:
+        present = np.isfinite(a).all(axis=1)
+        total[present] += a[present]
+        n_modes += present
+    total[n_modes == 0] = np.nan
+    return total
 
 
 def _check_modes(modes) -> tuple[str, ...]:
@@ -127,6 +186,10 @@ class VisualClassifier:
         Prior class probabilities multiplied into the fused likelihood (None: uniform, as in
         the paper). Each mode's SVM is trained on (roughly) balanced samples, so this is where
         known class frequencies enter.
+    neighbour_weight : float
+        Spatial smoothing of the fused evidence (0: none, the paper's independent patches): a
+        patch's summed mode log-likelihood plus this weight times the mean of those of the
+        patches that touch it in the image (8-connected pixels), then the prior.
     random_state : int or None
         Seed of LIBSVM's probability cross-validation. Pass an int for reproducible output
         across multiple function calls.
@@ -134,7 +197,7 @@ class VisualClassifier:
 
     def __init__(self, classes, modes=("colour", "texture", "geometry"), kernel="poly", degree=2, C=1.0,
                  gamma="scale", coef0=1.0, floor=DEFAULT_FLOOR, feature_params=None, class_prior=None,
-                 random_state=None):
+                 neighbour_weight=0.0, random_state=None):
         self.classes = classes
         self.modes = modes
         self.kernel = kernel
@@ -145,11 +208,13 @@ class VisualClassifier:
         self.floor = floor
         self.feature_params = feature_params
         self.class_prior = class_prior
+        self.neighbour_weight = neighbour_weight
         self.random_state = random_state
 
     def get_params(self) -> dict:
         return {k: getattr(self, k) for k in ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor",
-                                              "feature_params", "class_prior", "random_state")}
+                                              "feature_params", "class_prior", "neighbour_weight",
+                                              "random_state")}
 
     # -- training ------------------------------------------------------------------------------
 
@@ -185,7 +250,10 @@ class VisualClassifier:
             raise ValueError(f"samples given for mode(s) {extra} not in this classifier's modes {modes}")
         self.classes_ = np.array(classes)
         self.modes_ = modes
-        self.feature_params_ = dict(DEFAULT_FEATURE_PARAMS, **(self.feature_params or {}))
+        self.feature_params_ = check_feature_params(self.feature_params)
+        w = self.neighbour_weight
+        if not (isinstance(w, (int, float, np.floating, np.integer)) and np.isfinite(w) and w >= 0):
+            raise ValueError(f"neighbour_weight must be a finite number >= 0; got {w!r}")
         self.class_prior_ = None
         if self.class_prior is not None:
             prior = np.asarray(self.class_prior, dtype=np.float64)
@@ -344,7 +412,13 @@ class VisualClassifier:
                 f"no input for any trained mode (trained: {self.trained_modes_}; given pixel features "
                 f"{sorted(pixel_features or {})}, patch features {sorted(patch_features or {})})"
             )
-        fused = fuse_log_likelihoods(per_mode, self.class_prior_)
+        if self.neighbour_weight:
+            total = _summed_log_likelihood(per_mode)
+            adjacency = patch_adjacency(patch_index, n_patches)  # (H, W): which patches touch
+            fused = fuse_log_likelihoods([smooth_log_likelihoods(total, adjacency, float(self.neighbour_weight))],
+                                         self.class_prior_)
+        else:
+            fused = fuse_log_likelihoods(per_mode, self.class_prior_)
         if not return_modes:
             return fused
         return fused, {m: fuse_log_likelihoods([ll]) for m, ll in per_mode.items()}
@@ -393,11 +467,7 @@ class VisualClassifier:
         model.modes_ = tuple(state["params"]["modes"])
         prior = state["params"].get("class_prior")
         model.class_prior_ = None if prior is None else np.asarray(prior, dtype=np.float64)
-        fp = dict(state["feature_params"])
-        for key in ("texture_scales_px", "texture_windows_px", "intensity_window_px"):
-            if isinstance(fp.get(key), list):
-                fp[key] = tuple(fp[key])
-        model.feature_params_ = fp
+        model.feature_params_ = check_feature_params(state["feature_params"])  # older models: no LBP, no context
         model.svms_ = {m: LibsvmClassifier.from_state(s) for m, s in state["svms"].items()}
         model.mode_classes_ = {m: np.asarray(c, dtype=np.int64) for m, c in state["mode_classes"].items()}
         model.n_samples_ = state["n_samples"]

@@ -24,7 +24,7 @@ DESCRIPTION = (
 )
 
 
-_SPLIT_DEFAULTS = {"split": "all", "split_fraction": 0.25, "split_seed": 0,
+_SPLIT_DEFAULTS = {"split": "all", "split_fraction": 0.25, "split_seed": 0, "split_fold": 0,
                    "inner_split": "all", "inner_fraction": 0.25, "inner_seed": 1}
 
 
@@ -35,6 +35,9 @@ def _add_split(p):
     p.add_argument("--split-fraction", type=float, default=d["split_fraction"],
                    help="fraction of images in the test side of --split")
     p.add_argument("--split-seed", type=int, default=d["split_seed"], help="seed of the split by image")
+    p.add_argument("--split-fold", type=int, default=d["split_fold"],
+                   help="which block of the permutation is the test side: fold F takes images F*n_test .. "
+                        "(F+1)*n_test-1, so folds 0..1/fraction-1 are disjoint (cross-validation by image)")
     p.add_argument("--inner-split", choices=("all", "train", "validation"), default=d["inner_split"],
                    help="split the --split side once more (for choosing settings by validation inside the training part)")
     p.add_argument("--inner-fraction", type=float, default=d["inner_fraction"], help="fraction of images in the validation side")
@@ -49,7 +52,7 @@ def _refuse_split_with_log(args):
 
 
 def _select(items, args):
-    items = split_items(items, args.split, args.split_fraction, args.split_seed)
+    items = split_items(items, args.split, args.split_fraction, args.split_seed, fold=args.split_fold)
     inner = {"all": "all", "train": "train", "validation": "test"}[args.inner_split]
     return split_items(items, inner, args.inner_fraction, args.inner_seed, option="--inner-fraction")
 
@@ -93,6 +96,15 @@ def add_arguments(parser):
                    help="averaging windows (px) of the Haar magnitudes, one per scale")
     t.add_argument("--intensity-windows", default="15",
                    help="windows (px) of the intensity mode's local mean and standard deviation")
+    t.add_argument("--patch-lbp-radii", default="",
+                   help="patch_texture: add uniform local-binary-pattern histograms per patch at these radii (px, "
+                        "8 R points each, e.g. 1,2,3); empty: none")
+    t.add_argument("--patch-context-px", type=int, default=0,
+                   help="patch_texture: add the same statistics over a window of this side (px) centred on every "
+                        "pixel of the patch (its surroundings); 0: none")
+    t.add_argument("--neighbour-weight", type=float, default=0.0,
+                   help="add this weight times the mean log-likelihood of the touching patches to each patch's "
+                        "before the prior (spatial smoothing); 0: patches independent, as in the paper")
     t.add_argument("--prior-weight", type=float, default=1.0,
                    help="exponent of the --prior train class frequencies (1 = plain naive Bayes; >1 leans harder on "
                         "the frequent classes: higher accuracy, lower balanced accuracy)")
@@ -207,15 +219,19 @@ def _baseline(args) -> int:
     return 0
 
 
-def split_items(items, split: str, fraction: float, seed: int, option: str = "--split-fraction"):
-    """A seeded split by image: a permutation of the stems (sorted), the first fraction is test."""
+def split_items(items, split: str, fraction: float, seed: int, option: str = "--split-fraction", fold: int = 0):
+    """A seeded split by image: a permutation of the stems (sorted); with n_test = round(fraction
+    * n), fold F's test side is positions F*n_test .. (F+1)*n_test-1 of it (fold 0: the first)."""
     if split == "all":
         return items
     if not 0 < fraction < 1:
         raise ValueError(f"{option} must be in (0, 1); got {fraction}")
     order = np.random.default_rng(seed).permutation(len(items))
     n_test = int(round(fraction * len(items)))
-    test = set(order[:n_test].tolist())
+    if fold < 0 or (fold + 1) * n_test > len(items):
+        raise ValueError(f"--split-fold {fold}: with {option} {fraction} of {len(items)} images there are folds "
+                         f"0..{max(len(items) // max(n_test, 1) - 1, 0)}")
+    test = set(order[fold * n_test:(fold + 1) * n_test].tolist())
     return [it for i, it in enumerate(items) if (i in test) == (split == "test")]
 
 
@@ -287,11 +303,20 @@ def _train(args) -> int:
                 yield vd.image_patches(it, len(classes), args.patch_px, args.ignore, args.min_labelled, args.min_purity)
 
         source = {"images": str(args.images), "labels": str(args.labels), "n_images": len(items), "split": args.split,
-                  "split_fraction": args.split_fraction, "split_seed": args.split_seed, "inner_split": args.inner_split,
+                  "split_fraction": args.split_fraction, "split_seed": args.split_seed, "split_fold": args.split_fold,
+                  "inner_split": args.inner_split,
                   "inner_fraction": args.inner_fraction, "inner_seed": args.inner_seed}
     feature_params = {"texture_scales_px": _ints(args.texture_scales, "--texture-scales"),
                       "texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
-                      "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows")}
+                      "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows"),
+                      "lbp_radii_px": _ints(args.patch_lbp_radii, "--patch-lbp-radii") if args.patch_lbp_radii.strip() else (),
+                      "context_px": args.patch_context_px}
+    if args.patch_context_px < 0:
+        raise ValueError(f"--patch-context-px must be >= 0 (0 = no context); got {args.patch_context_px}")
+    if not (np.isfinite(args.neighbour_weight) and args.neighbour_weight >= 0):
+        raise ValueError(f"--neighbour-weight must be a finite number >= 0; got {args.neighbour_weight}")
+    if (feature_params["lbp_radii_px"] or args.patch_context_px) and "patch_texture" not in modes:
+        raise ValueError("--patch-lbp-radii and --patch-context-px shape the patch_texture mode; add patch_texture to --modes")
     if len(feature_params["texture_windows_px"]) != len(feature_params["texture_scales_px"]):
         raise ValueError(f"--texture-windows needs one size per --texture-scales; got {args.texture_windows!r} "
                          f"for scales {args.texture_scales!r}")
@@ -311,13 +336,15 @@ def _train(args) -> int:
     kernel = {m: (args.kernel if m in PIXEL_MODES else args.patch_kernel) for m in modes}
     C = {m: (args.C if m in PIXEL_MODES else args.patch_C) for m in modes}
     model = VisualClassifier(classes, modes=modes, kernel=kernel, C=C, class_prior=prior,
-                             feature_params=feature_params, random_state=args.seed)
+                             feature_params=feature_params, neighbour_weight=args.neighbour_weight,
+                             random_state=args.seed)
     model.fit(samples)
     model.training_info_ = {
         "source": source, "patch_px": args.patch_px, "cell_m": args.cell_m, "min_labelled": args.min_labelled,
         "min_purity": args.min_purity, "ignore": args.ignore, "samples_per_class": args.samples_per_class,
         "pixel_rule": args.pixel_rule, "prior": args.prior,
-        "prior_weight": args.prior_weight, "feature_params": {k: list(v) for k, v in feature_params.items()},
+        "prior_weight": args.prior_weight, "neighbour_weight": args.neighbour_weight,
+        "feature_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in feature_params.items()},
     }
     _save(model, args.out)
     counts = ", ".join(f"{m}: {sum(c.values())}" for m, c in model.n_samples_.items())

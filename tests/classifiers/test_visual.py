@@ -131,3 +131,55 @@ def test_pixels_outside_patches_do_not_change_the_result(fitted):
     full = model.predict_proba_pixels("texture", feats["texture"])
     expected, _ = patch_log_likelihoods(full, idx, 9, model.floor)
     np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_patch_texture_with_lbp_and_context_and_neighbour_smoothing(tmp_path):
+    from classifiers.fusion import fuse_log_likelihoods
+    from classifiers.patch_context import patch_adjacency, smooth_log_likelihoods
+    from classifiers.visual import mode_dimension, patch_texture_features
+
+    img, labels = scene()
+    idx, (rows, cols) = tile_patch_index(48, 48, 8)
+    n = rows * cols
+    y = np.tile(np.repeat(np.arange(3), 2), rows)  # tile column -> class (16 px per class)
+    fp = {"lbp_radii_px": (1, 2), "context_px": 9}
+    feats = patch_texture_features(img, idx, n, fp)
+    assert feats.shape == (n, mode_dimension("patch_texture", fp)) == (n, 2 * (2 * 12 + 10 + 18))
+    np.testing.assert_allclose(feats[:, :24], patch_texture_features(img, idx, n), rtol=1e-12)  # plain ones first
+    np.testing.assert_allclose(feats[:, 24:34].sum(axis=1), 1.0)  # LBP histograms, radius 1
+    model = VisualClassifier(CLASSES, modes=("patch_texture",), kernel="rbf", feature_params=fp,
+                             neighbour_weight=0.5, class_prior=[0.5, 0.3, 0.2], random_state=0)
+    model.fit({"patch_texture": (feats, y)})
+    proba = model.predict_image(img, idx, n)
+    assert (proba.argmax(axis=1) == y).mean() >= 0.9
+    ll = model.mode_log_likelihoods(idx, n, patch_features={"patch_texture": feats})["patch_texture"]
+    expected = fuse_log_likelihoods([smooth_log_likelihoods(ll, patch_adjacency(idx, n), 0.5)], model.class_prior_)
+    np.testing.assert_allclose(proba, expected, atol=1e-12)
+    model.save(tmp_path / "m.pkl")
+    loaded = VisualClassifier.load(tmp_path / "m.pkl")
+    assert loaded.feature_params_["lbp_radii_px"] == (1, 2) and loaded.feature_params_["context_px"] == 9
+    assert loaded.neighbour_weight == 0.5
+    np.testing.assert_array_equal(loaded.predict_image(img, idx, n), proba)
+
+
+def test_models_saved_before_lbp_context_and_smoothing_load_unchanged(fitted):
+    model, img, _ = fitted
+    idx, _ = tile_patch_index(48, 48, 16)
+    state = model.get_state()
+    del state["params"]["neighbour_weight"]
+    for key in ("lbp_radii_px", "context_px"):
+        del state["feature_params"][key]
+    old = VisualClassifier.from_state(state)
+    assert old.neighbour_weight == 0.0 and old.feature_params_["lbp_radii_px"] == ()
+    np.testing.assert_array_equal(old.predict_image(img, idx, 9), model.predict_image(img, idx, 9))
+
+
+def test_bad_lbp_context_and_neighbour_options_are_refused():
+    img, labels = scene()
+    s = samples_from(img, labels)
+    for kwargs, match in (({"feature_params": {"lbp_radii_px": (0,)}}, "lbp_radii_px"),
+                          ({"feature_params": {"context_px": -3}}, "context_px"),
+                          ({"neighbour_weight": -1.0}, "neighbour_weight"),
+                          ({"neighbour_weight": float("nan")}, "neighbour_weight")):
+        with pytest.raises(ValueError, match=match):
+            VisualClassifier(CLASSES, modes=("colour",), **kwargs).fit({"colour": s["colour"]})

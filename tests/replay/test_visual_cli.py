@@ -190,7 +190,8 @@ def test_split_options_are_refused_with_a_log_and_predict_never_overwrites_its_i
 
     from replay.commands.visual import _refuse_split_with_log
 
-    defaults = dict(split="all", inner_split="all", split_fraction=0.25, split_seed=0, inner_fraction=0.25, inner_seed=1)
+    defaults = dict(split="all", inner_split="all", split_fraction=0.25, split_seed=0, split_fold=0, inner_fraction=0.25,
+                    inner_seed=1)
     _refuse_split_with_log(SimpleNamespace(**defaults))
     with pytest.raises(ValueError, match="--split, --split-fraction apply to --images only"):
         _refuse_split_with_log(SimpleNamespace(**{**defaults, "split": "test", "split_fraction": 0.5}))
@@ -205,3 +206,58 @@ def test_split_options_are_refused_with_a_log_and_predict_never_overwrites_its_i
                  "--out", str(images)]) == 1
     assert "is the --images folder" in capsys.readouterr().err
     assert (images / "a.png").read_bytes() == b"precious"
+
+
+def test_patch_texture_with_lbp_context_and_neighbours_on_grayscale_images_and_a_log(tmp_path, capsys):
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for i in range(3):
+        img, lab = make_image(i)
+        cv2.imwrite(str(images / f"g{i}.png"), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
+        cv2.imwrite(str(labels / f"g{i}.png"), lab)
+    common = ["--images", str(images), "--labels", str(labels)]
+    model = tmp_path / "m.pkl"
+    assert main(["visual", "train", *common, "--classes", CLASSES, "--modes", "patch_texture", "--patch-px", "8",
+                 "--patch-kernel", "rbf", "--patch-lbp-radii", "1,2", "--patch-context-px", "16",
+                 "--neighbour-weight", "0.5", "--samples-per-class", "40", "--out", str(model)]) == 0
+    capsys.readouterr()
+    from replay.commands.visual import _load
+
+    m = _load(model)
+    assert m.feature_params_["lbp_radii_px"] == (1, 2) and m.feature_params_["context_px"] == 16
+    assert m.neighbour_weight == 0.5 and m.training_info_["neighbour_weight"] == 0.5
+    assert main(["visual", "evaluate", "--model", str(model), *common, "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["modes"] == ["patch_texture"] and result["patch_accuracy"] >= 0.9
+    out = tmp_path / "pred"
+    assert main(["visual", "predict", "--model", str(model), "--images", str(images), "--out", str(out)]) == 0
+    truth = make_image(0)[1]
+    class_map = cv2.imread(str(out / "g0.png"), cv2.IMREAD_UNCHANGED)
+    assert (class_map[truth != 255] == truth[truth != 255]).mean() >= 0.9
+    # the options shape patch_texture only: refused without it
+    assert main(["visual", "train", *common, "--classes", CLASSES, "--modes", "texture", "--patch-context-px", "16",
+                 "--out", str(tmp_path / "x.pkl")]) == 1
+    assert "add patch_texture to --modes" in capsys.readouterr().err
+    # traverse logs: the same options on ground cells
+    log = tmp_path / "log"
+    _tiny_log(log)
+    assert main(["visual", "train", "--log", str(log), "--modes", "colour,patch_texture", "--patch-kernel", "rbf",
+                 "--patch-lbp-radii", "1", "--patch-context-px", "9", "--neighbour-weight", "0.5",
+                 "--samples-per-class", "30", "--out", str(tmp_path / "log.pkl")]) == 0
+    capsys.readouterr()
+    assert main(["visual", "evaluate", "--model", str(tmp_path / "log.pkl"), "--log", str(log), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["patch_accuracy"] >= 0.9
+
+
+def test_split_folds_are_disjoint_and_fold_0_is_the_plain_split():
+    from replay.commands.visual import split_items
+
+    items = list(range(12))
+    tests = [split_items(items, "test", 0.25, 3, fold=f) for f in range(4)]
+    assert all(len(t) == 3 for t in tests) and tests[0] == split_items(items, "test", 0.25, 3)
+    flat = [i for t in tests for i in t]
+    assert len(flat) == len(set(flat))
+    assert sorted(split_items(items, "train", 0.25, 3, fold=1) + tests[1]) == items
+    with pytest.raises(ValueError, match="folds 0..3"):
+        split_items(items, "test", 0.25, 3, fold=4)

@@ -1,0 +1,194 @@
+"""Per-patch texture descriptors beyond mean and std, and the patches' spatial neighbourhood.
+
+Ours, not the paper's; used by the ``patch_texture`` mode of :mod:`classifiers.visual` on
+grayscale images (``docs/visual.md``, AI4Mars):
+
+* :func:`lbp_histograms` -- local binary patterns: for each radius ``R`` (px), the uniform,
+  rotation-invariant LBP of scikit-image (``P = 8 R`` neighbours on a circle of radius ``R``,
+  bilinear interpolation, image extended by reflection; ``P + 2`` codes: ``P + 1`` uniform patterns numbered by their count of
+  brighter-or-equal neighbours, plus one code for every non-uniform pattern), histogrammed per
+  patch as fractions of the patch's pixels. Robust to brightness and contrast changes, which
+  differ more between NAVCAM frames than between terrains.
+* :func:`context_means` -- the same pixel fields seen over a larger window around the patch:
+  per pixel the mean over a ``context_px`` square centred on it (``cv2.boxFilter``,
+  ``BORDER_REFLECT_101``), then the mean over the patch's pixels. For any patch shape (image
+  tiles or ground cells), so it needs no tile grid. :func:`context_statistics` applies it to
+  continuous features and to their local standard deviation.
+* :func:`patch_adjacency` and :func:`smooth_log_likelihoods` -- terrain is spatially coherent:
+  a patch's evidence plus ``weight`` times the mean evidence of the patches that touch it.
+
+All vectorised: box filters and ``np.bincount``; no loop over pixels or patches.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy import sparse
+
+__all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "lbp_histograms", "context_means",
+           "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
+
+LBP_POINTS_PER_RADIUS = 8
+
+
+def _check_index(patch_index, shape, name="field"):
+    idx = np.asarray(patch_index)
+    if idx.shape != tuple(shape):
+        raise ValueError(f"{name} has leading shape {tuple(shape)}; patch_index is {idx.shape} (expected equal)")
+    return idx.reshape(-1)
+
+
+def lbp_n_codes(radius_px: int) -> int:
+    """Number of uniform LBP codes at a radius: ``P + 2`` with ``P = 8 R``."""
+    return LBP_POINTS_PER_RADIUS * int(radius_px) + 2
+
+
+def lbp_codes(gray, radius_px: int) -> np.ndarray:
+    """(H, W) int64 uniform LBP codes 0..P+1 (``P = 8 R``) of a gray image in [0, 1].
+
+    The intensity is rounded to 8 bits first (``rint(255 g)``): LBP compares neighbours with
+    the centre, and on the 8-bit values of the camera equal pixels stay equal. The image is
+    extended by ``R`` px by reflection (``BORDER_REFLECT_101``, as the texture features), so
+    pixels at the border see mirrored neighbours rather than zeros.
+    """
+    from skimage.feature import local_binary_pattern
+
+    g = np.asarray(gray)
+    if g.ndim != 2 or g.size == 0:
+        raise ValueError(f"gray must be a non-empty (H, W) image; got shape {g.shape}")
+    if int(radius_px) != radius_px or radius_px < 1:
+        raise ValueError(f"LBP radius must be a positive integer (px); got {radius_px}")
+    r = int(radius_px)
+    if r > min(g.shape) - 1:
+        raise ValueError(f"LBP radius {r} px is too large for a {g.shape[0]}x{g.shape[1]} image")
+    g8 = np.rint(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
+    padded = cv2.copyMakeBorder(g8, r, r, r, r, cv2.BORDER_REFLECT_101)
+    codes = local_binary_pattern(padded, LBP_POINTS_PER_RADIUS * r, r, "uniform")
+    return codes[r:r + g.shape[0], r:r + g.shape[1]].astype(np.int64)
+
+
+def patch_means(field, patch_index, n_patches: int) -> np.ndarray:
+    """(n_patches, d) mean of an (H, W, d) field over each patch's pixels (-1: no patch);
+    NaN rows for patches without pixels."""
+    f = np.asarray(field)
+    if f.ndim != 3:
+        raise ValueError(f"field must be (H, W, d); got shape {f.shape}")
+    idx = _check_index(patch_index, f.shape[:2])
+    flat = f.reshape(-1, f.shape[2])
+    use = idx >= 0
+    if not use.all():
+        flat, idx = flat[use], idx[use]
+    counts = np.bincount(idx, minlength=n_patches).astype(np.float64)
+    out = np.empty((n_patches, f.shape[2]))
+    for j in range(f.shape[2]):  # one pass per feature channel
+        out[:, j] = np.bincount(idx, weights=flat[:, j].astype(np.float64), minlength=n_patches)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out /= counts[:, None]
+    out[counts == 0] = np.nan
+    return out
+
+
+def _one_hot(codes, n_codes) -> np.ndarray:
+    return (codes[..., None] == np.arange(n_codes)).astype(np.float32)
+
+
+def lbp_histograms(gray, patch_index, n_patches: int, radii_px, context_px: int = 0) -> np.ndarray:
+    """(n_patches, sum(8 R + 2)) uniform-LBP histograms per patch, one block per radius.
+
+    Each row of a block sums to 1 (fractions of the patch's pixels with each code). With
+    ``context_px`` > 0 each pixel contributes its ``context_px`` square's histogram instead of
+    its own code (:func:`context_means` of the one-hot codes): the patch's surroundings.
+    """
+    blocks = []
+    for r in radii_px:
+        codes = lbp_codes(gray, r)
+        onehot = _one_hot(codes, lbp_n_codes(r))
+        if context_px:
+            onehot = _box_mean(onehot, context_px)
+        blocks.append(patch_means(onehot, patch_index, n_patches))
+    if not blocks:
+        raise ValueError("radii_px must name at least one LBP radius")
+    return np.hstack(blocks)
+
+
+def _box_mean(field, window_px: int) -> np.ndarray:
+    if int(window_px) != window_px or window_px < 1:
+        raise ValueError(f"context window must be a positive integer (px); got {window_px}")
+    w = int(window_px)
+    f = np.ascontiguousarray(field, dtype=np.float32)
+    out = np.empty_like(f)
+    for j0 in range(0, f.shape[2], 512):  # OpenCV's channel limit
+        out[..., j0:j0 + 512] = cv2.boxFilter(np.ascontiguousarray(f[..., j0:j0 + 512]), cv2.CV_32F, (w, w),
+                                              borderType=cv2.BORDER_REFLECT_101).reshape(f.shape[:2] + (-1,))
+    return out
+
+
+def context_means(field, patch_index, n_patches: int, context_px: int) -> np.ndarray:
+    """(n_patches, d): mean over each patch of the ``context_px``-square mean of an (H, W, d)
+    field centred on every pixel (reflect-101 at the image border). For a tile of side t this
+    is a weighted mean over the (t + context_px - 1) square around it."""
+    f = np.asarray(field, dtype=np.float32)
+    if f.ndim != 3:
+        raise ValueError(f"field must be (H, W, d); got shape {f.shape}")
+    return patch_means(_box_mean(f, context_px), patch_index, n_patches)
+
+
+def context_statistics(features, patch_index, n_patches: int, context_px: int) -> np.ndarray:
+    """(n_patches, 2 d) context mean and context standard deviation of (H, W, d) features:
+    ``[mean_C(f)_0 .. , std_C(f)_0 ..]`` where ``mean_C`` / ``std_C`` are the mean and population
+    std over the ``context_px`` square centred on a pixel, averaged over the patch's pixels."""
+    f = np.asarray(features, dtype=np.float32)
+    if f.ndim != 3:
+        raise ValueError(f"features must be (H, W, d); got shape {f.shape}")
+    mean = _box_mean(f, context_px)
+    mean_sq = _box_mean(f * f, context_px)
+    std = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
+    return patch_means(np.concatenate([mean, std], axis=2), patch_index, n_patches)
+
+
+def patch_adjacency(patch_index, n_patches: int) -> sparse.csr_matrix:
+    """(n_patches, n_patches) symmetric 0/1 matrix: 1 where two patches hold 8-connected
+    pixels (for square tiles: the 8 surrounding tiles). Pixels with index -1 join nothing."""
+    idx = np.asarray(patch_index)
+    if idx.ndim != 2:
+        raise ValueError(f"patch_index must be (H, W); got shape {idx.shape}")
+    pairs = []
+    for a, b in ((idx[:, :-1], idx[:, 1:]), (idx[:-1, :], idx[1:, :]),
+                 (idx[:-1, :-1], idx[1:, 1:]), (idx[:-1, 1:], idx[1:, :-1])):
+        a, b = a.reshape(-1), b.reshape(-1)
+        keep = (a != b) & (a >= 0) & (b >= 0)
+        pairs.append(np.stack([a[keep], b[keep]]))
+    p = np.concatenate(pairs, axis=1)
+    if p.size and p.max() >= n_patches:
+        raise ValueError(f"patch_index holds patch {int(p.max())}, but n_patches is {n_patches}")
+    rows = np.concatenate([p[0], p[1]])
+    cols = np.concatenate([p[1], p[0]])
+    m = sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n_patches, n_patches))
+    m.data[:] = 1.0  # duplicates summed by the constructor -> 0/1
+    return m
+
+
+def smooth_log_likelihoods(log_likelihood, adjacency, weight: float) -> np.ndarray:
+    """``L_p + weight * mean over neighbours q of L_q`` per patch p (rows (n, k)).
+
+    Neighbours are the nonzeros of ``adjacency`` whose rows are finite (a patch no mode saw
+    carries no evidence); a patch without such neighbours keeps its own row, a NaN row stays
+    NaN. Any per-row constant in ``L`` (e.g. a normaliser) does not change a patch's argmax or
+    posterior, since it adds the same to every class.
+    """
+    L = np.asarray(log_likelihood, dtype=np.float64)
+    if L.ndim != 2 or adjacency.shape != (L.shape[0], L.shape[0]):
+        raise ValueError(f"log_likelihood must be (n, k) with an (n, n) adjacency; got {L.shape} and {adjacency.shape}")
+    if not (np.isfinite(weight) and weight >= 0):
+        raise ValueError(f"weight must be a finite number >= 0; got {weight}")
+    finite = np.isfinite(L).all(axis=1)
+    if weight == 0 or not finite.any():
+        return L.copy()
+    A = sparse.csr_matrix(adjacency) @ sparse.diags(finite.astype(np.float64))
+    n_nbr = np.asarray(A.sum(axis=1)).reshape(-1)
+    total = A @ np.where(finite[:, None], L, 0.0)
+    out = L.copy()
+    has = (n_nbr > 0) & finite
+    out[has] += weight * total[has] / n_nbr[has, None]
+    return out
