@@ -14,7 +14,7 @@ For every patch (a 20 cm x 20 cm ground cell in the pipeline) the points that fa
 
 Points are in a frame with z up (the world frame). Everything is computed for all patches at
 once: per-patch moments in two compiled passes over the points (means, then centred products
-and the z extremes) and one batched 3x3 eigen-decomposition. A patch with fewer than ``min_points`` points gets
+and the z extremes) and a compiled Jacobi eigen-decomposition of every 3x3 covariance. A patch with fewer than ``min_points`` points gets
 NaN features (its plane is undefined).
 """
 
@@ -81,6 +81,60 @@ def _patch_moments(pts, idx, n_patches):
     return counts, cov, z_min, z_max
 
 
+@jit
+def _smallest_eigenpairs(cov, ok, out_value, out_normal_z):
+    """Smallest eigenvalue and |z| of its unit eigenvector for each 3x3 symmetric ``cov[p]``
+    with ``ok[p]``, by cyclic Jacobi rotations (to full double precision: rotations stop when
+    the off-diagonal part is below 1e-30 of the matrix, or after 50 sweeps)."""
+    a = np.empty((3, 3))
+    v = np.empty((3, 3))
+    for n in range(cov.shape[0]):
+        if not ok[n]:
+            continue
+        for i in range(3):
+            for j in range(3):
+                a[i, j] = cov[n, i, j]
+                v[i, j] = 1.0 if i == j else 0.0
+        scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
+        for _ in range(50):
+            off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
+            if off <= 1e-30 * (scale + off):
+                break
+            for p, q in ((0, 1), (0, 2), (1, 2)):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                # the rotation that zeroes a[p, q] (Rutishauser's stable form)
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                sn = t * c
+                for k in range(3):  # A <- A J (columns p, q)
+                    akp = a[k, p]
+                    akq = a[k, q]
+                    a[k, p] = c * akp - sn * akq
+                    a[k, q] = sn * akp + c * akq
+                for k in range(3):  # A <- J^T A (rows p, q)
+                    apk = a[p, k]
+                    aqk = a[q, k]
+                    a[p, k] = c * apk - sn * aqk
+                    a[q, k] = sn * apk + c * aqk
+                for k in range(3):  # V <- V J: the columns of V are the eigenvectors
+                    vkp = v[k, p]
+                    vkq = v[k, q]
+                    v[k, p] = c * vkp - sn * vkq
+                    v[k, q] = sn * vkp + c * vkq
+        smallest = 0
+        for i in range(1, 3):
+            if a[i, i] < a[smallest, smallest]:
+                smallest = i
+        out_value[n] = a[smallest, smallest]
+        norm = np.sqrt(v[0, smallest] ** 2 + v[1, smallest] ** 2 + v[2, smallest] ** 2)
+        out_normal_z[n] = abs(v[2, smallest]) / norm
+
+
 def patch_geometry_features(points_m, patch_index, n_patches: int | None = None, min_points: int = 3):
     """Per-patch [slope_deg, plane_msd_m2, height_var_m2, height_range_m] and point counts.
 
@@ -108,10 +162,11 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
         return features, np.zeros(0, dtype=np.int64)
     counts, cov, z_min, z_max = _patch_moments(pts, idx, int(n_patches))
     ok = counts >= min_points
-    evals, evecs = np.linalg.eigh(cov[ok])  # ascending eigenvalues
-    normal_z = np.abs(evecs[:, 2, 0])
-    features[ok, 0] = np.degrees(np.arccos(np.clip(normal_z, 0.0, 1.0)))
-    features[ok, 1] = np.maximum(evals[:, 0], 0.0)
+    smallest = np.empty(n_patches)
+    normal_z = np.empty(n_patches)
+    _smallest_eigenpairs(cov, ok, smallest, normal_z)
+    features[ok, 0] = np.degrees(np.arccos(np.clip(normal_z[ok], 0.0, 1.0)))
+    features[ok, 1] = np.maximum(smallest[ok], 0.0)
     features[ok, 2] = cov[ok, 2, 2]
     features[ok, 3] = (z_max - z_min)[ok]
     return features, counts

@@ -132,7 +132,23 @@ def _couple3(x, from_exp, out):
             p2[b] = third
             act[b] = 1.0
         for _ in range(100):  # LIBSVM's max_iter = max(100, k)
+            # LIBSVM's stopping test on Qp and pQp recomputed from p; a block whose samples
+            # have all stopped ends before the (then useless) update pass
             going = 0
+            for b in range(m):
+                P0 = p0[b]
+                P1 = p1[b]
+                P2 = p2[b]
+                Qp0 = Q00[b] * P0 + Q01[b] * P1 + Q02[b] * P2
+                Qp1 = Q01[b] * P0 + Q11[b] * P1 + Q12[b] * P2
+                Qp2 = Q02[b] * P0 + Q12[b] * P1 + Q22[b] * P2
+                pQp = P0 * Qp0 + P1 * Qp1 + P2 * Qp2
+                err = max(abs(Qp0 - pQp), max(abs(Qp1 - pQp), abs(Qp2 - pQp)))
+                a = act[b] if err >= eps else 0.0
+                act[b] = a
+                going |= a != 0.0
+            if going == 0:
+                break
             for b in range(m):
                 q00 = Q00[b]
                 q11 = Q11[b]
@@ -140,18 +156,14 @@ def _couple3(x, from_exp, out):
                 q01 = Q01[b]
                 q02 = Q02[b]
                 q12 = Q12[b]
+                a = act[b]
                 P0 = p0[b]
                 P1 = p1[b]
                 P2 = p2[b]
-                # LIBSVM recomputes Qp and pQp from p at every iteration
                 Qp0 = q00 * P0 + q01 * P1 + q02 * P2
                 Qp1 = q01 * P0 + q11 * P1 + q12 * P2
                 Qp2 = q02 * P0 + q12 * P1 + q22 * P2
                 pQp = P0 * Qp0 + P1 * Qp1 + P2 * Qp2
-                err = max(abs(Qp0 - pQp), max(abs(Qp1 - pQp), abs(Qp2 - pQp)))
-                a = act[b] if err >= eps else 0.0
-                act[b] = a
-                going |= a != 0.0
                 # t = 0
                 diff = (pQp - Qp0) * i00[b] * a
                 P0 += diff
@@ -181,8 +193,6 @@ def _couple3(x, from_exp, out):
                 p0[b] = P0 * inv
                 p1[b] = P1 * inv
                 p2[b] = P2 * inv
-            if going == 0:
-                break
         for b in range(m):
             out[0, start + b] = p0[b]
             out[1, start + b] = p1[b]

@@ -72,9 +72,13 @@ def _haar_magnitudes(mean, h, height, width, out):
             b = mean[y, x + h]
             c = mean[y + h, x]
             d = mean[y + h, x + h]
-            out[0, y, x] = abs(a + b - c - d)
-            out[1, y, x] = abs(a - b + c - d)
-            out[2, y, x] = abs(a - b - c + d)
+            # grouped as (A - D) +- (B - C) and (A + D) - (B + C): the same float32 roundings as
+            # the OpenCV expression this replaced, so the features did not change
+            ad = a - d
+            bc = b - c
+            out[0, y, x] = abs(ad + bc)
+            out[1, y, x] = abs(ad - bc)
+            out[2, y, x] = abs((a + d) - (b + c))
 
 
 def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEFAULT_WINDOWS_PX) -> np.ndarray:

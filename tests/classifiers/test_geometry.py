@@ -83,3 +83,20 @@ def test_features_equal_a_per_patch_reference_far_from_the_origin():
         evals, evecs = np.linalg.eigh(cov)
         expected = [np.degrees(np.arccos(min(1.0, abs(evecs[2, 0])))), evals[0], q[:, 2].var(), np.ptp(q[:, 2])]
         np.testing.assert_allclose(feats[p], expected, rtol=1e-7, atol=1e-12)
+
+
+def test_jacobi_smallest_eigenpairs_match_lapack():
+    from classifiers.geometry import _smallest_eigenpairs
+
+    rng = np.random.default_rng(11)
+    R = np.linalg.qr(rng.normal(size=(500, 3, 3)))[0]
+    lam = np.sort(rng.uniform(1e-8, 1.0, (500, 3)), axis=1)
+    lam[:50, 0] = 0.0  # exactly planar
+    lam[50:100] = [0.3, 0.3, 0.3]  # isotropic: every vector is an eigenvector
+    cov = np.einsum("nij,nj,nkj->nik", R, lam, R)
+    value, normal_z = np.empty(500), np.empty(500)
+    _smallest_eigenpairs(cov, np.ones(500, bool), value, normal_z)
+    np.testing.assert_allclose(value, lam[:, 0], atol=1e-14)
+    gap = lam[:, 1] - lam[:, 0] > 1e-3  # the eigenvector is defined
+    np.testing.assert_allclose(normal_z[gap], np.abs(R[gap, 2, 0]), atol=1e-9)
+    assert np.all((normal_z >= 0) & (normal_z <= 1 + 1e-12))
