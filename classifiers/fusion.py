@@ -16,25 +16,21 @@ import numpy as np
 
 from classifiers.jit import jit
 
-__all__ = ["DEFAULT_FLOOR", "patch_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
+__all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
 
 DEFAULT_FLOOR = 1e-6
 
 
 @jit
-def _patch_log_geometric_means(p, idx, n_patches, floor, out):
-    """``out`` (n_patches, k) = per patch, the mean over its pixels of ``log max(p, floor)``;
-    returns the pixel counts (pixels with index < 0 or a non-finite probability are skipped).
+def _accumulate_patch_products(p, idx, floor, counts, mantissa, exponent):
+    """Multiply each pixel's floored likelihoods into its patch's running product.
 
-    The logs of a patch's pixels are summed as the log of their product: the product is kept
-    as a mantissa times a power of two (rescaled exactly by 2^900 before it can underflow), so
-    that one ``log`` per patch and class replaces one per pixel and class; the result equals
-    the mean of the logs to rounding (~1e-16 per pixel).
+    ``p`` (m, k), ``idx`` (m,); pixels with index < 0 or a non-finite probability are skipped.
+    The product is a mantissa times a power of two, rescaled exactly by 2^900 before it can
+    underflow, so that one ``log`` per patch and class (in :func:`_finish_patch_means`)
+    replaces one per pixel and class; the result equals the mean of the logs to rounding.
     """
     k = p.shape[1]
-    counts = np.zeros(n_patches, dtype=np.int64)
-    mantissa = np.ones((n_patches, k))
-    exponent = np.zeros((n_patches, k), dtype=np.int64)
     tiny = 2.0 ** -900  # with floor >= 1e-30, one more factor cannot underflow
     huge = 2.0 ** 900
     for i in range(p.shape[0]):
@@ -54,14 +50,62 @@ def _patch_log_geometric_means(p, idx, n_patches, floor, out):
                 m *= huge
                 exponent[b, c] -= 900
             mantissa[b, c] = m
+
+
+@jit
+def _finish_patch_means(counts, mantissa, exponent, out):
+    """``out`` = log of the product / count (NaN for patches without pixels)."""
     ln2 = np.log(2.0)
-    for b in range(n_patches):
-        for c in range(k):
+    for b in range(counts.shape[0]):
+        for c in range(out.shape[1]):
             if counts[b] == 0:
                 out[b, c] = np.nan
             else:
                 out[b, c] = (np.log(mantissa[b, c]) + exponent[b, c] * ln2) / counts[b]
-    return counts
+
+
+class PatchLogMeans:
+    """Per-patch log geometric means of pixel likelihoods, fed in chunks of pixels.
+
+    For whole-image prediction in cache-sized chunks: the pixel probabilities of a chunk are
+    folded into the patches' running products (:meth:`update`) and never stored for the whole
+    image. :meth:`result` gives what :func:`patch_log_likelihoods` gives for all the pixels.
+    """
+
+    def __init__(self, n_patches: int, n_classes: int, floor: float = DEFAULT_FLOOR):
+        floor = _check_floor(floor)
+        if floor < 1e-30:  # the products' rescaling assumes factors above 2^-120
+            raise ValueError(f"floor must be at least 1e-30 for per-patch geometric means; got {floor}")
+        if int(n_patches) != n_patches or n_patches < 0 or int(n_classes) != n_classes or n_classes < 1:
+            raise ValueError(f"n_patches must be >= 0 and n_classes >= 1 (integers); got {n_patches}, {n_classes}")
+        self.n_patches = int(n_patches)
+        self.n_classes = int(n_classes)
+        self.floor = floor
+        self.counts_ = np.zeros(self.n_patches, dtype=np.int64)
+        self._mantissa = np.ones((self.n_patches, self.n_classes))
+        self._exponent = np.zeros((self.n_patches, self.n_classes), dtype=np.int64)
+
+    def update(self, pixel_proba, patch_index) -> "PatchLogMeans":
+        """Fold in (m, k) pixel probabilities with their (m,) patch indices (-1: no patch)."""
+        p = np.asarray(pixel_proba)
+        idx = np.asarray(patch_index)
+        if p.ndim != 2 or p.shape[1] != self.n_classes or idx.shape != (p.shape[0],):
+            raise ValueError(f"update expects (m, {self.n_classes}) probabilities and (m,) patch indices; "
+                             f"got {p.shape} and {idx.shape}")
+        if not np.issubdtype(idx.dtype, np.integer):
+            raise ValueError(f"patch_index must be integers; got dtype {idx.dtype}")
+        if idx.size and idx.max() >= self.n_patches:
+            raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={self.n_patches})")
+        if not np.issubdtype(p.dtype, np.floating):
+            p = p.astype(np.float64)
+        _accumulate_patch_products(p, idx, self.floor, self.counts_, self._mantissa, self._exponent)
+        return self
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(log_lik (n_patches, k), counts (n_patches,))``; NaN rows for patches without pixels."""
+        out = np.empty((self.n_patches, self.n_classes))
+        _finish_patch_means(self.counts_, self._mantissa, self._exponent, out)
+        return out, self.counts_.copy()
 
 
 def _check_floor(floor: float) -> float:
@@ -96,16 +140,7 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     k = p.shape[-1]
     p = p.reshape(-1, k)
     idx = idx.reshape(-1)
-    if idx.size and idx.max() >= n_patches:
-        raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
-    floor = _check_floor(floor)
-    if floor < 1e-30:  # the product's rescaling assumes factors above 2^-120
-        raise ValueError(f"floor must be at least 1e-30 for per-patch geometric means; got {floor}")
-    if not np.issubdtype(p.dtype, np.floating):
-        p = p.astype(np.float64)
-    out = np.empty((int(n_patches), k))
-    counts = _patch_log_geometric_means(p, idx, int(n_patches), floor, out)
-    return out, counts
+    return PatchLogMeans(n_patches, k, floor).update(p, idx).result()
 
 
 def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:

@@ -396,36 +396,53 @@ class PixelSVM:
 
     def _predict_proba_t(self, X: np.ndarray, chunk: int = _CHUNK) -> np.ndarray:
         """(k, n) probabilities of the rows of X (one contiguous row per class)."""
+        out = np.empty((len(self.classes_), X.shape[0]))
+        for start, proba in self.iter_proba_chunks(X, chunk):
+            out[:, start:start + proba.shape[1]] = proba
+        return out
+
+    def iter_proba_chunks(self, X, chunk: int = _CHUNK):
+        """Yield ``(start, proba)`` for consecutive chunks of the rows of X: ``proba`` (k, m)
+        holds the probabilities of rows ``start .. start + m`` (one row per class).
+
+        For consumers that reduce the probabilities right away (per-patch likelihoods), so that
+        nothing of the size of the image is written; ``proba`` is a buffer reused for the next
+        chunk (copy it to keep it).
+        """
+        X = self._check(X)
+        if int(chunk) != chunk or chunk < 1:
+            raise ValueError(f"chunk must be a positive integer; got {chunk}")
         k = len(self.classes_)
         n = X.shape[0]
-        out = np.empty((k, n))
         if n == 0:
-            return out
+            return
         if X.dtype not in (np.float32, np.float64):
             X = X.astype(np.float64)
+        chunk = int(min(chunk, n))
         quadratic = self.A_ is not None
-        e = np.empty((self.n_pairs_, min(chunk, n)))
+        e = np.empty((self.n_pairs_, chunk))
         r = np.empty_like(e) if k != 3 else None
+        out = np.empty((k, chunk))
         pair_i, pair_j = _pair_arrays(k)
-        with np.errstate(over="ignore"):  # exp overflow -> r = 0 -> clipped, as LIBSVM's branch gives
-            for start in range(0, n, chunk):
-                part = X[start:start + chunk]
-                m = part.shape[0]
-                ec = e[:, :m]
-                # Platt's A f + B in the same product, then numpy's vectorised exp
-                _linear_forms(part, self.mean_, self.inv_scale_, self._platt_coef, quadratic, ec)
+        for start in range(0, n, chunk):
+            part = X[start:start + chunk]
+            m = part.shape[0]
+            ec = e[:, :m]
+            target = out[:, :m]
+            # Platt's A f + B in the same product, then numpy's vectorised exp
+            _linear_forms(part, self.mean_, self.inv_scale_, self._platt_coef, quadratic, ec)
+            with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
                 np.exp(ec, out=ec)
-                target = out[:, start:start + m]
-                if k == 3:
-                    _couple3(ec, True, target)
-                    continue
+            if k == 3:
+                _couple3(ec, True, target)
+            else:
                 _sigmoid_from_exp(e, 0, m, r)
                 if k == 2:
                     target[0] = r[0, :m]
                     np.subtract(1.0, r[0, :m], out=target[1])
                 else:
                     _couple_general(r[:, :m], k, pair_i, pair_j, target)
-        return out
+            yield start, target
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:
         """(H, W, k) probabilities from an (H, W, d) feature image."""

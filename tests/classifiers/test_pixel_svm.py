@@ -90,3 +90,25 @@ def test_prediction_does_not_depend_on_chunking(k):
     for chunk in (7, 4097, 100000):
         np.testing.assert_allclose(compiled.predict_proba(Xt, chunk=chunk), whole, atol=1e-13)
     assert compiled.predict_proba(Xt[:0]).shape == (0, k)
+
+
+def test_chunks_reduced_on_the_fly_equal_whole_image_patch_likelihoods():
+    from classifiers.fusion import PatchLogMeans, patch_log_likelihoods
+
+    X, y = blobs(3, 4)
+    compiled = PixelSVM(LibsvmClassifier(random_state=0).fit(X, y))
+    Xt = np.random.default_rng(7).normal(1, 2, (5000, 4))
+    idx = np.random.default_rng(8).integers(-1, 40, 5000)
+    acc = PatchLogMeans(40, 3)
+    pieces = []
+    for start, proba in compiled.iter_proba_chunks(Xt, chunk=777):
+        assert proba.shape == (3, min(777, 5000 - start))
+        pieces.append(proba.copy())
+        acc.update(proba.T, idx[start:start + proba.shape[1]])
+    np.testing.assert_array_equal(np.concatenate(pieces, axis=1).T, compiled.predict_proba(Xt, chunk=777))
+    got, counts = acc.result()
+    expected, expected_counts = patch_log_likelihoods(compiled.predict_proba(Xt), idx, 40)
+    np.testing.assert_allclose(got, expected, rtol=1e-12)
+    np.testing.assert_array_equal(counts, expected_counts)
+    with pytest.raises(ValueError, match="chunk"):
+        next(compiled.iter_proba_chunks(Xt, chunk=0))
