@@ -33,7 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from classifiers.colour import hsv_features, intensity_features
-from classifiers.fusion import DEFAULT_FLOOR, fuse_log_likelihoods, log_likelihoods, patch_log_likelihoods
+from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods
 from classifiers.geometry import patch_geometry_features
 from classifiers.patch_context import (context_statistics, lbp_histograms, lbp_n_codes, patch_adjacency,
                                       smooth_log_likelihoods)
@@ -362,6 +362,37 @@ class VisualClassifier:
                 out[finite] = self.svms_[mode].predict_proba(X[finite])
         return self._expand(mode, out)
 
+    def _pixel_mode_log_likelihoods(self, mode, features, patch_index, n_patches: int) -> np.ndarray:
+        """(n_patches, k) log geometric means of a pixel mode's likelihoods over each patch.
+
+        Probabilities are reduced chunk by chunk as they are computed (never stored for the
+        whole image); only pixels inside a patch with finite features are classified (sky and
+        range holes cost nothing). Equal to ``patch_log_likelihoods(predict_proba_pixels(...))``.
+        """
+        d = mode_dimension(mode, self.feature_params_)
+        if features.shape[-1] != d:
+            raise ValueError(f"{mode} features must be (H, W, {d}); got shape {features.shape}")
+        rows = features.reshape(-1, d)
+        idx = patch_index.reshape(-1)
+        if not np.issubdtype(idx.dtype, np.integer):
+            raise ValueError(f"patch_index must be integers; got dtype {idx.dtype}")
+        keep = idx >= 0
+        if not np.isfinite(rows).all():
+            keep &= np.isfinite(rows).all(axis=1)
+        if not keep.all():
+            rows, idx = rows[keep], idx[keep]
+        cols = self.mode_classes_[mode]
+        means = PatchLogMeans(n_patches, cols.size, self.floor)
+        for start, proba in self._pixel_svms[mode].iter_proba_chunks(rows):
+            means.update(proba.T, idx[start:start + proba.shape[1]])
+        ll, counts = means.result()
+        if cols.size == len(self.classes_):
+            return ll
+        full = np.full((ll.shape[0], len(self.classes_)), np.log(self.floor))  # unseen classes: p = 0, floored
+        full[:, cols] = ll
+        full[counts == 0] = np.nan
+        return full
+
     def mode_log_likelihoods(self, patch_index, n_patches: int, pixel_features: dict | None = None,
                              patch_features: dict | None = None) -> dict:
         """{mode: (n_patches, k) log-likelihood} for every trained mode with input given.
@@ -382,14 +413,7 @@ class VisualClassifier:
                     raise ValueError(
                         f"{mode} features {f.shape} do not match patch_index {patch_index.shape} (expected (H, W, d))"
                     )
-                inside = patch_index.reshape(-1) >= 0
-                if inside.all():
-                    proba = self.predict_proba_pixels(mode, f)
-                    out[mode], _ = patch_log_likelihoods(proba, patch_index, n_patches, self.floor)
-                else:  # only pixels that belong to a patch need probabilities (sky, range holes)
-                    rows = f.reshape(-1, f.shape[-1])[inside]
-                    proba = self.predict_proba_pixels(mode, rows)
-                    out[mode], _ = patch_log_likelihoods(proba, patch_index.reshape(-1)[inside], n_patches, self.floor)
+                out[mode] = self._pixel_mode_log_likelihoods(mode, f, patch_index, n_patches)
             elif mode in PATCH_MODES and mode in patch_features:
                 f = np.asarray(patch_features[mode], dtype=np.float64)
                 if f.shape[0] != n_patches:
