@@ -379,8 +379,14 @@ class VisualClassifier:
         keep = idx >= 0
         if not np.isfinite(rows).all():
             keep &= np.isfinite(rows).all(axis=1)
-        if not keep.all():
-            rows, idx = rows[keep], idx[keep]
+            idx = np.where(keep, idx, -1)  # classified below, but not counted
+        n_keep = int(np.count_nonzero(keep))
+        if n_keep < 0.75 * keep.size:  # much sky or few ranges: classify only the patches' pixels
+            if rows.strides[0] == rows.itemsize:  # feature-major (the feature images): keep it so
+                rows = rows.T[:, keep].T
+            else:
+                rows = rows[keep]
+            idx = idx[keep]
         cols = self.mode_classes_[mode]
         means = PatchLogMeans(n_patches, cols.size, self.floor)
         for start, proba in self._pixel_svms[mode].iter_proba_chunks(rows):

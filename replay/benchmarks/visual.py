@@ -2,12 +2,13 @@
 
 Fast path (what the agent runs per stereo frame): HSV and Haar features, the 2.5-D outlier
 rule, camera points to 20 cm ground cells, geometry features, per-pixel probabilities of the
-colour and texture SVMs (compiled :class:`classifiers.pixel_svm.PixelSVM`), per-patch
-naive-Bayes fusion. Baseline, same frame, same run: ``pywt.swt2`` + ``scipy.ndimage`` filters
-for texture, OpenCV HSV, scikit-learn ``SVC(kernel="poly", degree=2, probability=True)``
+colour and texture SVMs (compiled :class:`classifiers.pixel_svm.PixelSVM`, LIBSVM-exact) with
+their per-patch geometric means, the geometry SVM and the naive-Bayes fusion. Baseline, same
+frame, same run: ``pywt.swt2`` + ``scipy.ndimage`` filters for texture, OpenCV HSV,
+scikit-learn ``SVC(kernel="poly", degree=2, probability=True)``
 ``predict_proba`` per pixel (timed on a random subset of pixels and scaled to the frame), and a
 Python loop over patches for the geometry fit (``np.linalg.lstsq``) and the fusion. Both use the
-same vectorised outlier rule. Everything single-threaded (OpenCV, BLAS, LIBSVM's OpenMP).
+same (compiled) outlier rule. Everything single-threaded (OpenCV, BLAS, LIBSVM's OpenMP).
 Also: retraining every mode with 400 samples per class.
 
 Times are medians of process CPU time (``time.process_time``) over repeats: on a shared machine
@@ -81,7 +82,7 @@ def run(quick: bool, seed: int) -> dict:
     from threadpoolctl import threadpool_limits
 
     from classifiers.colour import hsv_features
-    from classifiers.fusion import fuse_log_likelihoods, patch_log_likelihoods
+    from classifiers.fusion import fuse_log_likelihoods
     from classifiers.geometry import patch_geometry_features
     from classifiers.patches import cell_patch_index
     from classifiers.range_outliers import accepted_points, range_outlier_mask
@@ -134,15 +135,14 @@ def run(quick: bool, seed: int) -> dict:
             idx, cl = cell_patch_index(w, 0.2)
             gf, _ = patch_geometry_features(w.reshape(-1, 3), idx.ravel(), len(cl))
             t2 = _clock()
-            pc = model.predict_proba_pixels("colour", cf)
-            pt = model.predict_proba_pixels("texture", tf)
+            # per-pixel probabilities of both pixel modes, reduced to per-patch log geometric
+            # means chunk by chunk (the classifier's own path)
+            pixel = model.mode_log_likelihoods(idx, len(cl), {"colour": cf, "texture": tf})
             t3 = _clock()
-            lc, _ = patch_log_likelihoods(pc, idx, len(cl), model.floor)
-            lt, _ = patch_log_likelihoods(pt, idx, len(cl), model.floor)
             lg = np.log(np.maximum(model.predict_proba_samples("geometry", gf), model.floor))
-            fused = fuse_log_likelihoods([lc, lt, lg])
+            fused = fuse_log_likelihoods([pixel["colour"], pixel["texture"], lg])
             t4 = _clock()
-            for k, v in (("features", t1 - t0), ("geometry", t2 - t1), ("pixel_proba", t3 - t2), ("fusion", t4 - t3)):
+            for k, v in (("features", t1 - t0), ("geometry", t2 - t1), ("pixel_modes", t3 - t2), ("fusion", t4 - t3)):
                 stages.setdefault(k, []).append(v)
             return fused
 
@@ -221,7 +221,7 @@ def run(quick: bool, seed: int) -> dict:
         "fast_frame_s": fast_s,
         "fast_features_s": float(np.median(stages["features"])),
         "fast_geometry_s": float(np.median(stages["geometry"])),
-        "fast_pixel_proba_s": float(np.median(stages["pixel_proba"])),
+        "fast_pixel_modes_s": float(np.median(stages["pixel_modes"])),
         "fast_fusion_s": float(np.median(stages["fusion"])),
         "baseline_frame_s": baseline_s,
         "baseline_features_s": float(base_parts[0]),
