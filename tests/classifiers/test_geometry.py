@@ -66,6 +66,20 @@ def test_cells_and_tiles():
     assert grid == (1, 1) and tiles[4, 6] == -1
 
 
+@pytest.mark.parametrize("spread_m", [3.0, 5000.0])  # a dense table of the cells, or sorted keys
+def test_cells_are_numbered_in_sorted_order_whatever_the_spread(spread_m):
+    rng = np.random.default_rng(12)
+    pts = rng.uniform(-spread_m, spread_m, (3000, 3))
+    pts[rng.random(3000) < 0.1, 0] = np.nan
+    idx, cells = cell_patch_index(pts, 0.2, origin_xy_m=(0.1, -0.3))
+    ok = np.isfinite(pts).all(axis=1)
+    expected = np.floor((pts[ok, :2] - [0.1, -0.3]) / 0.2).astype(np.int64)
+    distinct = np.unique(expected, axis=0)  # sorted by (i, j)
+    np.testing.assert_array_equal(cells, distinct)
+    np.testing.assert_array_equal(cells[idx[ok]], expected)
+    assert (idx[~ok] == -1).all()
+
+
 def test_features_equal_a_per_patch_reference_far_from_the_origin():
     rng = np.random.default_rng(7)
     n, n_patches = 4000, 37
