@@ -90,7 +90,7 @@ def reject_range_outliers(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int 
 
 @jit
 def _camera_range(depth, rays, work):
-    """``work`` = ``|ray * depth|`` where the depth is a positive finite range, NaN elsewhere."""
+    """``work`` = the range ``|ray * depth|`` where it is finite and positive, NaN elsewhere."""
     height, width = depth.shape
     for i in range(height):
         for c in range(width):
