@@ -26,7 +26,8 @@ import cv2
 import numpy as np
 from scipy import sparse
 
-__all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "lbp_histograms", "context_means",
+__all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "lbp_histograms", "lbp_patch_histograms",
+           "context_means",
            "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
 
 LBP_POINTS_PER_RADIUS = 8
@@ -100,16 +101,32 @@ def lbp_histograms(gray, patch_index, n_patches: int, radii_px, context_px: int 
     ``context_px`` > 0 each pixel contributes its ``context_px`` square's histogram instead of
     its own code (:func:`context_means` of the one-hot codes): the patch's surroundings.
     """
-    blocks = []
-    for r in radii_px:
-        codes = lbp_codes(gray, r)
-        onehot = _one_hot(codes, lbp_n_codes(r))
-        if context_px:
-            onehot = _box_mean(onehot, context_px)
-        blocks.append(patch_means(onehot, patch_index, n_patches))
-    if not blocks:
+    own, context = lbp_patch_histograms(gray, patch_index, n_patches, radii_px, context_px)
+    return context if context_px else own
+
+
+def lbp_patch_histograms(gray, patch_index, n_patches: int, radii_px, context_px: int = 0):
+    """``(own, context)``: both histograms of :func:`lbp_histograms` from one LBP pass per
+    radius (``context`` is None when ``context_px`` is 0)."""
+    radii = tuple(radii_px)
+    if not radii:
         raise ValueError("radii_px must name at least one LBP radius")
-    return np.hstack(blocks)
+    g = np.asarray(gray)
+    idx = _check_index(patch_index, g.shape, "gray")
+    use = idx >= 0
+    size = np.bincount(idx[use], minlength=n_patches).astype(np.float64)
+    own, context = [], []
+    for r in radii:
+        codes = lbp_codes(g, r)
+        nb = lbp_n_codes(r)
+        counts = np.bincount(idx[use] * nb + codes.reshape(-1)[use], minlength=n_patches * nb)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            own.append(counts.reshape(n_patches, nb) / size[:, None])
+        if context_px:
+            context.append(context_means(_one_hot(codes, nb), patch_index, n_patches, context_px))
+    own = np.hstack(own)
+    own[size == 0] = np.nan
+    return own, (np.hstack(context) if context_px else None)
 
 
 def _box_mean(field, window_px: int) -> np.ndarray:

@@ -35,7 +35,7 @@ import numpy as np
 from classifiers.colour import hsv_features, intensity_features
 from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods
 from classifiers.geometry import patch_geometry_features
-from classifiers.patch_context import (context_statistics, lbp_histograms, lbp_n_codes, patch_adjacency,
+from classifiers.patch_context import (context_statistics, lbp_n_codes, lbp_patch_histograms, patch_adjacency,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import load_state, save_state
@@ -132,13 +132,13 @@ def patch_texture_features(image, patch_index, n_patches: int, feature_params: d
     stacked = np.concatenate([pixel["texture"], pixel["intensity"]], axis=-1)
     blocks = [patch_feature_statistics(stacked, patch_index, n_patches)]
     radii, context = params["lbp_radii_px"], params["context_px"]
-    gray = gray_intensity(image) if radii else None
     if radii:
-        blocks.append(lbp_histograms(gray, patch_index, n_patches, radii))
+        lbp_own, lbp_context = lbp_patch_histograms(gray_intensity(image), patch_index, n_patches, radii, context)
+        blocks.append(lbp_own)
     if context:
         blocks.append(context_statistics(stacked, patch_index, n_patches, context))
         if radii:
-            blocks.append(lbp_histograms(gray, patch_index, n_patches, radii, context_px=context))
+            blocks.append(lbp_context)
     return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
 
 

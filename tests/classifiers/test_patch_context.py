@@ -120,3 +120,21 @@ def test_smoothing_adds_the_weighted_mean_of_the_neighbours():
     assert smooth_log_likelihoods(L, A, 1.0)[4].argmax() == 0
     with pytest.raises(ValueError, match="weight"):
         smooth_log_likelihoods(L, A, -1.0)
+
+
+def test_one_lbp_pass_gives_both_histograms_and_ignores_pixels_outside_patches():
+    from classifiers.patch_context import lbp_patch_histograms
+
+    rng = np.random.default_rng(3)
+    gray = rng.random((24, 24))
+    idx, (rows, cols) = tile_patch_index(24, 24, 8)
+    idx = idx.copy()
+    idx[:, :3] = -1
+    n = rows * cols + 1
+    own, ctx = lbp_patch_histograms(gray, idx, n, (1, 2), 9)
+    np.testing.assert_array_equal(own[:-1], lbp_histograms(gray, idx, n, (1, 2))[:-1])
+    np.testing.assert_array_equal(ctx[:-1], lbp_histograms(gray, idx, n, (1, 2), context_px=9)[:-1])
+    codes = lbp_codes(gray, 1)
+    np.testing.assert_allclose(own[0, :10], np.bincount(codes[:8, 3:8].ravel(), minlength=10) / 40)
+    assert np.isnan(own[-1]).all() and np.isnan(ctx[-1]).all()
+    assert lbp_patch_histograms(gray, idx, n, (1,))[1] is None
