@@ -24,7 +24,7 @@ DESCRIPTION = (
 )
 
 
-_SPLIT_DEFAULTS = {"split": "all", "split_fraction": 0.25, "split_seed": 0, "split_fold": 0,
+_SPLIT_DEFAULTS = {"split": "all", "split_fraction": 0.25, "split_seed": 0, "split_fold": 0, "split_order": "random",
                    "inner_split": "all", "inner_fraction": 0.25, "inner_seed": 1}
 
 
@@ -38,6 +38,9 @@ def _add_split(p):
     p.add_argument("--split-fold", type=int, default=d["split_fold"],
                    help="which block of the permutation is the test side: fold F takes images F*n_test .. "
                         "(F+1)*n_test-1, so folds 0..1/fraction-1 are disjoint (cross-validation by image)")
+    p.add_argument("--split-order", choices=("random", "name"), default=d["split_order"],
+                   help="order cut into folds: a permutation seeded by --split-seed (random), or the sorted stems "
+                        "themselves (name: each fold a contiguous run of names, e.g. of acquisition times)")
     p.add_argument("--inner-split", choices=("all", "train", "validation"), default=d["inner_split"],
                    help="split the --split side once more (for choosing settings by validation inside the training part)")
     p.add_argument("--inner-fraction", type=float, default=d["inner_fraction"], help="fraction of images in the validation side")
@@ -52,7 +55,8 @@ def _refuse_split_with_log(args):
 
 
 def _select(items, args):
-    items = split_items(items, args.split, args.split_fraction, args.split_seed, fold=args.split_fold)
+    items = split_items(items, args.split, args.split_fraction, args.split_seed, fold=args.split_fold,
+                        order=args.split_order)
     inner = {"all": "all", "train": "train", "validation": "test"}[args.inner_split]
     return split_items(items, inner, args.inner_fraction, args.inner_seed, option="--inner-fraction")
 
@@ -219,14 +223,18 @@ def _baseline(args) -> int:
     return 0
 
 
-def split_items(items, split: str, fraction: float, seed: int, option: str = "--split-fraction", fold: int = 0):
-    """A seeded split by image: a permutation of the stems (sorted); with n_test = round(fraction
-    * n), fold F's test side is positions F*n_test .. (F+1)*n_test-1 of it (fold 0: the first)."""
+def split_items(items, split: str, fraction: float, seed: int, option: str = "--split-fraction", fold: int = 0,
+                order: str = "random"):
+    """A seeded split by image: a permutation of the stems (sorted), or with ``order="name"`` the
+    sorted stems themselves; with n_test = round(fraction * n), fold F's test side is positions
+    F*n_test .. (F+1)*n_test-1 of that order (fold 0: the first)."""
     if split == "all":
         return items
     if not 0 < fraction < 1:
         raise ValueError(f"{option} must be in (0, 1); got {fraction}")
-    order = np.random.default_rng(seed).permutation(len(items))
+    if order not in ("random", "name"):
+        raise ValueError(f"--split-order must be 'random' or 'name'; got {order!r}")
+    order = np.random.default_rng(seed).permutation(len(items)) if order == "random" else np.arange(len(items))
     n_test = int(round(fraction * len(items)))
     if fold < 0 or (fold + 1) * n_test > len(items):
         raise ValueError(f"--split-fold {fold}: with {option} {fraction} of {len(items)} images there are folds "
@@ -304,7 +312,7 @@ def _train(args) -> int:
 
         source = {"images": str(args.images), "labels": str(args.labels), "n_images": len(items), "split": args.split,
                   "split_fraction": args.split_fraction, "split_seed": args.split_seed, "split_fold": args.split_fold,
-                  "inner_split": args.inner_split,
+                  "split_order": args.split_order, "inner_split": args.inner_split,
                   "inner_fraction": args.inner_fraction, "inner_seed": args.inner_seed}
     feature_params = {"texture_scales_px": _ints(args.texture_scales, "--texture-scales"),
                       "texture_windows_px": _ints(args.texture_windows, "--texture-windows"),

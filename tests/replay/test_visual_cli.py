@@ -190,8 +190,8 @@ def test_split_options_are_refused_with_a_log_and_predict_never_overwrites_its_i
 
     from replay.commands.visual import _refuse_split_with_log
 
-    defaults = dict(split="all", inner_split="all", split_fraction=0.25, split_seed=0, split_fold=0, inner_fraction=0.25,
-                    inner_seed=1)
+    defaults = dict(split="all", inner_split="all", split_fraction=0.25, split_seed=0, split_fold=0, split_order="random",
+                    inner_fraction=0.25, inner_seed=1)
     _refuse_split_with_log(SimpleNamespace(**defaults))
     with pytest.raises(ValueError, match="--split, --split-fraction apply to --images only"):
         _refuse_split_with_log(SimpleNamespace(**{**defaults, "split": "test", "split_fraction": 0.5}))
@@ -261,3 +261,5 @@ def test_split_folds_are_disjoint_and_fold_0_is_the_plain_split():
     assert sorted(split_items(items, "train", 0.25, 3, fold=1) + tests[1]) == items
     with pytest.raises(ValueError, match="folds 0..3"):
         split_items(items, "test", 0.25, 3, fold=4)
+    by_name = [split_items(items, "test", 0.25, 3, fold=f, order="name") for f in range(4)]
+    assert by_name == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9, 10, 11]]  # contiguous runs of the sorted stems
