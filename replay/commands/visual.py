@@ -100,15 +100,15 @@ def add_arguments(parser):
                    help="averaging windows (px) of the Haar magnitudes, one per scale")
     t.add_argument("--intensity-windows", default="15",
                    help="windows (px) of the intensity mode's local mean and standard deviation")
-    t.add_argument("--patch-lbp-radii", default="",
-                   help="patch_texture: add uniform local-binary-pattern histograms per patch at these radii (px, "
-                        "8 R points each, e.g. 1,2,3); empty: none")
+    t.add_argument("--patch-lbp-radii", default="none",
+                   help="patch_texture: add uniform local-binary-pattern histograms per patch at these radii "
+                        "(px, 8 R points each; 1,2,3 on AI4Mars) or none")
     t.add_argument("--patch-context-px", type=int, default=0,
-                   help="patch_texture: add the same statistics over a window of this side (px) centred on every "
-                        "pixel of the patch (its surroundings); 0: none")
+                   help="patch_texture: add the same statistics and LBP histograms over a square of this side "
+                        "(px) centred on every pixel of the patch, i.e. its surroundings (128 on AI4Mars); 0: none")
     t.add_argument("--neighbour-weight", type=float, default=0.0,
-                   help="add this weight times the mean log-likelihood of the touching patches to each patch's "
-                        "before the prior (spatial smoothing); 0: patches independent, as in the paper")
+                   help="spatial smoothing: each patch's summed log-likelihood gains this weight times the mean "
+                        "of those of the patches touching it, before the prior; 0: independent patches (the paper)")
     t.add_argument("--prior-weight", type=float, default=1.0,
                    help="exponent of the --prior train class frequencies (1 = plain naive Bayes; >1 leans harder on "
                         "the frequent classes: higher accuracy, lower balanced accuracy)")
@@ -317,7 +317,8 @@ def _train(args) -> int:
     feature_params = {"texture_scales_px": _ints(args.texture_scales, "--texture-scales"),
                       "texture_windows_px": _ints(args.texture_windows, "--texture-windows"),
                       "intensity_window_px": _ints(args.intensity_windows, "--intensity-windows"),
-                      "lbp_radii_px": _ints(args.patch_lbp_radii, "--patch-lbp-radii") if args.patch_lbp_radii.strip() else (),
+                      "lbp_radii_px": (() if args.patch_lbp_radii.strip().lower() in ("", "none")
+                                       else _ints(args.patch_lbp_radii, "--patch-lbp-radii")),
                       "context_px": args.patch_context_px}
     if args.patch_context_px < 0:
         raise ValueError(f"--patch-context-px must be >= 0 (0 = no context); got {args.patch_context_px}")
