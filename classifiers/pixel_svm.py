@@ -10,7 +10,8 @@ with ``A_p = gamma^2 sum_s w_sp sv_s sv_s^T``, ``b_p = 2 gamma coef0 sum_s w_sp 
 ``c_p = coef0^2 sum_s w_sp - rho_p`` (``w`` = :meth:`LibsvmClassifier.pair_weights`). A linear
 kernel (or a degree-1 polynomial) collapses to ``b_p^T z + c_p``. The cost per pixel is then
 independent of the number of support vectors: one matrix product (BLAS) of the pair
-coefficients with the rows ``[z, 1, z_i z_j (i <= j)]``, in float64.
+coefficients with the rows ``[z, 1, z_i z_j (i <= j)]``, or, from 6 features on, of the stacked
+``[A_p; b_p^T]`` with z followed by ``z^T (A_p z)`` (less memory traffic), in float64.
 
 Probabilities follow LIBSVM's ``svm_predict_probability`` exactly: Platt sigmoids per pair
 (``r = 1 / (1 + exp(A f + B))``, the Platt parameters folded into the coefficients, clipped to
@@ -34,6 +35,7 @@ _CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in
 _BLOCK = 256  # pixels per block of quadratic rows (55 rows x 256 x 8 B = 110 kB)
 _COUPLE_BLOCK = 64  # pixels iterated together by the coupling: a few vector registers wide
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
+_STACKED_MIN_FEATURES = 6  # quadratic kernels on this many features use the stacked form
 
 
 @jit
@@ -70,6 +72,39 @@ def _linear_forms(X, mean, inv_scale, coef, quadratic, out):
             out[:, start:start + m] = part
         else:
             out[:, start:start + m] = np.dot(coef, np.ascontiguousarray(rows[:, :m]))
+
+
+@jit
+def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
+    """``out`` (P, n) = ``const_p + b_p^T z + z^T A_p z`` for every row of X, with ``stack`` =
+    ``[A_0; ..; A_{P-1}; b_0^T; ..; b_{P-1}^T]`` ((P d + P, d)): one matrix product per block
+    gives every ``A_p z`` and ``b_p^T z``, then ``z^T (A_p z)`` in one pass. For larger d this
+    moves less memory than the rows of all ``z_i z_j`` products (d = 9: 36 rows instead of 55)."""
+    n, d = X.shape
+    P = const.shape[0]
+    z = np.empty((d, _BLOCK))
+    y = np.empty((stack.shape[0], _BLOCK))
+    for start in range(0, n, _BLOCK):
+        m = min(_BLOCK, n - start)
+        for i in range(d):  # contiguous reads for feature-major X
+            mu = mean[i]
+            s = inv_scale[i]
+            for b in range(m):
+                z[i, b] = (X[start + b, i] - mu) * s
+        if m == _BLOCK:
+            np.dot(stack, z, y)
+        else:
+            y[:, :m] = np.dot(stack, np.ascontiguousarray(z[:, :m]))
+        for p in range(P):
+            f = out[p, start:start + m]
+            c = const[p]
+            lin = P * d + p
+            for b in range(m):
+                f[b] = c + y[lin, b]
+            for i in range(d):
+                row = p * d + i
+                for b in range(m):
+                    f[b] += z[i, b] * y[row, b]
 
 
 @jit
@@ -372,6 +407,14 @@ class PixelSVM:
         platt = self._coef * self.probA_[:, None]
         platt[:, d] += self.probB_
         self._platt_coef = np.ascontiguousarray(platt)
+        # from 6 features on, the stacked form of the quadratic is cheaper (docs/visual.md)
+        self._stacked = A is not None and d >= _STACKED_MIN_FEATURES
+        if self._stacked:
+            self._stack = np.ascontiguousarray(np.concatenate([A.reshape(P * d, d), self.b_.T], axis=0))
+            self._const = self.c_.copy()
+            self._platt_stack = np.ascontiguousarray(np.concatenate(
+                [(A * self.probA_[:, None, None]).reshape(P * d, d), self.b_.T * self.probA_[:, None]], axis=0))
+            self._platt_const = self.c_ * self.probA_ + self.probB_
 
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X)
@@ -383,8 +426,17 @@ class PixelSVM:
         """(n, n_pairs) pairwise decision values, LIBSVM's pair order."""
         X = self._check(X)
         out = np.empty((self.n_pairs_, X.shape[0]))
-        _linear_forms(X, self.mean_, self.inv_scale_, self._coef, self.A_ is not None, out)
+        self._forms(X, False, out)
         return out.T
+
+    def _forms(self, X, platt: bool, out) -> None:
+        """``out`` (P, n) = decision values f (or Platt's ``A f + B``) of the rows of X."""
+        if self._stacked:
+            stack, const = (self._platt_stack, self._platt_const) if platt else (self._stack, self._const)
+            _stacked_quadratic_forms(X, self.mean_, self.inv_scale_, stack, const, out)
+        else:
+            coef = self._platt_coef if platt else self._coef
+            _linear_forms(X, self.mean_, self.inv_scale_, coef, self.A_ is not None, out)
 
     def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
         """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding.
@@ -430,7 +482,7 @@ class PixelSVM:
             ec = e[:, :m]
             target = out[:, :m]
             # Platt's A f + B in the same product, then numpy's vectorised exp
-            _linear_forms(part, self.mean_, self.inv_scale_, self._platt_coef, quadratic, ec)
+            self._forms(part, True, ec)
             with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
                 np.exp(ec, out=ec)
             if k == 3:
