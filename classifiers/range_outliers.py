@@ -89,8 +89,9 @@ def reject_range_outliers(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int 
 
 
 @jit
-def _camera_range(depth, rays, work):
-    """``work`` = the range ``|ray * depth|`` where it is finite and positive, NaN elsewhere."""
+def _range_and_world_points(depth, rays, T, work, out):
+    """One pass: ``work`` = the range ``|ray * depth|`` where it is finite and positive (NaN
+    elsewhere) and ``out`` (H, W, 3) = ``R (ray * depth) + t``."""
     height, width = depth.shape
     for i in range(height):
         for c in range(width):
@@ -100,25 +101,20 @@ def _camera_range(depth, rays, work):
             z = rays[i, c, 2] * d
             r = np.sqrt(x * x + y * y + z * z)
             work[i, c] = r if (np.isfinite(r) and r > 0.0) else np.nan
+            for a in range(3):
+                out[i, c, a] = T[a, 0] * x + T[a, 1] * y + T[a, 2] * z + T[a, 3]
 
 
 @jit
-def _accepted_world_points(depth, rays, work, T, out):
-    """``out`` (H, W, 3) = ``R (ray * depth) + t`` where ``work`` kept the point, NaN elsewhere."""
-    height, width = depth.shape
+def _drop_rejected(work, out):
+    """``out`` = NaN wherever ``work`` is NaN (no range, or rejected by the rule)."""
+    height, width = work.shape
     for i in range(height):
         for c in range(width):
             if np.isnan(work[i, c]):
                 out[i, c, 0] = np.nan
                 out[i, c, 1] = np.nan
                 out[i, c, 2] = np.nan
-                continue
-            d = depth[i, c]
-            x = rays[i, c, 0] * d
-            y = rays[i, c, 1] * d
-            z = rays[i, c, 2] * d
-            for a in range(3):
-                out[i, c, a] = T[a, 0] * x + T[a, 1] * y + T[a, 2] * z + T[a, 3]
 
 
 def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera=None, jump_m: float = 0.5,
@@ -128,8 +124,9 @@ def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera
     ``rays_camera`` (H, W, 3) is each pixel's ray for unit z-depth (points = ray * depth, as
     ``CameraModel.rays_camera``); the rule runs on the Euclidean range ``|ray * depth|``;
     ``T_world_camera`` (4x4, optional) maps the accepted points to the world frame. This is
-    the per-frame path depth -> outlier rule -> points in three compiled passes, without the
-    (H, W, 3) temporaries of the straightforward expression.
+    the per-frame path depth -> outlier rule -> points in three compiled passes (range and
+    points together, the rule, the rejected points dropped), without the (H, W, 3) temporaries
+    of the straightforward expression.
     """
     depth = np.asarray(depth_m)
     rays = np.asarray(rays_camera)
@@ -146,8 +143,8 @@ def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera
     if rays.dtype not in (np.float32, np.float64):
         rays = rays.astype(np.float64)
     work = np.empty(depth.shape)
-    _camera_range(depth, rays, work)
-    _reject_in_place(work, float(jump_m), n_rows)
     out = np.empty(depth.shape + (3,))
-    _accepted_world_points(depth, rays, work, np.ascontiguousarray(T), out)
+    _range_and_world_points(depth, rays, np.ascontiguousarray(T), work, out)
+    _reject_in_place(work, float(jump_m), n_rows)
+    _drop_rejected(work, out)
     return out
