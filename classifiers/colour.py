@@ -25,10 +25,10 @@ def _check_rgb(image_rgb: np.ndarray, name: str = "image_rgb") -> np.ndarray:
 
 
 def _to_unit_float32(image: np.ndarray) -> np.ndarray:
-    if image.dtype == np.uint8:
-        return image.astype(np.float32) * np.float32(1.0 / 255.0)
-    if image.dtype == np.uint16:
-        return image.astype(np.float32) * np.float32(1.0 / 65535.0)
+    if image.dtype in (np.uint8, np.uint16):
+        out = image.astype(np.float32)
+        out *= np.float32(1.0 / (255.0 if image.dtype == np.uint8 else 65535.0))  # in place: one array
+        return out
     if np.issubdtype(image.dtype, np.floating):
         return np.ascontiguousarray(image, dtype=np.float32)
     raise ValueError(f"image dtype must be uint8, uint16 or float in [0, 1]; got {image.dtype}")
@@ -43,8 +43,8 @@ def hsv_features(image_rgb: np.ndarray) -> np.ndarray:
     """
     rgb = _to_unit_float32(_check_rgb(image_rgb))
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)  # h in degrees [0, 360), s, v in [0, 1]
-    h_rad = hsv[..., 0] * np.float32(np.pi / 180.0)
     out = np.empty((4,) + rgb.shape[:2], dtype=np.float32)  # feature-major, see below
+    h_rad = np.multiply(hsv[..., 0], np.float32(np.pi / 180.0), out=out[1])  # cos slot, overwritten last
     np.sin(h_rad, out=out[0])
     np.cos(h_rad, out=out[1])
     out[2] = hsv[..., 1]

@@ -48,7 +48,9 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 3:
         if image.dtype == np.uint8:
-            return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32) * np.float32(1.0 / 255.0)
+            g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+            g *= np.float32(1.0 / 255.0)
+            return g
         rgb = image.astype(np.float32)
         if image.dtype == np.uint16:
             rgb *= np.float32(1.0 / 65535.0)
