@@ -13,6 +13,8 @@ import signal
 import sys
 import threading
 
+from replay.allocator import retain_freed_memory
+
 COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench"]
 
 
@@ -45,6 +47,7 @@ def _exit_on_sigterm(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    retain_freed_memory()  # per-frame arrays are reused instead of page-faulting every frame
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
