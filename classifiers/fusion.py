@@ -21,35 +21,81 @@ __all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "log_likel
 DEFAULT_FLOOR = 1e-6
 
 
+_RESCALE_EXP = 500  # a patch's running product is kept in [2^-500, 1] by exact powers of two
+
+
 @jit
-def _accumulate_patch_products(p, idx, floor, counts, mantissa, exponent):
+def _fold_into_patch(b, factors, n_factors, counts, mantissa, exponent):
+    """Multiply a product of ``n_factors`` pixel likelihoods (each >= the floor) into patch b."""
+    counts[b] += n_factors
+    for c in range(factors.shape[0]):
+        m = mantissa[b, c] * factors[c]
+        if m < 2.0 ** -_RESCALE_EXP:
+            m *= 2.0 ** _RESCALE_EXP
+            exponent[b, c] -= _RESCALE_EXP
+        mantissa[b, c] = m
+
+
+@jit
+def _accumulate_patch_products(p, idx, floor, max_run, counts, mantissa, exponent):
     """Multiply each pixel's floored likelihoods into its patch's running product.
 
     ``p`` (m, k), ``idx`` (m,); pixels with index < 0 or a non-finite probability are skipped.
-    The product is a mantissa times a power of two, rescaled exactly by 2^900 before it can
+    The product is a mantissa times a power of two, rescaled exactly by 2^500 before it can
     underflow, so that one ``log`` per patch and class (in :func:`_finish_patch_means`)
     replaces one per pixel and class; the result equals the mean of the logs to rounding.
+    Consecutive pixels of the same patch (runs along image rows) are first multiplied together
+    in registers, at most ``max_run`` of them (so that their product stays above 2^-399), for
+    three classes without a round trip through memory per pixel.
     """
     k = p.shape[1]
-    tiny = 2.0 ** -900  # with floor >= 1e-30, one more factor cannot underflow
-    huge = 2.0 ** 900
+    if k != 3:  # any number of classes: pixel by pixel
+        one = np.empty(k)
+        for i in range(p.shape[0]):
+            b = idx[i]
+            if b < 0:
+                continue
+            finite = True
+            for c in range(k):
+                finite = finite and np.isfinite(p[i, c])
+            if not finite:
+                continue
+            for c in range(k):
+                v = p[i, c]
+                one[c] = v if v > floor else floor
+            _fold_into_patch(b, one, 1, counts, mantissa, exponent)
+        return
+    run = np.empty(3)
+    current = -1
+    n_run = 0
+    r0 = r1 = r2 = 1.0
     for i in range(p.shape[0]):
         b = idx[i]
         if b < 0:
             continue
-        finite = True
-        for c in range(k):
-            finite = finite and np.isfinite(p[i, c])
-        if not finite:
+        v0 = p[i, 0]
+        v1 = p[i, 1]
+        v2 = p[i, 2]
+        if not (np.isfinite(v0) and np.isfinite(v1) and np.isfinite(v2)):
             continue
-        counts[b] += 1
-        for c in range(k):
-            v = p[i, c]
-            m = mantissa[b, c] * (v if v > floor else floor)
-            if m < tiny:
-                m *= huge
-                exponent[b, c] -= 900
-            mantissa[b, c] = m
+        if b != current or n_run == max_run:
+            if n_run:
+                run[0] = r0
+                run[1] = r1
+                run[2] = r2
+                _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
+            current = b
+            n_run = 0
+            r0 = r1 = r2 = 1.0
+        r0 *= v0 if v0 > floor else floor
+        r1 *= v1 if v1 > floor else floor
+        r2 *= v2 if v2 > floor else floor
+        n_run += 1
+    if n_run:
+        run[0] = r0
+        run[1] = r1
+        run[2] = r2
+        _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
 
 
 @jit
@@ -74,13 +120,14 @@ class PatchLogMeans:
 
     def __init__(self, n_patches: int, n_classes: int, floor: float = DEFAULT_FLOOR):
         floor = _check_floor(floor)
-        if floor < 1e-30:  # the products' rescaling assumes factors above 2^-120
+        if floor < 1e-30:  # the products' rescaling assumes runs of factors above 2^-399
             raise ValueError(f"floor must be at least 1e-30 for per-patch geometric means; got {floor}")
         if int(n_patches) != n_patches or n_patches < 0 or int(n_classes) != n_classes or n_classes < 1:
             raise ValueError(f"n_patches must be >= 0 and n_classes >= 1 (integers); got {n_patches}, {n_classes}")
         self.n_patches = int(n_patches)
         self.n_classes = int(n_classes)
         self.floor = floor
+        self._max_run = max(1, int(399 // -np.log2(floor)))  # floor^max_run >= 2^-399
         self.counts_ = np.zeros(self.n_patches, dtype=np.int64)
         self._mantissa = np.ones((self.n_patches, self.n_classes))
         self._exponent = np.zeros((self.n_patches, self.n_classes), dtype=np.int64)
@@ -98,7 +145,7 @@ class PatchLogMeans:
             raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={self.n_patches})")
         if not np.issubdtype(p.dtype, np.floating):
             p = p.astype(np.float64)
-        _accumulate_patch_products(p, idx, self.floor, self.counts_, self._mantissa, self._exponent)
+        _accumulate_patch_products(p, idx, self.floor, self._max_run, self.counts_, self._mantissa, self._exponent)
         return self
 
     def result(self) -> tuple[np.ndarray, np.ndarray]:
