@@ -32,7 +32,7 @@ from classifiers.svm import LibsvmClassifier, class_pairs
 __all__ = ["PixelSVM", "couple_pairwise"]
 
 _CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in the L2 cache
-_BLOCK = 256  # pixels per block of quadratic rows (55 rows x 256 x 8 B = 110 kB)
+_BLOCK = 128  # pixels per block of decision values: the stacked products (30 x 128 x 8 B) stay in L1
 _COUPLE_BLOCK = 64  # pixels iterated together by the coupling: a few vector registers wide
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
 _STACKED_MIN_FEATURES = 6  # quadratic kernels on this many features use the stacked form
