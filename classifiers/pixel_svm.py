@@ -79,7 +79,8 @@ def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
     """``out`` (P, n) = ``const_p + b_p^T z + z^T A_p z`` for every row of X, with ``stack`` =
     ``[A_0; ..; A_{P-1}; b_0^T; ..; b_{P-1}^T]`` ((P d + P, d)): one matrix product per block
     gives every ``A_p z`` and ``b_p^T z``, then ``z^T (A_p z)`` in one pass. For larger d this
-    moves less memory than the rows of all ``z_i z_j`` products (d = 9: 36 rows instead of 55)."""
+    moves less memory than the rows of all ``z_i z_j`` products (d = 9, 3 pairs: 30 product rows
+    and 9 of z instead of 55)."""
     n, d = X.shape
     P = const.shape[0]
     z = np.empty((d, _BLOCK))
