@@ -36,12 +36,14 @@ def _patch_moments(pts, idx, n_patches):
     index or a non-finite coordinate are skipped."""
     counts = np.zeros(n_patches, dtype=np.int64)
     means = np.zeros((n_patches, 3))
+    used = np.empty(pts.shape[0], dtype=np.bool_)  # decided once, for both passes
     for n in range(pts.shape[0]):
         p = idx[n]
         x = pts[n, 0]
         y = pts[n, 1]
         z = pts[n, 2]
-        if p < 0 or not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+        used[n] = p >= 0 and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)
+        if not used[n]:
             continue
         counts[p] += 1
         means[p, 0] += x
@@ -55,14 +57,12 @@ def _patch_moments(pts, idx, n_patches):
     z_min = np.full(n_patches, np.inf)
     z_max = np.full(n_patches, -np.inf)
     for n in range(pts.shape[0]):
-        p = idx[n]
-        x = pts[n, 0]
-        y = pts[n, 1]
-        z = pts[n, 2]
-        if p < 0 or not (np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
+        if not used[n]:
             continue
-        dx = x - means[p, 0]
-        dy = y - means[p, 1]
+        p = idx[n]
+        z = pts[n, 2]
+        dx = pts[n, 0] - means[p, 0]
+        dy = pts[n, 1] - means[p, 1]
         dz = z - means[p, 2]
         cov[p, 0, 0] += dx * dx
         cov[p, 0, 1] += dx * dy
