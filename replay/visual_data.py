@@ -177,15 +177,21 @@ def _pose_at(gt: dict, t_s: float) -> np.ndarray:
 
 
 def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float = 0.5,
-                      min_purity: float = 0.5, jump_m: float = 0.5, n_rows: int = 5) -> ImagePatches:
-    """One traverse-log frame cut into ground cells through depth, camera model and GT pose."""
+                      min_purity: float = 0.5, jump_m: float = 0.5, n_rows: int = 5,
+                      rays_camera: np.ndarray | None = None) -> ImagePatches:
+    """One traverse-log frame cut into ground cells through depth, camera model and GT pose.
+
+    ``rays_camera`` is ``log.camera.rays_camera()``, which callers cutting many frames of one
+    log can compute once and pass.
+    """
     gt = log.ground_truth()
     if gt is None:
         raise ValueError(f"{log.path}: has no ground_truth.csv; poses are needed to place pixels on the ground")
     frame = log.frame(index)
     cam = log.camera
     T = _pose_at(gt, frame.t) @ np.asarray(cam.T_body_camera)
-    pts_world = accepted_points(frame.depth_m, cam.rays_camera(), T, jump_m, n_rows)
+    rays = cam.rays_camera() if rays_camera is None else rays_camera
+    pts_world = accepted_points(frame.depth_m, rays, T, jump_m, n_rows)
     patch_index, cells = cell_patch_index(pts_world, cell_m)
     n_patches = cells.shape[0]
     labels = log.labels(index)
@@ -196,8 +202,12 @@ def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float 
 
 
 def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: int = 400, seed: int = 0,
-                         feature_params: dict | None = None, pixel_rule: str = "patch") -> dict:
+                         feature_params: dict | None = None, pixel_rule: str = "patch",
+                         return_patch_counts: bool = False):
     """{mode: (X, y)} with up to ``samples_per_class`` samples per class and mode, seeded.
+
+    With ``return_patch_counts`` also the number of labelled patches per class over all the
+    images (counted in the first pass, for a class prior), as ``(samples, counts)``.
 
     ``patch_sets`` is an iterable of :class:`ImagePatches` (or a callable returning a fresh
     iterator, so images need not all stay in memory: it is traversed twice). Pixel modes sample
@@ -222,12 +232,15 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
 
     # pass 1: count eligible pixels and patches per class and image
     pix_counts = []
+    patch_counts = np.zeros(n_classes, dtype=np.int64)
     any_gray = False
     for ps in get():
         if ps.labels is None:
             pix_counts.append(np.zeros(n_classes, dtype=np.int64))
             continue
         any_gray |= ps.grayscale
+        if ps.patch_label is not None:
+            patch_counts += np.bincount(ps.patch_label[ps.patch_label >= 0], minlength=n_classes)
         e = eligible(ps)
         pix_counts.append(np.bincount(e[e >= 0], minlength=n_classes))
     if use_colour and any_gray:
@@ -246,10 +259,13 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
     for i, ps in enumerate(get()):
         if ps.labels is None:
             continue
+        pixel_feats = None  # the image's pixel-mode features, computed once if needed
         if "patch_texture" in modes and ps.patch_label is not None:
             ok = ps.patch_label >= 0
             if ok.any():
-                pt_X.append(patch_texture_features(ps.image_rgb, ps.patch_index, ps.n_patches, feature_params)[ok])
+                pixel_feats = pixel_features(ps.image_rgb, pixel_modes, feature_params)
+                pt_X.append(patch_texture_features(ps.image_rgb, ps.patch_index, ps.n_patches, feature_params,
+                                                   pixel=pixel_feats)[ok])
                 pt_y.append(ps.patch_label[ok])
         if "geometry" in modes and ps.points_m is not None and ps.patch_label is not None:
             feats, _ = patch_geometry_features(ps.points_m.reshape(-1, 3), ps.patch_index.reshape(-1), ps.n_patches)
@@ -269,9 +285,10 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
         if not picks:
             continue
         picks, classes = np.concatenate(picks), np.concatenate(classes)
-        feats = pixel_features(ps.image_rgb, pixel_modes, feature_params)
+        if pixel_feats is None:
+            pixel_feats = pixel_features(ps.image_rgb, pixel_modes, feature_params)
         for m in pixel_modes:
-            f = feats[m].reshape(-1, feats[m].shape[-1])
+            f = pixel_feats[m].reshape(-1, pixel_feats[m].shape[-1])
             out_X[m].append(f[picks])
             out_y[m].append(classes)
     samples = {}
@@ -290,4 +307,4 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
             keep.append(rows)
         keep = np.concatenate(keep)
         samples[mode] = (X[keep], y[keep])
-    return samples
+    return (samples, patch_counts) if return_patch_counts else samples

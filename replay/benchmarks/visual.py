@@ -82,7 +82,7 @@ def run(quick: bool, seed: int) -> dict:
     from threadpoolctl import threadpool_limits
 
     from classifiers.colour import hsv_features
-    from classifiers.fusion import fuse_log_likelihoods
+    from classifiers.fusion import fuse_log_likelihoods, log_likelihoods
     from classifiers.geometry import patch_geometry_features
     from classifiers.patches import cell_patch_index
     from classifiers.range_outliers import accepted_points, range_outlier_mask
@@ -139,7 +139,7 @@ def run(quick: bool, seed: int) -> dict:
             # means chunk by chunk (the classifier's own path)
             pixel = model.mode_log_likelihoods(idx, len(cl), {"colour": cf, "texture": tf})
             t3 = _clock()
-            lg = np.log(np.maximum(model.predict_proba_samples("geometry", gf), model.floor))
+            lg = log_likelihoods(model.predict_proba_samples("geometry", gf), model.floor)
             fused = fuse_log_likelihoods([pixel["colour"], pixel["texture"], lg])
             t4 = _clock()
             for k, v in (("features", t1 - t0), ("geometry", t2 - t1), ("pixel_modes", t3 - t2), ("fusion", t4 - t3)):
@@ -147,6 +147,7 @@ def run(quick: bool, seed: int) -> dict:
             return fused
 
         fused_fast = fast()
+        stages.clear()  # the warm-up run is not one of the timed repeats
         fast_s = _median_time(fast, repeats)
 
         # ---- baseline ----

@@ -159,10 +159,21 @@ def haar_patch_statistics(gray, patch_index, n_patches, levels=3):
     ``pywt.wavedec2`` Haar decomposition of each tile (tiles must be square, 2**levels | side)."""
     import pywt
 
+    # every tile's bounding box in one pass over the pixels (not one search of the image per tile)
+    height, width = patch_index.shape
+    flat = patch_index.reshape(-1)
+    inside = flat >= 0
+    ys, xs = np.divmod(np.flatnonzero(inside), width)
+    tiles = flat[inside]
+    y0, x0 = np.full(n_patches, height), np.full(n_patches, width)
+    y1, x1 = np.full(n_patches, -1), np.full(n_patches, -1)
+    np.minimum.at(y0, tiles, ys)
+    np.minimum.at(x0, tiles, xs)
+    np.maximum.at(y1, tiles, ys)
+    np.maximum.at(x1, tiles, xs)
     feats = np.zeros((n_patches, 2 + 6 * levels))
     for p in range(n_patches):
-        ys, xs = np.nonzero(patch_index == p)
-        tile = gray[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
+        tile = gray[y0[p]:y1[p] + 1, x0[p]:x1[p] + 1]
         coeffs = pywt.wavedec2(tile, "haar", level=levels)
         row = [tile.mean(), tile.std()]
         for detail in coeffs[1:]:
@@ -289,9 +300,11 @@ def _train(args) -> int:
             raise ValueError(f"{args.log}: no labelled frames to train on")
         modes = tuple((args.modes or "colour,texture,geometry").split(","))
 
+        rays = log.camera.rays_camera()  # the same for every frame
+
         def patch_sets():
             for i in tqdm(frames, desc="frames", disable=None, file=sys.stderr, leave=False):
-                yield vd.log_frame_patches(log, i, args.cell_m, args.min_labelled, args.min_purity)
+                yield vd.log_frame_patches(log, i, args.cell_m, args.min_labelled, args.min_purity, rays_camera=rays)
 
         source = {"log": str(args.log), "frames": frames}
     else:
@@ -329,14 +342,11 @@ def _train(args) -> int:
     if len(feature_params["texture_windows_px"]) != len(feature_params["texture_scales_px"]):
         raise ValueError(f"--texture-windows needs one size per --texture-scales; got {args.texture_windows!r} "
                          f"for scales {args.texture_scales!r}")
-    samples = vd.sample_training_data(patch_sets, len(classes), modes, args.samples_per_class, args.seed,
-                                      feature_params=feature_params, pixel_rule=args.pixel_rule)
+    samples, counts = vd.sample_training_data(patch_sets, len(classes), modes, args.samples_per_class, args.seed,
+                                              feature_params=feature_params, pixel_rule=args.pixel_rule,
+                                              return_patch_counts=True)
     prior = None
     if args.prior == "train":
-        counts = np.zeros(len(classes))
-        for ps in patch_sets():
-            if ps.patch_label is not None:
-                counts += np.bincount(ps.patch_label[ps.patch_label >= 0], minlength=len(classes))
         prior = (counts + 1.0) / (counts.sum() + len(classes))  # add-one: no class has prior 0
         prior = prior**args.prior_weight
         prior /= prior.sum()
@@ -410,7 +420,9 @@ def _evaluate(args) -> int:
             raise ValueError(f"{args.log}: terrain names {list(log.terrain_names)} differ from the model's classes {classes}")
         frames = _parse_frames(args.frames, [r.index for r in log.frames if r.labels])
         cell_m = args.cell_m or info.get("cell_m", 0.2)
-        sources = [(f"frame {i}", lambda i=i: vd.log_frame_patches(log, i, cell_m, min_lab, min_pur)) for i in frames]
+        rays = log.camera.rays_camera()  # the same for every frame
+        sources = [(f"frame {i}", lambda i=i: vd.log_frame_patches(log, i, cell_m, min_lab, min_pur, rays_camera=rays))
+                   for i in frames]
         n_items = len(frames)
     else:
         items = _select(vd.find_images(args.images, args.labels), args)
