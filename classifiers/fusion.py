@@ -16,7 +16,7 @@ import numpy as np
 
 from classifiers.jit import jit
 
-__all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
+__all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "sum_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
 
 DEFAULT_FLOOR = 1e-6
 
@@ -190,16 +190,10 @@ def patch_log_likelihoods(pixel_proba, patch_index, n_patches: int, floor: float
     return PatchLogMeans(n_patches, k, floor).update(p, idx).result()
 
 
-def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
-    """Normalised product over modes of per-patch likelihoods given as logs.
-
-    ``class_prior`` (k,) multiplies the product when given (the naive-Bayes prior; the SVMs
-    are trained on balanced samples, so their likelihoods carry no class frequencies).
-
-    ``mode_log_likelihoods`` is a sequence (or dict) of (n_patches, k) arrays, NaN rows where
-    a mode has nothing for a patch. Returns (n_patches, k) probabilities; rows with no mode at
-    all are NaN.
-    """
+def sum_log_likelihoods(mode_log_likelihoods) -> tuple[np.ndarray, np.ndarray]:
+    """Per patch, the sum of the log-likelihoods of the modes present (finite rows) and how
+    many modes that is: ``(total (n_patches, k), n_modes (n_patches,))``; the naive-Bayes
+    product in log space, before the prior and the normalisation."""
     arrays = list(mode_log_likelihoods.values()) if isinstance(mode_log_likelihoods, dict) else list(mode_log_likelihoods)
     if not arrays:
         raise ValueError("fuse_log_likelihoods: no modes given")
@@ -213,6 +207,21 @@ def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
         present = np.isfinite(a).all(axis=1)
         total[present] += a[present]
         n_modes += present
+    return total, n_modes
+
+
+def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
+    """Normalised product over modes of per-patch likelihoods given as logs.
+
+    ``class_prior`` (k,) multiplies the product when given (the naive-Bayes prior; the SVMs
+    are trained on balanced samples, so their likelihoods carry no class frequencies).
+
+    ``mode_log_likelihoods`` is a sequence (or dict) of (n_patches, k) arrays, NaN rows where
+    a mode has nothing for a patch. Returns (n_patches, k) probabilities; rows with no mode at
+    all are NaN.
+    """
+    total, n_modes = sum_log_likelihoods(mode_log_likelihoods)
+    shape = total.shape
     if class_prior is not None:
         prior = np.asarray(class_prior, dtype=np.float64)
         if prior.shape != (shape[1],) or not np.all(prior > 0):

@@ -29,7 +29,7 @@ import numpy as np
 from classifiers.jit import jit
 from classifiers.svm import LibsvmClassifier, class_pairs
 
-__all__ = ["PixelSVM", "couple_pairwise"]
+__all__ = ["PixelSVM", "compilable", "couple_pairwise"]
 
 _CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in the L2 cache
 _BLOCK = 128  # pixels per block of decision values: the stacked products (30 x 128 x 8 B) stay in L1
@@ -353,6 +353,12 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int) -> np.ndarray:
     return out.T
 
 
+def compilable(kernel: str, degree: int) -> bool:
+    """Whether :class:`PixelSVM` can compile an SVM with this kernel: linear, or polynomial of
+    degree 1 or 2 (the degree only matters for ``"poly"``)."""
+    return kernel == "linear" or (kernel == "poly" and int(degree) in (1, 2))
+
+
 class PixelSVM:
     """A fitted :class:`~classifiers.svm.LibsvmClassifier` compiled for many-sample prediction.
 
@@ -365,7 +371,7 @@ class PixelSVM:
         if not isinstance(classifier, LibsvmClassifier) or not hasattr(classifier, "support_vectors_"):
             raise ValueError("PixelSVM needs a fitted classifiers.svm.LibsvmClassifier")
         kernel, degree = classifier.kernel, int(classifier.degree)
-        if not (kernel == "linear" or (kernel == "poly" and degree in (1, 2))):
+        if not compilable(kernel, degree):
             raise ValueError(
                 f"PixelSVM compiles linear and degree-1/2 polynomial kernels only; got kernel={kernel!r}, degree={degree}"
             )
@@ -412,7 +418,6 @@ class PixelSVM:
         self._stacked = A is not None and d >= _STACKED_MIN_FEATURES
         if self._stacked:
             self._stack = np.ascontiguousarray(np.concatenate([A.reshape(P * d, d), self.b_.T], axis=0))
-            self._const = self.c_.copy()
             self._platt_stack = np.ascontiguousarray(np.concatenate(
                 [(A * self.probA_[:, None, None]).reshape(P * d, d), self.b_.T * self.probA_[:, None]], axis=0))
             self._platt_const = self.c_ * self.probA_ + self.probB_
@@ -433,7 +438,7 @@ class PixelSVM:
     def _forms(self, X, platt: bool, out) -> None:
         """``out`` (P, n) = decision values f (or Platt's ``A f + B``) of the rows of X."""
         if self._stacked:
-            stack, const = (self._platt_stack, self._platt_const) if platt else (self._stack, self._const)
+            stack, const = (self._platt_stack, self._platt_const) if platt else (self._stack, self.c_)
             _stacked_quadratic_forms(X, self.mean_, self.inv_scale_, stack, const, out)
         else:
             coef = self._platt_coef if platt else self._coef
@@ -472,7 +477,6 @@ class PixelSVM:
         if X.dtype not in (np.float32, np.float64):
             X = X.astype(np.float64)
         chunk = int(min(chunk, n))
-        quadratic = self.A_ is not None
         e = np.empty((self.n_pairs_, chunk))
         r = np.empty_like(e) if k != 3 else None
         out = np.empty((k, chunk))

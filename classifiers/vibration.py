@@ -40,6 +40,7 @@ from classifiers.vibration_features import (
     frequency_grid,
     psd_features,
 )
+from classifiers.vibration_features import feature_names as psd_feature_names
 
 __all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "grouped_folds", "class_index"]
 
@@ -273,8 +274,7 @@ class VibrationClassifier:
         return frequency_grid(self.fs_hz, self._nperseg(), self.band_hz)
 
     def feature_names(self) -> list[str]:
-        freqs = self.frequencies_hz()
-        return [f"{ch}_{f:.6g}Hz" for ch in self.channels for f in freqs] + list(self.extra_features)
+        return psd_feature_names(self.channels, self.frequencies_hz()) + list(self.extra_features)
 
     # -- features ------------------------------------------------------------------------------
 
@@ -331,7 +331,7 @@ class VibrationClassifier:
 
     def _check_features(self, X) -> np.ndarray:
         X = np.asarray(X, dtype=np.float64)
-        d = len(self.feature_names())
+        d = len(self.channels) * self.frequencies_hz().size + len(self.extra_features)
         if X.ndim != 2 or X.shape[1] != d:
             raise ValueError(
                 f"features must be (n_windows, {d}) as made by transform(); got shape {X.shape}"

@@ -33,13 +33,13 @@ from __future__ import annotations
 import numpy as np
 
 from classifiers.colour import hsv_features, intensity_features
-from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods
+from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods, sum_log_likelihoods
 from classifiers.geometry import patch_geometry_features
 from classifiers.patch_context import (context_statistics, lbp_n_codes, lbp_patch_histograms, patch_adjacency,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import load_state, save_state
-from classifiers.pixel_svm import PixelSVM
+from classifiers.pixel_svm import PixelSVM, compilable
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, gray_intensity, haar_features
 
@@ -140,19 +140,6 @@ def patch_texture_features(image, patch_index, n_patches: int, feature_params: d
         if radii:
             blocks.append(lbp_context)
     return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
-
-
-def _summed_log_likelihood(per_mode: dict) -> np.ndarray:
-    """Sum over the modes present for each patch (the fusion's rule); NaN rows where none is."""
-    arrays = list(per_mode.values())
-    total = np.zeros(arrays[0].shape)
-    n_modes = np.zeros(arrays[0].shape[0], dtype=np.int64)
-    for a in arrays:
-        present = np.isfinite(a).all(axis=1)
-        total[present] += a[present]
-        n_modes += present
-    total[n_modes == 0] = np.nan
-    return total
 
 
 def _check_modes(modes) -> tuple[str, ...]:
@@ -281,8 +268,9 @@ class VisualClassifier:
                 continue
             C = self.C.get(mode, 1.0) if isinstance(self.C, dict) else self.C
             kernel = self.kernel.get(mode, "poly") if isinstance(self.kernel, dict) else self.kernel
-            if mode in PIXEL_MODES and kernel not in ("poly", "linear"):
-                raise ValueError(f"pixel mode {mode!r} needs a 'poly' or 'linear' kernel (compiled per pixel); got {kernel!r}")
+            if mode in PIXEL_MODES and not compilable(kernel, self.degree):
+                raise ValueError(f"pixel mode {mode!r} needs a 'linear' or degree-1/2 'poly' kernel (compiled per pixel); "
+                                 f"got kernel={kernel!r}, degree={self.degree}")
             svm = LibsvmClassifier(kernel=kernel, degree=self.degree, C=C, gamma=self.gamma,
                                    coef0=self.coef0, random_state=self.random_state)
             svm.fit(X, y_idx)
@@ -302,7 +290,7 @@ class VisualClassifier:
         # call per frame (2256 geometry patches: 3 ms -> 0.2 ms)
         self._compiled_svms = dict(self._pixel_svms)
         for m, s in self.svms_.items():
-            if m not in self._compiled_svms and (s.kernel == "linear" or (s.kernel == "poly" and int(s.degree) in (1, 2))):
+            if m not in self._compiled_svms and compilable(s.kernel, s.degree):
                 self._compiled_svms[m] = PixelSVM(s)
 
     @property
@@ -443,7 +431,8 @@ class VisualClassifier:
                 f"{sorted(pixel_features or {})}, patch features {sorted(patch_features or {})})"
             )
         if self.neighbour_weight:
-            total = _summed_log_likelihood(per_mode)
+            total, n_modes = sum_log_likelihoods(per_mode)
+            total[n_modes == 0] = np.nan  # no mode saw the patch: no evidence for the neighbours
             adjacency = patch_adjacency(patch_index, n_patches)  # (H, W): which patches touch
             fused = fuse_log_likelihoods([smooth_log_likelihoods(total, adjacency, float(self.neighbour_weight))],
                                          self.class_prior_)
