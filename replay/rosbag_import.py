@@ -277,13 +277,7 @@ def bag_info(bag, scan: bool = False, typestore: str = "ros2_humble") -> dict:
 
 def quaternion_to_roll_pitch(x, y, z, w) -> tuple[float, float]:
     """(roll_rad, pitch_rad) of a REP-103 orientation, pitch positive nose up (ROS pitch negated)."""
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not n > 0:
-        raise ValueError("zero quaternion")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch_ros = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    return roll, -pitch_ros
+    return _roll_pitch_from_matrix(_quaternion_matrix(x, y, z, w))
 
 
 def _quaternion_matrix(x, y, z, w) -> np.ndarray:
@@ -611,7 +605,7 @@ class _Importer:
         self.origin_ns = min(first_stream.values()) if first_stream else 0
         _check_common_clock(bag, first_stream)
         T_body_camera = self._camera_pose_from_tf() if "tf" in tmap.camera else tmap.camera.get("T_body_camera")
-        self.camera, _ = _camera_model(tmap, self.first, self.warnings, T_body_camera)
+        self.camera = _camera_model(tmap, self.first, self.warnings, T_body_camera)
         self._plan_vibration()
 
     # -- plan --------------------------------------------------------------------------------
@@ -669,7 +663,7 @@ class _Importer:
 
     def _plan_vibration(self) -> None:
         vib = self.tmap.vibration
-        self.vib_kind, self.vib_t0_ns, self.dropped_before_ns = None, None, None
+        self.vib_kind, self.vib_t0_ns = None, None
         self.vib_channels, self.vib_scale, self.vib_fs = ("mic",), 1.0, 44100.0
         if vib is None:
             return
@@ -790,8 +784,6 @@ class _Importer:
                     bar.update(1)
                     topic = conn.topic
                     t_ns = self._stamp_in_order(msg, rec_ns, topic)
-                    if self.dropped_before_ns is not None and t_ns < self.dropped_before_ns:
-                        continue
                     for role in self.role_of_topic[topic]:
                         handlers[role](msg, t_ns, topic)
             finally:
@@ -850,6 +842,7 @@ class _Importer:
     def _on_imu(self, msg, t_ns, topic):
         t = self.rel(t_ns)
         roles = self.tmap.imu.roles
+        R_bi = self.tmap.imu.R_body_imu  # None: the IMU is mounted like the body
         if "tilt" in roles:
             oc = getattr(msg, "orientation_covariance", None)
             if oc is not None and len(oc) and oc[0] == -1:
@@ -858,21 +851,19 @@ class _Importer:
                     "drop 'tilt' from imu.roles or map another IMU"
                 )
             q = msg.orientation
-            R_bi = self.tmap.imu.R_body_imu
             try:
-                if R_bi is None:
-                    roll, pitch = quaternion_to_roll_pitch(q.x, q.y, q.z, q.w)
-                else:  # R_world_body = R_world_imu R_imu_body
-                    roll, pitch = _roll_pitch_from_matrix(_quaternion_matrix(q.x, q.y, q.z, q.w) @ R_bi.T)
+                R = _quaternion_matrix(q.x, q.y, q.z, q.w)  # R_world_imu
             except ValueError:
                 raise BagImportError(
                     f"topic {topic}: message {self.msg_index[topic] - 1} has a zero orientation quaternion"
                 ) from None
+            if R_bi is not None:  # R_world_body = R_world_imu R_imu_body
+                R = R @ R_bi.T
+            roll, pitch = _roll_pitch_from_matrix(R)
             self.tilt.t.append(t)
             self.tilt.v.append((pitch, roll))
         if "heading" in roles:
             w_ = msg.angular_velocity
-            R_bi = self.tmap.imu.R_body_imu
             yaw_rate = w_.z if R_bi is None else float(R_bi[2] @ np.array([w_.x, w_.y, w_.z]))
             self.heading.t.append(t)
             self.heading.v.append((yaw_rate,))
@@ -997,12 +988,12 @@ def _check_common_clock(bag: _Bag, first_ns: dict) -> None:
         )
 
 
-def _camera_model(tmap: TopicMap, first: dict, warnings_: list, T_body_camera=None) -> tuple[CameraModel, float | None]:
+def _camera_model(tmap: TopicMap, first: dict, warnings_: list, T_body_camera=None) -> CameraModel:
     T = np.eye(4) if T_body_camera is None else T_body_camera
     baseline = tmap.camera.get("baseline_m")
     if tmap.colour is None:
         # no images: a placeholder camera (the log format always records one)
-        return CameraModel(640, 480, 500.0, 500.0, 319.5, 239.5, T_body_camera=T), None
+        return CameraModel(640, 480, 500.0, 500.0, 319.5, 239.5, T_body_camera=T)
     if "intrinsics" in tmap.camera:
         intr = dict(tmap.camera["intrinsics"])
     else:
@@ -1028,7 +1019,7 @@ def _camera_model(tmap: TopicMap, first: dict, warnings_: list, T_body_camera=No
         cx_px=intr["cx_px"], cy_px=intr["cy_px"], T_body_camera=T,
         baseline_m=baseline if tmap.right is not None else None,
     )
-    return cam, baseline
+    return cam
 
 
 def _check_size(img: np.ndarray, camera: CameraModel, topic: str) -> None:
