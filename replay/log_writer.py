@@ -116,6 +116,10 @@ class LogWriter:
         names = self.terrain_names
         if not names or len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names) or len(names) > 255:
             raise ValueError(f"terrain_names must be 1-255 distinct non-empty names; got {names}")
+        if self.stereo is not None:  # the reader applies them to every frame: refuse bad ones now
+            from replay.stereo import sgbm_params
+
+            sgbm_params(self.stereo)
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.out_dir.name}.", suffix=".partial", dir=self.out_dir.parent))
         try:

@@ -744,10 +744,7 @@ class _Importer:
             frame_period_s=tmap.frame_period_s or 1.0, provenance=provenance, overwrite=overwrite,
         )
         if tmap.right is not None:
-            from replay.stereo import sgbm_params
-
-            sgbm_params(tmap.stereo)  # validated before anything is written
-            kw["stereo"] = dict(tmap.stereo or {})
+            kw["stereo"] = dict(tmap.stereo or {})  # LogWriter checks them before writing anything
         if self.vib_t0_ns is not None:
             kw["vibration_t0_s"] = self.rel(self.vib_t0_ns)
         return kw

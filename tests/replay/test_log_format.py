@@ -316,3 +316,11 @@ def test_index_reads_are_exact_for_a_late_start(tmp_path):
         got = log.vibration_samples(i0, i0 + int(fs))
         assert got.shape == (int(fs), 1)
         np.testing.assert_allclose(got[:, 0], x[i0:i0 + int(fs)], atol=2.0**-22)
+
+
+def test_writer_refuses_bad_stereo_parameters_before_writing_anything(tmp_path):
+    with pytest.raises(ValueError, match="numDisparities"):
+        with LogWriter(tmp_path / "x", rover=TORTOISE, camera=CAM, terrain_names=["a"], vibration_fs_hz=FS,
+                       stereo={"numDisparities": 20}):
+            pass
+    assert list(tmp_path.iterdir()) == []  # neither the log nor a partial folder
