@@ -42,9 +42,18 @@ from classifiers.vibration_features import (
 )
 from classifiers.vibration_features import feature_names as psd_feature_names
 
-__all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "grouped_folds", "class_index"]
+__all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "gate", "grouped_folds", "class_index"]
 
 UNKNOWN = "unknown"
+
+
+def gate(classes, proba, threshold: float) -> np.ndarray:
+    """Names from (n, k) probabilities over ``classes``: the argmax class, or ``"unknown"``
+    where the top probability is below ``threshold`` (the supervisor's confidence gate)."""
+    proba = np.asarray(proba)
+    names = np.asarray([str(c) for c in classes], dtype=object)[np.argmax(proba, axis=1)]
+    names[proba.max(axis=1) < float(threshold)] = UNKNOWN
+    return names
 _KIND = "VibrationClassifier"
 _STATE_VERSION = 1
 
@@ -459,11 +468,7 @@ class VibrationClassifier:
 
     def gate(self, proba, threshold=None) -> np.ndarray:
         """Names from probabilities: argmax class, or ``"unknown"`` below ``threshold``."""
-        t = self.threshold if threshold is None else float(threshold)
-        proba = np.asarray(proba)
-        names = self.classes_[np.argmax(proba, axis=1)].astype(object)
-        names[proba.max(axis=1) < t] = UNKNOWN
-        return names
+        return gate(self.classes_, proba, self.threshold if threshold is None else threshold)
 
     def classify(self, signal, extra=None, threshold=None) -> dict:
         """Everything for a signal: window starts (s), probabilities, confidence, gated names."""

@@ -17,7 +17,7 @@ import numpy as np
 from tqdm import tqdm
 
 from classifiers.persistence import atomic_path
-from classifiers.vibration import UNKNOWN, VibrationClassifier, class_index, grouped_folds
+from classifiers.vibration import UNKNOWN, VibrationClassifier, class_index, gate, grouped_folds
 from classifiers.vibration_features import PAPER_BAND_HZ
 
 NAME = "vibration"
@@ -39,7 +39,7 @@ def _floats(text: str) -> tuple[float, ...]:
     return values
 
 
-def _add_data(p, labelled=True):
+def _add_data(p):
     p.add_argument("data", nargs="+", metavar="DATA", help="traverse log folder(s) or labelled recording folder(s)")
     p.add_argument("--labels", metavar="CSV", help="labels CSV t_start_s,t_end_s,terrain for a single DATA log (overrides its ground truth)")
     p.add_argument("--straddle", choices=("drop", "majority"), default="drop",
@@ -189,23 +189,20 @@ def _metrics(model_classes, y, proba, threshold):
     y_idx = class_index(model_classes, y)
     classes = [str(c) for c in model_classes]
     out = classification_metrics(y_idx, proba, classes)
-    confident = proba.max(axis=1) >= threshold
-    gated_pred = np.where(confident, proba.argmax(axis=1), -1)
-    gated = classification_metrics(y_idx, proba, classes, predicted_idx=gated_pred)
-    out["threshold"] = float(threshold)
-    out["gated"] = {
-        "coverage": float(confident.mean()),
-        "accuracy_of_confident": float((proba.argmax(axis=1)[confident] == y_idx[confident]).mean()) if confident.any() else None,
-        "confusion": gated["confusion"],
-        "unknown_per_class": gated["unknown_per_class"],
-    }
-    # the paper's sweep of the supervisor confidence (DESIGN: 0.75, 0.90, 0.95, 0.975, 0.995)
     top, right = proba.max(axis=1), proba.argmax(axis=1) == y_idx
-    out["threshold_sweep"] = [
-        {"threshold": t, "coverage": float((top >= t).mean()),
-         "accuracy_of_confident": float(right[top >= t].mean()) if (top >= t).any() else None}
-        for t in SWEEP_THRESHOLDS
-    ]
+
+    def confident_figures(t):
+        confident = top >= t
+        return {"coverage": float(confident.mean()),
+                "accuracy_of_confident": float(right[confident].mean()) if confident.any() else None}
+
+    gated = classification_metrics(y_idx, proba, classes,
+                                   predicted_idx=np.where(top >= threshold, proba.argmax(axis=1), -1))
+    out["threshold"] = float(threshold)
+    out["gated"] = dict(confident_figures(threshold), confusion=gated["confusion"],
+                        unknown_per_class=gated["unknown_per_class"])
+    # the paper's sweep of the supervisor confidence (DESIGN: 0.75, 0.90, 0.95, 0.975, 0.995)
+    out["threshold_sweep"] = [dict(threshold=t, **confident_figures(t)) for t in SWEEP_THRESHOLDS]
     return out, y_idx
 
 
@@ -370,8 +367,7 @@ def write_predictions_csv(path, table, classes, proba, threshold, fold=None) -> 
     """One row per window (see ``predict``); ``fold`` adds a column. Returns the gated names."""
     classes = [str(c) for c in classes]
     conf = proba.max(axis=1)
-    predicted = np.array(classes, dtype=object)[proba.argmax(axis=1)]
-    predicted[conf < threshold] = UNKNOWN
+    predicted = gate(classes, proba, threshold)
     has_truth = bool(table.labelled.any())
     header = ["source", "t_start_s", "t_end_s"] + (["fold"] if fold is not None else [])
     header += (["true"] if has_truth else []) + ["predicted", "confidence"] + [f"p_{c}" for c in classes]
