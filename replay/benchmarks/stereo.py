@@ -13,11 +13,11 @@ ground (:func:`ground_plane_pair`), scored by relative depth error per range bin
 
 from __future__ import annotations
 
-import time
 
 import cv2
 import numpy as np
 
+from replay.benchmarks import median_time
 from replay.stereo import DEFAULT_SGBM_PARAMS, disparity_from_rectified_pair, sgbm_params
 
 NAME = "stereo"
@@ -110,15 +110,6 @@ def _stereo_bm_disparity(left, right, num_disparities: int, block_size: int = 15
     return d
 
 
-def _median_time(fn, repeats: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times)), out
-
-
 def run(quick: bool = False, seed: int = 0) -> dict:
     """Measure; ``seed`` is unused (the data are fixed and the matcher is deterministic)."""
     left, right, gt = load_motorcycle()
@@ -126,7 +117,8 @@ def run(quick: bool = False, seed: int = 0) -> dict:
     figures: dict = {"image_px": f"{left.shape[1]}x{left.shape[0]}",
                      "gt_disparity_range_px": f"{np.nanmin(gt):.1f}-{np.nanmax(gt):.1f}"}
 
-    t_sgbm, disp = _median_time(lambda: disparity_from_rectified_pair(left, right), repeats)
+    timing = median_time(lambda: disparity_from_rectified_pair(left, right), repeats)
+    t_sgbm, disp = timing.wall_s, timing.result
     for key, value in disparity_errors(disp, gt).items():
         figures[f"sgbm_default_{key}"] = value
     figures["sgbm_default_time_s"] = t_sgbm
@@ -134,13 +126,15 @@ def run(quick: bool = False, seed: int = 0) -> dict:
     # Same matcher, search range matched to this scene (ground truth spans 7-60 px): the
     # default 128 px range leaves the leftmost 128 columns without disparity.
     ranged = {"numDisparities": 64}
-    t_r, disp_r = _median_time(lambda: disparity_from_rectified_pair(left, right, ranged), repeats)
+    timing = median_time(lambda: disparity_from_rectified_pair(left, right, ranged), repeats)
+    t_r, disp_r = timing.wall_s, timing.result
     for key, value in disparity_errors(disp_r, gt).items():
         figures[f"sgbm_nd64_{key}"] = value
     figures["sgbm_nd64_time_s"] = t_r
 
     nd = sgbm_params()["numDisparities"]
-    t_bm, disp_bm = _median_time(lambda: _stereo_bm_disparity(left, right, nd), repeats)
+    timing = median_time(lambda: _stereo_bm_disparity(left, right, nd), repeats)
+    t_bm, disp_bm = timing.wall_s, timing.result
     for key, value in disparity_errors(disp_bm, gt).items():
         figures[f"bm_baseline_{key}"] = value
     figures["bm_baseline_time_s"] = t_bm
@@ -150,7 +144,8 @@ def run(quick: bool = False, seed: int = 0) -> dict:
     gl, gr, z_true = ground_plane_pair(seed=seed)
     from replay.stereo import depth_from_rectified_pair
 
-    t_g, z = _median_time(lambda: depth_from_rectified_pair(gl, gr, 500.0, 0.12), repeats)
+    timing = median_time(lambda: depth_from_rectified_pair(gl, gr, 500.0, 0.12), repeats)
+    t_g, z = timing.wall_s, timing.result
     for key, value in depth_errors_by_range(z, z_true, skip_cols=nd).items():
         figures[f"ground_{key}"] = value
     figures["ground_640x480_time_s"] = t_g

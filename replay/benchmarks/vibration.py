@@ -16,10 +16,11 @@ shared with other work.
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import scipy.signal
+
+from replay.benchmarks import median_time
 
 NAME = "vibration"
 DESCRIPTION = "vibration features + SVM on a 44.1 kHz traverse: fast path vs per-window scipy.welch + svm_predict"
@@ -44,17 +45,6 @@ def _traverse(seconds, rng) -> np.ndarray:
         pieces.append(_terrain_audio(names[int(rng.integers(len(names)))], d, rng))
         left -= d
     return np.concatenate(pieces)[: int(seconds * FS_HZ)]
-
-
-def _median_time(fn, repeats) -> tuple[float, float]:
-    """Median wall-clock and median CPU (process) seconds of ``fn()``."""
-    wall, cpu = [], []
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return float(np.median(wall)), float(np.median(cpu))
 
 
 def run(quick: bool, seed: int) -> dict:
@@ -87,7 +77,8 @@ def run(quick: bool, seed: int) -> dict:
             return clf.predict_proba(feats)
 
         proba = fast()
-        t_fast, cpu_fast = _median_time(fast, repeats)
+        timing = median_time(fast, repeats)
+        t_fast, cpu_fast = timing.wall_s, timing.cpu_s
 
         # baseline on a sample of windows, same features definition
         n_win = proba.shape[0]
@@ -107,7 +98,8 @@ def run(quick: bool, seed: int) -> dict:
             return out
 
         ref = baseline()
-        t_base_sample, cpu_base_sample = _median_time(baseline, max(1, repeats // 2 + 1))
+        timing = median_time(baseline, max(1, repeats // 2 + 1))
+        t_base_sample, cpu_base_sample = timing.wall_s, timing.cpu_s
     t_base = t_base_sample / idx.size * n_win
     cpu_base = cpu_base_sample / idx.size * n_win
     agree = float(np.abs(ref - proba[idx]).max())

@@ -22,6 +22,8 @@ import warnings
 
 import numpy as np
 
+from replay.benchmarks import median_time
+
 NAME = "visual"
 DESCRIPTION = "visual classifier: 640x480 frame, 3 modes, features + per-pixel SVM + fusion; retraining"
 
@@ -63,15 +65,6 @@ def _clock() -> float:
     """CPU time of this process: the machine is shared, so wall time measures the neighbours;
     everything here runs on one thread, so CPU time is the single-core time."""
     return time.process_time()
-
-
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = _clock()
-        fn()
-        times.append(_clock() - t0)
-    return float(np.median(times))
 
 
 def run(quick: bool, seed: int) -> dict:
@@ -123,7 +116,7 @@ def run(quick: bool, seed: int) -> dict:
 
     with threadpool_limits(1):
         model = VisualClassifier(_CLASSES, random_state=seed).fit(samples)
-        retrain_s = _median_time(lambda: VisualClassifier(_CLASSES, random_state=seed).fit(samples), repeats)
+        retrain_s = median_time(lambda: VisualClassifier(_CLASSES, random_state=seed).fit(samples), repeats).cpu_s
 
         stages = {}
 
@@ -148,7 +141,7 @@ def run(quick: bool, seed: int) -> dict:
 
         fused_fast = fast()
         stages.clear()  # the warm-up run is not one of the timed repeats
-        fast_s = _median_time(fast, repeats)
+        fast_s = median_time(fast, repeats).cpu_s
 
         # ---- baseline ----
         with warnings.catch_warnings():
