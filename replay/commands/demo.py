@@ -147,7 +147,7 @@ def _pct(x) -> str:
 def _print_summary(report: dict, out: Path, elapsed_s: float) -> None:
     vib = report["vibration_on_day2"]
     print(f"\nTortoise demo (seed {report['seed']}), {elapsed_s:.0f} s")
-    print(f"  vibration classifier, trained on day 1's two traverses (sun), tested on day 2 (overcast), 1 s windows:")
+    print("  vibration classifier, trained on day 1's two traverses (sun), tested on day 2 (overcast), 1 s windows:")
     print(f"    accuracy {_pct(vib['accuracy'])}, balanced accuracy {_pct(vib['balanced_accuracy'])}")
     print(f"  visual classifier on day 2's last {len(report['visual_test_frames'])} labelled frames (per patch):")
     for key, label in (("manual", "trained on the start of day 2"), ("manual_prior_data_set", "trained on day 1 (a)")):

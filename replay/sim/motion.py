@@ -127,7 +127,7 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     S = np.empty(n_max)
     inv_step = 1.0 / PROFILE_STEP_M
     n = 0
-    pitch_l, s_l = pitch_prof.tolist(), s_prof.tolist()
+    s_l = s_prof.tolist()
     cosp = np.cos(pitch_prof).tolist()
     last = xs.size - 1
     while True:
