@@ -26,6 +26,8 @@ import cv2
 import numpy as np
 from scipy import sparse
 
+from classifiers.patches import patch_means as _patch_means
+
 __all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "lbp_histograms", "lbp_patch_histograms",
            "context_means",
            "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
@@ -71,23 +73,12 @@ def lbp_codes(gray, radius_px: int) -> np.ndarray:
 
 def patch_means(field, patch_index, n_patches: int) -> np.ndarray:
     """(n_patches, d) mean of an (H, W, d) field over each patch's pixels (-1: no patch);
-    NaN rows for patches without pixels."""
+    NaN rows for patches without pixels (:func:`classifiers.patches.patch_means`)."""
     f = np.asarray(field)
     if f.ndim != 3:
         raise ValueError(f"field must be (H, W, d); got shape {f.shape}")
-    idx = _check_index(patch_index, f.shape[:2])
-    flat = f.reshape(-1, f.shape[2])
-    use = idx >= 0
-    if not use.all():
-        flat, idx = flat[use], idx[use]
-    counts = np.bincount(idx, minlength=n_patches).astype(np.float64)
-    out = np.empty((n_patches, f.shape[2]))
-    for j in range(f.shape[2]):  # one pass per feature channel
-        out[:, j] = np.bincount(idx, weights=flat[:, j].astype(np.float64), minlength=n_patches)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        out /= counts[:, None]
-    out[counts == 0] = np.nan
-    return out
+    _check_index(patch_index, f.shape[:2])
+    return _patch_means(f, np.asarray(patch_index), n_patches)
 
 
 def _one_hot(codes, n_codes) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 
 from classifiers.jit import jit
 
-__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_feature_statistics"]
+__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_means", "patch_feature_statistics"]
 
 
 def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np.ndarray:
@@ -129,12 +129,10 @@ def tile_patch_index(height_px: int, width_px: int, patch_px: int, drop_partial:
     return index.astype(np.int64), (n_rows, n_cols)
 
 
-def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarray:
-    """(n_patches, 2 d) per-patch mean and standard deviation of (H, W, d) pixel features.
-
-    Columns ``[mean_0 .. mean_{d-1}, std_0 .. std_{d-1}]`` (population std); NaN rows for
-    patches without pixels. Pixels with index -1 are ignored. Vectorised with ``np.bincount``.
-    """
+def patch_means(features, patch_index, n_patches: int, squared: bool = False) -> np.ndarray:
+    """(n_patches, d) mean over each patch's pixels of (..., d) pixel features (or, with
+    ``squared``, of their squares, in float64); pixels with index -1 are ignored; NaN rows for
+    patches without pixels. Vectorised with ``np.bincount``."""
     f = np.asarray(features)
     idx = np.asarray(patch_index)
     if f.ndim < 2 or f.shape[:-1] != idx.shape:
@@ -146,13 +144,22 @@ def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarra
     if not use.all():
         f, idx = f[use], idx[use]
     counts = np.bincount(idx, minlength=n_patches).astype(np.float64)
-    safe = np.maximum(counts, 1.0)
-    out = np.empty((n_patches, 2 * d))
-    for j in range(d):
+    out = np.empty((n_patches, d))
+    for j in range(d):  # one pass per feature channel
         col = f[:, j].astype(np.float64)
-        mean = np.bincount(idx, weights=col, minlength=n_patches) / safe
-        mean_sq = np.bincount(idx, weights=col * col, minlength=n_patches) / safe
-        out[:, j] = mean
-        out[:, d + j] = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
+        out[:, j] = np.bincount(idx, weights=col * col if squared else col, minlength=n_patches)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out /= counts[:, None]
     out[counts == 0] = np.nan
     return out
+
+
+def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarray:
+    """(n_patches, 2 d) per-patch mean and standard deviation of (H, W, d) pixel features.
+
+    Columns ``[mean_0 .. mean_{d-1}, std_0 .. std_{d-1}]`` (population std); NaN rows for
+    patches without pixels. Pixels with index -1 are ignored.
+    """
+    mean = patch_means(features, patch_index, n_patches)
+    mean_sq = patch_means(features, patch_index, n_patches, squared=True)
+    return np.hstack([mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))])
