@@ -208,8 +208,10 @@ def _is_real(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def standardisation(X: np.ndarray, standardize: bool = True, gamma="scale") -> tuple[np.ndarray, np.ndarray, float]:
-    """Feature mean and scale (constant features get scale 1) and the kernel gamma they imply.
+def standardisation(X: np.ndarray, standardize: bool = True,
+                    gamma="scale") -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Feature mean and scale (constant features get scale 1), the kernel gamma they imply,
+    and the standardised X itself (computed once: the scale rule needs it anyway).
 
     ``gamma="scale"`` is scikit-learn's rule, 1 / (n_features * variance of the standardised X).
     Shared by the model and by anything that must train an equivalent one (the search backends).
@@ -222,10 +224,11 @@ def standardisation(X: np.ndarray, standardize: bool = True, gamma="scale") -> t
     else:
         mean = np.zeros(X.shape[1])
         scale = np.ones(X.shape[1])
+    Xs = (X - mean) / scale
     if gamma == "scale":
-        var = ((X - mean) / scale).var()
-        return mean, scale, float(1.0 / (X.shape[1] * var)) if var > 0 else 1.0
-    return mean, scale, float(gamma)
+        var = Xs.var()
+        return mean, scale, float(1.0 / (X.shape[1] * var)) if var > 0 else 1.0, Xs
+    return mean, scale, float(gamma), Xs
 
 
 class LibsvmClassifier:
@@ -410,8 +413,7 @@ class LibsvmClassifier:
         index = {label: i for i, label in enumerate(classes.tolist())}
         y_idx = np.fromiter((index[label] for label in y.tolist()), dtype=np.int64, count=y.shape[0])
 
-        mean, scale, gamma = standardisation(X, self.standardize, self.gamma)
-        Xs = (X - mean) / scale
+        mean, scale, gamma, Xs = standardisation(X, self.standardize, self.gamma)
 
         # Stable sort by class so that LIBSVM's labels (order of first appearance) are 0..k-1.
         order = np.argsort(y_idx, kind="stable")

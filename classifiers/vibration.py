@@ -440,8 +440,7 @@ class VibrationClassifier:
 
         from classifiers.svm import standardisation
 
-        mean, scale, gamma = standardisation(X_train, True, self.gamma)
-        Xs = (X_train - mean) / scale
+        mean, scale, gamma, Xs = standardisation(X_train, True, self.gamma)
         svc = SVC(kernel=self.kernel, degree=int(self.degree), C=C, gamma=gamma, coef0=coef0,
                   tol=1e-3, cache_size=200, decision_function_shape="ovo")
         svc.fit(Xs, y_train)
