@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["CameraModel", "RoverGeometry", "rotation_rpy", "T_world_body_from_pose"]
+__all__ = ["CameraModel", "RoverGeometry", "R_BODY_OPTICAL", "T_body_camera_from_mount", "rotation_rpy",
+           "T_world_body_from_pose"]
 
 
 def rotation_rpy(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarray:
@@ -26,6 +27,20 @@ def rotation_rpy(roll_rad: float, pitch_rad: float, yaw_rad: float) -> np.ndarra
     Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     return Rz @ Ry @ Rx
+
+
+
+R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+"""Rotation from an OpenCV optical frame (x right, y down, z forward) to the body frame (x
+forward, y left, z up) for a camera looking straight ahead."""
+
+
+def T_body_camera_from_mount(xyz_m, pitch_down_deg: float = 0.0, yaw_left_deg: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
+    """Camera-to-body transform for a forward camera at ``xyz_m`` pitched down / yawed left."""
+    T = np.eye(4)
+    T[:3, :3] = rotation_rpy(np.radians(roll_deg), -np.radians(pitch_down_deg), np.radians(yaw_left_deg)) @ R_BODY_OPTICAL
+    T[:3, 3] = np.asarray(xyz_m, dtype=float)
+    return T
 
 
 def T_world_body_from_pose(x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad) -> np.ndarray:

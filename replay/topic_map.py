@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from agent.rover import TORTOISE, RoverGeometry
+from agent.rover import R_BODY_OPTICAL, TORTOISE, RoverGeometry, T_body_camera_from_mount  # noqa: F401 (re-exported)
 
 __all__ = [
     "TopicMapError",
@@ -56,10 +56,6 @@ IMU_AXES = tuple(f"{q}.{a}" for q in ("linear_acceleration", "angular_velocity")
 """Fields of ``sensor_msgs/Imu`` usable as vibration channels."""
 
 IMU_ROLES = ("tilt", "heading", "vibration")
-
-R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-"""Rotation from an OpenCV optical frame (x right, y down, z forward) to the body frame (x
-forward, y left, z up) for a camera looking straight ahead."""
 
 _TOP_KEYS = {
     "format", "terrain_names", "stamps", "typestore", "telemetry_hz", "telemetry_fill",
@@ -227,16 +223,6 @@ def _matrix4(src, key, value) -> np.ndarray:
         raise _err(src, key, "must hold a rotation (orthonormal, det +1) in its top-left 3x3", show_got=False)
     if not np.allclose(T[3], [0, 0, 0, 1]):
         raise _err(src, key, "must have a last row of [0, 0, 0, 1]", show_got=False)
-    return T
-
-
-def T_body_camera_from_mount(xyz_m, pitch_down_deg: float = 0.0, yaw_left_deg: float = 0.0, roll_deg: float = 0.0) -> np.ndarray:
-    """Camera-to-body transform for a forward camera at ``xyz_m`` pitched down / yawed left."""
-    from agent.rover import rotation_rpy
-
-    T = np.eye(4)
-    T[:3, :3] = rotation_rpy(np.radians(roll_deg), -np.radians(pitch_down_deg), np.radians(yaw_left_deg)) @ R_BODY_OPTICAL
-    T[:3, 3] = np.asarray(xyz_m, dtype=float)
     return T
 
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from agent.rover import CameraModel, rotation_rpy
+from agent.rover import CameraModel, T_body_camera_from_mount
 from replay.sim.lighting import Lighting, kelvin_to_rgb
 from replay.sim.textures import DetailTextures
 
@@ -35,12 +35,7 @@ def make_camera(width_px: int = 640, height_px: int = 480, fx_at_640_px: float =
                 tilt_deg: float = CAMERA_TILT_DEG) -> CameraModel:
     """Forward mast camera: optical centre 0.9 m above the ground, tilted down ``tilt_deg``."""
     f = fx_at_640_px * width_px / 640.0
-    # camera axes in body coordinates for a level camera: z_c -> x_b, x_c -> -y_b, y_c -> -z_b
-    R0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-    R = rotation_rpy(0.0, -np.radians(tilt_deg), 0.0) @ R0  # nose-down pitch of the camera
-    T = np.eye(4)
-    T[:3, :3] = R
-    T[:3, 3] = (CAMERA_X_M, 0.0, MAST_HEIGHT_M)
+    T = T_body_camera_from_mount((CAMERA_X_M, 0.0, MAST_HEIGHT_M), pitch_down_deg=tilt_deg)
     return CameraModel(width_px=width_px, height_px=height_px, fx_px=f, fy_px=f,
                        cx_px=(width_px - 1) / 2.0, cy_px=(height_px - 1) / 2.0, T_body_camera=T)
 
