@@ -45,3 +45,15 @@ def test_events_validate_shapes():
     assert chunk.samples.shape == (50, 1) and chunk.duration_s == 0.5
     with pytest.raises(ValueError):
         chunk.samples[0, 0] = 1.0
+
+
+def test_camera_mount_transform_points_the_optical_axis_forward_and_down():
+    import numpy as np
+
+    from agent.rover import T_body_camera_from_mount
+
+    T = T_body_camera_from_mount((0.3, 0.0, 0.9), pitch_down_deg=30.0)
+    z_optical_in_body = T[:3, :3] @ [0.0, 0.0, 1.0]
+    np.testing.assert_allclose(z_optical_in_body, [np.cos(np.radians(30)), 0.0, -np.sin(np.radians(30))], atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3] @ [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], atol=1e-12)  # image x = body right
+    np.testing.assert_allclose(T[:3, 3], [0.3, 0.0, 0.9])
