@@ -475,6 +475,8 @@ class VisualClassifier:
             "svms": {m: s.get_state() for m, s in self.svms_.items()},
             "mode_classes": {m: c.tolist() for m, c in self.mode_classes_.items()},
             "n_samples": self.n_samples_,
+            # how it was trained (data, patch rule, options), as the caller recorded it
+            "training_info": getattr(self, "training_info_", {}),
         }
 
     @classmethod
@@ -490,6 +492,7 @@ class VisualClassifier:
         model.svms_ = {m: LibsvmClassifier.from_state(s) for m, s in state["svms"].items()}
         model.mode_classes_ = {m: np.asarray(c, dtype=np.int64) for m, c in state["mode_classes"].items()}
         model.n_samples_ = state["n_samples"]
+        model.training_info_ = state.get("training_info", {})
         model._compile()
         return model
 

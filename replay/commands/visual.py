@@ -365,7 +365,7 @@ def _train(args) -> int:
         "prior_weight": args.prior_weight, "neighbour_weight": args.neighbour_weight,
         "feature_params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in feature_params.items()},
     }
-    _save(model, args.out)
+    model.save(args.out)
     counts = ", ".join(f"{m}: {sum(c.values())}" for m, c in model.n_samples_.items())
     print(f"trained modes {', '.join(model.trained_modes_)} on {counts} samples; wrote {args.out}")
     return 0
@@ -381,29 +381,12 @@ def _ints(text, option):
     return values
 
 
-def _save(model, path):
-    from classifiers.persistence import save_state
-
-    state = model.get_state()
-    state["training_info"] = getattr(model, "training_info_", {})
-    save_state(path, "VisualClassifier", state)
-
-
-def _load(path):
-    from classifiers.persistence import load_state
-    from classifiers.visual import VisualClassifier
-
-    state = load_state(path, "VisualClassifier")
-    model = VisualClassifier.from_state(state)
-    model.training_info_ = state.get("training_info", {})
-    return model
-
-
 def _evaluate(args) -> int:
     from replay import visual_data as vd
+    from classifiers.visual import VisualClassifier
     from replay.evaluation import classification_metrics, save_confusion_png, save_roc_png
 
-    model = _load(args.model)
+    model = VisualClassifier.load(args.model)
     info = model.training_info_
     classes = list(model.classes_)
     patch_px = args.patch_px or info.get("patch_px", 32)
@@ -490,11 +473,12 @@ def _predict(args) -> int:
     import cv2
 
     from classifiers.persistence import atomic_path
+    from classifiers.visual import VisualClassifier
     from replay import visual_data as vd
 
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
-    model = _load(args.model)
+    model = VisualClassifier.load(args.model)
     patch_px = args.patch_px or model.training_info_.get("patch_px", 32)
     items = vd.find_images(args.images, None, require_labels=False)
     args.out.mkdir(parents=True, exist_ok=True)

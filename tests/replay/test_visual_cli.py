@@ -222,9 +222,9 @@ def test_patch_texture_with_lbp_context_and_neighbours_on_grayscale_images_and_a
                  "--patch-kernel", "rbf", "--patch-lbp-radii", "1,2", "--patch-context-px", "16",
                  "--neighbour-weight", "0.5", "--samples-per-class", "40", "--out", str(model)]) == 0
     capsys.readouterr()
-    from replay.commands.visual import _load
+    from classifiers.visual import VisualClassifier
 
-    m = _load(model)
+    m = VisualClassifier.load(model)
     assert m.feature_params_["lbp_radii_px"] == (1, 2) and m.feature_params_["context_px"] == 16
     assert m.neighbour_weight == 0.5 and m.training_info_["neighbour_weight"] == 0.5
     assert main(["visual", "evaluate", "--model", str(model), *common, "--json"]) == 0
