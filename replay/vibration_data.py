@@ -146,10 +146,7 @@ def sources_from_log(path, labels_csv=None) -> list[Source]:
     fs = log.vibration_fs_hz
     t0 = float(log.manifest["vibration"]["t0_s"])
 
-    def read(i0, i1, _log=log):
-        return _log.vibration_samples(i0, i1)
-
-    return [Source(str(path), str(path), fs, tuple(log.vibration_channels), log.n_vibration_samples, read,
+    return [Source(str(path), str(path), fs, tuple(log.vibration_channels), log.n_vibration_samples, log.vibration_samples,
                    t0, intervals, {}, [] if intervals else [f"{path}: no ground truth or labels; windows unlabelled"])]
 
 

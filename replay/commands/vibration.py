@@ -19,6 +19,7 @@ from tqdm import tqdm
 from classifiers.persistence import atomic_path
 from classifiers.vibration import UNKNOWN, VibrationClassifier, class_index, gate, grouped_folds
 from classifiers.vibration_features import PAPER_BAND_HZ
+from replay.vibration_data import STRADDLE_POLICIES
 
 NAME = "vibration"
 HELP = "train, evaluate, cross-validate and apply the vibration terrain classifier"
@@ -42,7 +43,7 @@ def _floats(text: str) -> tuple[float, ...]:
 def _add_data(p):
     p.add_argument("data", nargs="+", metavar="DATA", help="traverse log folder(s) or labelled recording folder(s)")
     p.add_argument("--labels", metavar="CSV", help="labels CSV t_start_s,t_end_s,terrain for a single DATA log (overrides its ground truth)")
-    p.add_argument("--straddle", choices=("drop", "majority"), default="drop",
+    p.add_argument("--straddle", choices=STRADDLE_POLICIES, default="drop",
                    help="windows across a terrain transition: leave unlabelled (drop) or label by majority")
 
 
@@ -310,7 +311,9 @@ def cross_validate(clf: VibrationClassifier, table, n_folds: int, seed: int, pro
     classes = np.array(sorted(set(table.y.tolist())))
     proba = np.zeros((table.y.size, classes.size))
     per_fold = []
+    fold_of = np.empty(table.y.size, dtype=np.int64)
     for f, test in enumerate(folds):
+        fold_of[test] = f
         train = np.setdiff1d(np.arange(table.y.size), test)
         model = VibrationClassifier(**clf.get_params()).fit(table.X[train], table.y[train], groups=table.groups[train])
         p = model.predict_proba(table.X[test])
@@ -324,9 +327,6 @@ def cross_validate(clf: VibrationClassifier, table, n_folds: int, seed: int, pro
         })
         if progress is not None:
             progress.update(1)
-    fold_of = np.empty(table.y.size, dtype=np.int64)
-    for f, test in enumerate(folds):
-        fold_of[test] = f
     return {"classes": classes, "proba": proba, "folds": per_fold, "fold_of_window": fold_of}
 
 
