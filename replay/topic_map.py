@@ -211,6 +211,11 @@ def _entry(src: str, key: str, value, allowed_options: set) -> tuple[str, dict]:
     raise _err(src, key, "must be a topic name or a mapping with 'topic:'", value)
 
 
+def _is_rotation(R: np.ndarray) -> bool:
+    """Orthonormal with determinant +1, to the precision of hand-written matrices."""
+    return bool(np.allclose(R @ R.T, np.eye(3), atol=1e-4) and np.isclose(np.linalg.det(R), 1.0, atol=1e-4))
+
+
 def _matrix4(src, key, value) -> np.ndarray:
     try:
         T = np.array(value, dtype=float)
@@ -219,7 +224,7 @@ def _matrix4(src, key, value) -> np.ndarray:
     if T.shape != (4, 4) or not np.all(np.isfinite(T)):
         raise _err(src, key, "must be a 4x4 list of finite numbers (row-major)", value)
     R = T[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or not np.isclose(np.linalg.det(R), 1.0, atol=1e-4):
+    if not _is_rotation(R):
         raise _err(src, key, "must hold a rotation (orthonormal, det +1) in its top-left 3x3", show_got=False)
     if not np.allclose(T[3], [0, 0, 0, 1]):
         raise _err(src, key, "must have a last row of [0, 0, 0, 1]", show_got=False)
@@ -389,8 +394,7 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
                 R = np.array(o["R_body_imu"], dtype=float)
             except (TypeError, ValueError):
                 R = np.zeros(0)
-            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) \
-                    or not np.isclose(np.linalg.det(R), 1.0, atol=1e-4):
+            if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not _is_rotation(R):
                 raise _err(src, "imu.R_body_imu", "must be a 3x3 rotation matrix (columns: the IMU's x, y, z axes in the body frame)", o["R_body_imu"])
         if (not isinstance(roles, list) or not roles or any(r not in IMU_ROLES for r in roles)
                 or len(set(roles)) != len(roles)):
