@@ -9,7 +9,10 @@ rule, per-patch moments) is written as plain loops and compiled by numba:
 * ``error_model="numpy"``: a float division by zero gives inf/NaN as in numpy instead of raising
   — without it every division carries a check and no loop is vectorised (measured 3-4x);
 * no ``fastmath``: operations keep IEEE semantics and their order, so results are the same on
-  every run and agree with the numpy/LIBSVM definitions to rounding.
+  every run and agree with the numpy/LIBSVM definitions to rounding. The one exception is
+  opt-in (``fma=True``): LLVM may fuse ``a * b + c`` into one fused multiply-add (fastmath's
+  ``contract`` flag alone: one rounding instead of two, deterministic on a given machine), for
+  sums of products such as the quadratic decision values, which BLAS computed with FMA too.
 """
 
 from __future__ import annotations
@@ -19,6 +22,12 @@ import numba
 __all__ = ["jit"]
 
 
-def jit(function):
-    """Compile ``function`` with the project's numba settings (see module docstring)."""
-    return numba.njit(cache=True, error_model="numpy", nogil=True)(function)
+def jit(function=None, *, fma: bool = False):
+    """Compile ``function`` with the project's numba settings (see module docstring); use as
+    ``@jit`` or ``@jit(fma=True)``."""
+    options = dict(cache=True, error_model="numpy", nogil=True)
+    if fma:
+        options["fastmath"] = {"contract"}
+    if function is None:
+        return numba.njit(**options)
+    return numba.njit(**options)(function)

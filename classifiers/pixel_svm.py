@@ -9,9 +9,13 @@ features, so every pairwise decision value collapses to
 with ``A_p = gamma^2 sum_s w_sp sv_s sv_s^T``, ``b_p = 2 gamma coef0 sum_s w_sp sv_s`` and
 ``c_p = coef0^2 sum_s w_sp - rho_p`` (``w`` = :meth:`LibsvmClassifier.pair_weights`). A linear
 kernel (or a degree-1 polynomial) collapses to ``b_p^T z + c_p``. The cost per pixel is then
-independent of the number of support vectors: one matrix product (BLAS) of the pair
-coefficients with the rows ``[z, 1, z_i z_j (i <= j)]``, or, from 6 features on, of the stacked
-``[A_p; b_p^T]`` with z followed by ``z^T (A_p z)`` (less memory traffic), in float64.
+independent of the number of support vectors. Up to 10 features (colour, texture) it is a
+compiled loop specialised for the number of features and pairs, fully unrolled so that the
+standardised features of a vector of pixels stay in registers: ``c_p + sum_i z_i (b_pi +
+sum_{j >= i} A'_pij z_j)`` (``A'`` the upper triangle, off-diagonal terms doubled), 54 fused
+multiply-adds per pair and pixel for 9 features. Above that it is a matrix product (BLAS) per
+block of pixels: the pair coefficients times ``[z, 1]`` for a linear kernel, or the stacked
+``[A_p; b_p^T]`` times z followed by ``z^T (A_p z)`` for a quadratic one. All in float64.
 
 Probabilities follow LIBSVM's ``svm_predict_probability`` exactly: Platt sigmoids per pair
 (``r = 1 / (1 + exp(A f + B))``, the Platt parameters folded into the coefficients, clipped to
@@ -32,41 +36,75 @@ from classifiers.svm import LibsvmClassifier, class_pairs
 __all__ = ["PixelSVM", "compilable", "couple_pairwise"]
 
 _CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in the L2 cache
-_BLOCK = 128  # pixels per block of decision values: the stacked products (30 x 128 x 8 B) stay in L1
+_BLOCK = 128  # pixels per block of the BLAS path: its stacked products stay in the L1 cache
 _COUPLE_BLOCK = 64  # pixels iterated together by the coupling: a few vector registers wide
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
-_STACKED_MIN_FEATURES = 6  # quadratic kernels on this many features use the stacked form
+_UNROLLED_MAX_FEATURES = 10  # up to this many features: the unrolled loop (above, LLVM stops unrolling it)
+_UNROLLED_BLOCK = 256  # pixels standardised at a time by the unrolled loop (9 x 256 x 8 B in L1)
 
 
-@jit
-def _fill_rows(X, start, m, mean, inv_scale, quadratic, rows):
-    """``rows[:, :m]`` = ``[z, 1, z_i z_j (i <= j)]`` of samples ``start .. start + m`` of X."""
-    d = X.shape[1]
-    for i in range(d):  # contiguous reads for feature-major X (the feature images' layout)
-        mu = mean[i]
-        s = inv_scale[i]
-        for b in range(m):
-            rows[i, b] = (X[start + b, i] - mu) * s
-    for b in range(m):
-        rows[d, b] = 1.0
-    if quadratic:
-        o = d + 1
-        for i in range(d):
-            for j in range(i, d):
+def _make_unrolled_forms(D: int, P: int, QUADRATIC: bool):
+    """The compiled decision-value loop for D features and P pairs (``D``, ``P``, ``QUADRATIC``
+    are compile-time constants of the closure, so LLVM unrolls the sums over features)."""
+    DD = D * D
+
+    @jit(fma=True)
+    def unrolled_forms(X, mean, inv_scale, quad, lin, const, out):
+        """``out`` (P, n) = ``const_p + sum_i z_i (lin_pi + sum_{j >= i} quad_pij z_j)`` for the
+        rows of X, ``quad`` (P D D,) the upper-triangular coefficients (off-diagonal doubled)."""
+        n = X.shape[0]
+        z = np.empty((D, _UNROLLED_BLOCK))
+        for start in range(0, n, _UNROLLED_BLOCK):
+            m = min(_UNROLLED_BLOCK, n - start)
+            for i in range(D):  # contiguous reads for feature-major X
+                mu = mean[i]
+                s = inv_scale[i]
                 for b in range(m):
-                    rows[o, b] = rows[i, b] * rows[j, b]
-                o += 1
+                    z[i, b] = (X[start + b, i] - mu) * s
+            for p in range(P):
+                f = out[p, start:start + m]
+                c = const[p]
+                for b in range(m):  # vectorised over pixels; the loops over i and j unrolled
+                    acc = c
+                    for i in range(D):
+                        t = lin[p * D + i]
+                        if QUADRATIC:
+                            for j in range(D):
+                                if j >= i:
+                                    t += quad[p * DD + i * D + j] * z[j, b]
+                        acc += z[i, b] * t
+                    f[b] = acc
+
+    return unrolled_forms
+
+
+_unrolled_forms_cache: dict = {}
+
+
+def _unrolled_forms(d: int, n_pairs: int, quadratic: bool):
+    """The unrolled loop for this shape, built once per process (compiled once per machine)."""
+    key = (int(d), int(n_pairs), bool(quadratic))
+    if key not in _unrolled_forms_cache:
+        _unrolled_forms_cache[key] = _make_unrolled_forms(*key)
+    return _unrolled_forms_cache[key]
 
 
 @jit
-def _linear_forms(X, mean, inv_scale, coef, quadratic, out):
-    """``out`` (P, n) = ``coef @ [z, 1, z_i z_j]`` for every row of X, in cache-sized blocks."""
-    n = X.shape[0]
-    rows = np.empty((coef.shape[1], _BLOCK))
+def _linear_forms(X, mean, inv_scale, coef, out):
+    """``out`` (P, n) = ``coef @ [z, 1]`` for every row of X, in cache-sized blocks (linear
+    kernels on more than ``_UNROLLED_MAX_FEATURES`` features)."""
+    n, d = X.shape
+    rows = np.empty((d + 1, _BLOCK))
     part = np.empty((coef.shape[0], _BLOCK))
     for start in range(0, n, _BLOCK):
         m = min(_BLOCK, n - start)
-        _fill_rows(X, start, m, mean, inv_scale, quadratic, rows)
+        for i in range(d):  # contiguous reads for feature-major X (the feature images' layout)
+            mu = mean[i]
+            s = inv_scale[i]
+            for b in range(m):
+                rows[i, b] = (X[start + b, i] - mu) * s
+        for b in range(m):
+            rows[d, b] = 1.0
         if m == _BLOCK:
             np.dot(coef, rows, part)
             out[:, start:start + m] = part
@@ -78,9 +116,9 @@ def _linear_forms(X, mean, inv_scale, coef, quadratic, out):
 def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
     """``out`` (P, n) = ``const_p + b_p^T z + z^T A_p z`` for every row of X, with ``stack`` =
     ``[A_0; ..; A_{P-1}; b_0^T; ..; b_{P-1}^T]`` ((P d + P, d)): one matrix product per block
-    gives every ``A_p z`` and ``b_p^T z``, then ``z^T (A_p z)`` in one pass. For larger d this
-    moves less memory than the rows of all ``z_i z_j`` products (d = 9, 3 pairs: 30 product rows
-    and 9 of z instead of 55)."""
+    gives every ``A_p z`` and ``b_p^T z``, then ``z^T (A_p z)`` in one pass (quadratic kernels
+    on more than ``_UNROLLED_MAX_FEATURES`` features; less memory traffic than the rows of all
+    ``z_i z_j`` products)."""
     n, d = X.shape
     P = const.shape[0]
     z = np.empty((d, _BLOCK))
@@ -404,19 +442,20 @@ class PixelSVM:
         self.c_ = np.asarray(c, dtype=np.float64)
         self.probA_ = np.asarray(classifier.probA_, dtype=np.float64)
         self.probB_ = np.asarray(classifier.probB_, dtype=np.float64)
-        # f = coef @ [z, 1, z_i z_j for i <= j] (z_i z_j twice for i < j: A is symmetric)
-        rows = [self.b_.T, self.c_[:, None]]
-        if A is not None:
-            iu, ju = np.triu_indices(d)
-            rows.append(A[:, iu, ju] * np.where(iu == ju, 1.0, 2.0))
-        self._coef = np.ascontiguousarray(np.concatenate(rows, axis=1))  # (P, n_rows)
-        # Platt's A f + B folded in: the same product gives the sigmoid's argument
-        platt = self._coef * self.probA_[:, None]
-        platt[:, d] += self.probB_
-        self._platt_coef = np.ascontiguousarray(platt)
-        # from 6 features on, the stacked form of the quadratic is cheaper (docs/visual.md)
-        self._stacked = A is not None and d >= _STACKED_MIN_FEATURES
-        if self._stacked:
+        # up to 10 features: the unrolled loop, with the coefficients as flat arrays
+        self._unrolled = d <= _UNROLLED_MAX_FEATURES
+        if self._unrolled:
+            upper = np.zeros((P, d, d)) if A is None else np.triu(2.0 * A) - A * np.eye(d)
+            lin = self.b_.T
+            self._flat = tuple(np.ascontiguousarray(a).ravel() for a in (upper, lin, self.c_))
+            self._platt_flat = tuple(np.ascontiguousarray(a).ravel() for a in (
+                upper * self.probA_[:, None, None], lin * self.probA_[:, None], self.c_ * self.probA_ + self.probB_))
+        elif A is None:  # f = coef @ [z, 1]; Platt's A f + B folded in: the same product gives its argument
+            self._coef = np.ascontiguousarray(np.concatenate([self.b_.T, self.c_[:, None]], axis=1))
+            platt = self._coef * self.probA_[:, None]
+            platt[:, d] += self.probB_
+            self._platt_coef = np.ascontiguousarray(platt)
+        else:  # the stacked form [A_p; b_p^T]
             self._stack = np.ascontiguousarray(np.concatenate([A.reshape(P * d, d), self.b_.T], axis=0))
             self._platt_stack = np.ascontiguousarray(np.concatenate(
                 [(A * self.probA_[:, None, None]).reshape(P * d, d), self.b_.T * self.probA_[:, None]], axis=0))
@@ -437,12 +476,14 @@ class PixelSVM:
 
     def _forms(self, X, platt: bool, out) -> None:
         """``out`` (P, n) = decision values f (or Platt's ``A f + B``) of the rows of X."""
-        if self._stacked:
+        if self._unrolled:
+            kernel = _unrolled_forms(self.n_features_in_, self.n_pairs_, self.A_ is not None)
+            kernel(X, self.mean_, self.inv_scale_, *(self._platt_flat if platt else self._flat), out)
+        elif self.A_ is None:
+            _linear_forms(X, self.mean_, self.inv_scale_, self._platt_coef if platt else self._coef, out)
+        else:
             stack, const = (self._platt_stack, self._platt_const) if platt else (self._stack, self.c_)
             _stacked_quadratic_forms(X, self.mean_, self.inv_scale_, stack, const, out)
-        else:
-            coef = self._platt_coef if platt else self._coef
-            _linear_forms(X, self.mean_, self.inv_scale_, coef, self.A_ is not None, out)
 
     def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
         """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding.

@@ -13,9 +13,9 @@ def blobs(k, d, n=60, seed=0):
 
 @pytest.mark.parametrize(
     "kernel,degree,k,d",
-    # d >= 6: the stacked form of the quadratic; d < 6: the rows of z_i z_j products
+    # d <= 10: the unrolled loop specialised per (d, pairs); d > 10: BLAS (stacked quadratic, linear rows)
     [("poly", 2, 3, 9), ("poly", 2, 3, 4), ("poly", 2, 4, 4), ("poly", 2, 4, 6), ("poly", 2, 2, 9),
-     ("linear", 1, 3, 4), ("poly", 1, 3, 9)],
+     ("poly", 2, 3, 10), ("linear", 1, 3, 4), ("poly", 1, 3, 9), ("poly", 2, 3, 12), ("linear", 1, 4, 12)],
 )
 def test_probabilities_equal_libsvm(kernel, degree, k, d):
     X, y = blobs(k, d)
