@@ -43,6 +43,24 @@ _UNROLLED_MAX_FEATURES = 10  # up to this many features: the unrolled loop (abov
 _UNROLLED_BLOCK = 256  # pixels standardised at a time by the unrolled loop (9 x 256 x 8 B in L1)
 
 
+@jit
+def _standardise(X, start, m, mean, inv_scale, z, nan):
+    """``z[:, :m]`` = standardised rows ``start .. start + m`` of X (contiguous reads for
+    feature-major X, the feature images' layout), and ``nan[:m]`` = 0 for a row whose features
+    are all finite, NaN otherwise (added to its decision values, so that a non-finite feature
+    gives NaN probabilities: an infinite one would otherwise give a clipped, finite one)."""
+    d = X.shape[1]
+    for b in range(m):
+        nan[b] = 0.0
+    for i in range(d):
+        mu = mean[i]
+        s = inv_scale[i]
+        for b in range(m):
+            v = (X[start + b, i] - mu) * s
+            z[i, b] = v
+            nan[b] += v * 0.0
+
+
 def _make_unrolled_forms(D: int, P: int, QUADRATIC: bool):
     """The compiled decision-value loop for D features and P pairs (``D``, ``P``, ``QUADRATIC``
     are compile-time constants of the closure, so LLVM unrolls the sums over features)."""
@@ -51,21 +69,19 @@ def _make_unrolled_forms(D: int, P: int, QUADRATIC: bool):
     @jit(fma=True)
     def unrolled_forms(X, mean, inv_scale, quad, lin, const, out):
         """``out`` (P, n) = ``const_p + sum_i z_i (lin_pi + sum_{j >= i} quad_pij z_j)`` for the
-        rows of X, ``quad`` (P D D,) the upper-triangular coefficients (off-diagonal doubled)."""
+        rows of X, ``quad`` (P D D,) the upper-triangular coefficients (off-diagonal doubled);
+        NaN for rows with a non-finite feature."""
         n = X.shape[0]
         z = np.empty((D, _UNROLLED_BLOCK))
+        nan = np.empty(_UNROLLED_BLOCK)
         for start in range(0, n, _UNROLLED_BLOCK):
             m = min(_UNROLLED_BLOCK, n - start)
-            for i in range(D):  # contiguous reads for feature-major X
-                mu = mean[i]
-                s = inv_scale[i]
-                for b in range(m):
-                    z[i, b] = (X[start + b, i] - mu) * s
+            _standardise(X, start, m, mean, inv_scale, z, nan)
             for p in range(P):
                 f = out[p, start:start + m]
                 c = const[p]
                 for b in range(m):  # vectorised over pixels; the loops over i and j unrolled
-                    acc = c
+                    acc = c + nan[b]
                     for i in range(D):
                         t = lin[p * D + i]
                         if QUADRATIC:
@@ -96,15 +112,12 @@ def _linear_forms(X, mean, inv_scale, coef, out):
     n, d = X.shape
     rows = np.empty((d + 1, _BLOCK))
     part = np.empty((coef.shape[0], _BLOCK))
+    nan = np.empty(_BLOCK)
     for start in range(0, n, _BLOCK):
         m = min(_BLOCK, n - start)
-        for i in range(d):  # contiguous reads for feature-major X (the feature images' layout)
-            mu = mean[i]
-            s = inv_scale[i]
-            for b in range(m):
-                rows[i, b] = (X[start + b, i] - mu) * s
+        _standardise(X, start, m, mean, inv_scale, rows, nan)
         for b in range(m):
-            rows[d, b] = 1.0
+            rows[d, b] = 1.0 + nan[b]  # NaN for a row with a non-finite feature
         if m == _BLOCK:
             np.dot(coef, rows, part)
             out[:, start:start + m] = part
@@ -123,13 +136,10 @@ def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
     P = const.shape[0]
     z = np.empty((d, _BLOCK))
     y = np.empty((stack.shape[0], _BLOCK))
+    nan = np.empty(_BLOCK)
     for start in range(0, n, _BLOCK):
         m = min(_BLOCK, n - start)
-        for i in range(d):  # contiguous reads for feature-major X
-            mu = mean[i]
-            s = inv_scale[i]
-            for b in range(m):
-                z[i, b] = (X[start + b, i] - mu) * s
+        _standardise(X, start, m, mean, inv_scale, z, nan)
         if m == _BLOCK:
             np.dot(stack, z, y)
         else:
@@ -139,7 +149,7 @@ def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
             c = const[p]
             lin = P * d + p
             for b in range(m):
-                f[b] = c + y[lin, b]
+                f[b] = c + y[lin, b] + nan[b]
             for i in range(d):
                 row = p * d + i
                 for b in range(m):
@@ -268,9 +278,10 @@ def _couple3(x, from_exp, out):
                 p1[b] = P1 * inv
                 p2[b] = P2 * inv
         for b in range(m):
-            out[0, start + b] = p0[b]
-            out[1, start + b] = p1[b]
-            out[2, start + b] = p2[b]
+            nan = (Q00[b] + Q11[b] + Q22[b]) * 0.0  # NaN where an input was NaN (+0 otherwise)
+            out[0, start + b] = p0[b] + nan
+            out[1, start + b] = p1[b] + nan
+            out[2, start + b] = p2[b] + nan
 
 
 @jit
@@ -356,9 +367,14 @@ def _couple_general(r, k, pair_i, pair_j, out):
                     for b in range(m):
                         Qp[j, b] = (Qp[j, b] + diff[b] * Q[t, j, b]) * inv[b]
                         p[j, b] *= inv[b]
+        for b in range(m):
+            pQp[b] = 0.0
         for t in range(k):
             for b in range(m):
-                out[t, start + b] = p[t, b]
+                pQp[b] += Q[t, t, b]
+        for t in range(k):
+            for b in range(m):
+                out[t, start + b] = p[t, b] + pQp[b] * 0.0  # NaN where an input was NaN
 
 
 def _pair_arrays(k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -402,7 +418,8 @@ class PixelSVM:
 
     Supports linear kernels and polynomial kernels of degree 1 or 2. Use
     :meth:`predict_proba` on (n, d) samples or :meth:`predict_proba_image` on (H, W, d) feature
-    images; columns follow ``classes_``.
+    images; columns follow ``classes_``. A sample with a non-finite feature (sky, a range hole)
+    gets NaN probabilities, whatever its other features.
     """
 
     def __init__(self, classifier: LibsvmClassifier):

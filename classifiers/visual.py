@@ -323,13 +323,7 @@ class VisualClassifier:
         d = mode_dimension(mode, self.feature_params_)
         if features.ndim not in (2, 3) or features.shape[-1] != d:
             raise ValueError(f"{mode} features must be (H, W, {d}) or (n, {d}); got shape {features.shape}")
-        flat = features.reshape(-1, d)
-        if np.isfinite(flat).all():  # the usual case: no per-row bookkeeping
-            proba = self._pixel_svms[mode].predict_proba(flat)
-        else:
-            proba = np.full((flat.shape[0], len(self.mode_classes_[mode])), np.nan)
-            finite = np.isfinite(flat).all(axis=1)
-            proba[finite] = self._pixel_svms[mode].predict_proba(flat[finite])
+        proba = self._pixel_svms[mode].predict_proba(features.reshape(-1, d))  # NaN rows for non-finite features
         return self._expand(mode, proba).reshape(features.shape[:-1] + (len(self.classes_),))
 
     def predict_proba_samples(self, mode: str, X) -> np.ndarray:
@@ -354,8 +348,10 @@ class VisualClassifier:
         """(n_patches, k) log geometric means of a pixel mode's likelihoods over each patch.
 
         Probabilities are reduced chunk by chunk as they are computed (never stored for the
-        whole image); only pixels inside a patch with finite features are classified (sky and
-        range holes cost nothing). Equal to ``patch_log_likelihoods(predict_proba_pixels(...))``.
+        whole image); when most pixels lie outside the patches (sky, range holes), only the
+        patches' pixels are classified. A pixel with a non-finite feature gets NaN probabilities
+        (:class:`~classifiers.pixel_svm.PixelSVM`) and is not counted. Equal to
+        ``patch_log_likelihoods(predict_proba_pixels(...))``.
         """
         d = mode_dimension(mode, self.feature_params_)
         if features.shape[-1] != d:
@@ -365,9 +361,6 @@ class VisualClassifier:
         if not np.issubdtype(idx.dtype, np.integer):
             raise ValueError(f"patch_index must be integers; got dtype {idx.dtype}")
         keep = idx >= 0
-        if not np.isfinite(rows).all():
-            keep &= np.isfinite(rows).all(axis=1)
-            idx = np.where(keep, idx, -1)  # classified below, but not counted
         n_keep = int(np.count_nonzero(keep))
         if n_keep < 0.75 * keep.size:  # much sky or few ranges: classify only the patches' pixels
             if rows.strides[0] == rows.itemsize:  # feature-major (the feature images): keep it so

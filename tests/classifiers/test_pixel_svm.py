@@ -114,3 +114,21 @@ def test_chunks_reduced_on_the_fly_equal_whole_image_patch_likelihoods():
     np.testing.assert_array_equal(counts, expected_counts)
     with pytest.raises(ValueError, match="chunk"):
         next(compiled.iter_proba_chunks(Xt, chunk=0))
+
+
+@pytest.mark.parametrize("kernel,k,d", [("poly", 3, 4), ("poly", 3, 9), ("poly", 2, 9), ("poly", 4, 4),
+                                        ("poly", 3, 12), ("linear", 3, 12), ("linear", 3, 4)])
+def test_non_finite_features_give_nan_rows_and_leave_the_others_alone(kernel, k, d):
+    # an infinite feature would otherwise give a clipped, finite probability: it must not be counted
+    X, y = blobs(k, d)
+    clf = LibsvmClassifier(kernel=kernel, degree=2, random_state=0).fit(X, y)
+    compiled = PixelSVM(clf)
+    Xt = np.random.default_rng(3).normal(1.0, 1.5, (300, d))
+    clean = compiled.predict_proba(Xt)
+    bad_rows = [0, 7, 64, 65, 130, 299]
+    for row, value in zip(bad_rows, [np.inf, -np.inf, np.nan, np.inf, np.nan, -np.inf]):
+        Xt[row, row % d] = value
+    p = compiled.predict_proba(Xt)
+    assert np.isnan(p[bad_rows]).all()
+    good = np.setdiff1d(np.arange(300), bad_rows)
+    np.testing.assert_array_equal(p[good], clean[good])
