@@ -205,7 +205,7 @@ def sum_log_likelihoods(mode_log_likelihoods) -> tuple[np.ndarray, np.ndarray]:
     n_modes = np.zeros(shape[0], dtype=np.int64)
     for a in arrays:
         present = np.isfinite(a).all(axis=1)
-        total[present] += a[present]
+        total += np.where(present[:, None], a, 0.0)  # cheaper than boolean indexing, same sums
         n_modes += present
     return total, n_modes
 
