@@ -20,9 +20,21 @@ vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 1
   (``n`` = 7, 9, 11 for s = 2, 4, 8: in the undecimated transform there is one wavelet per
   pixel, so a window of n wavelets is n px wide), again with ``BORDER_REFLECT_101``.
 
-Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``. Every mean is a box filter
-(``cv2.boxFilter``) and the coefficients one compiled pass, so the cost is O(1) per pixel and
-feature, independent of the scale and the window.
+Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``.
+
+How it is computed: one compiled pass per scale, row by row, keeping only a few rows in cache
+(no padded copies, no full-size block-mean or magnitude images): block sums of ``g / 2`` by
+running sums down the columns and pair sums along the rows, the block means rounded to float32
+(``A .. D``), the three magnitudes in float32, then the window sums by running sums down the
+columns and pair sums along the rows, each feature rounded once to float32 as
+``float32(sum * (1 / n**2))``. The sums are in float64 and, for 8-bit images, exact: ``g / 2``
+is a multiple of 2**-32, block means and magnitudes multiples of 2**-36 (at h <= 4) and at most
+1, so no sum needs more than 53 bits. An exact sum does not depend on the order of its terms,
+so the features equal bit for bit those of the OpenCV formulation this replaced
+(``cv2.copyMakeBorder`` + ``cv2.boxFilter``, whose float32 box filters also sum in float64 and
+round ``sum * scale``); for float or 16-bit images, whose values need not share a grid, they
+agree to float32 rounding. The cost is O(1) per pixel and feature, independent of the scale and
+of the window (pair sums of pair sums for windows above 12 px).
 """
 
 from __future__ import annotations
@@ -63,24 +75,243 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     )
 
 
+_HALF_OF_8_BIT = (np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)) * np.float32(0.5)  # g / 2 of each level
+
+
 @jit
-def _haar_magnitudes(mean, h, height, width, out):
-    """``out`` (3, H, W) = |H|, |V|, |D| from ``mean`` = h x h block means of g / 2 anchored at
-    their top-left pixel in the image extended by h (quadrants A, B, C, D of pixel (y, x) are
-    ``mean`` at (y, x), (y, x + h), (y + h, x), (y + h, x + h)); one pass, vectorised along rows."""
-    for y in range(height):
+def _reflect_101(p, length):
+    """Index ``p`` mapped into ``0 .. length - 1`` as OpenCV's ``BORDER_REFLECT_101`` (reflected
+    again while outside, for windows larger than the image)."""
+    if length == 1:
+        return 0
+    while p < 0 or p >= length:
+        p = -p if p < 0 else 2 * (length - 1) - p
+    return p
+
+
+@jit
+def _reflect_columns(out, pad, width):
+    """Fill the ``pad`` columns either side of every row of ``out`` by ``BORDER_REFLECT_101``."""
+    for yy in range(out.shape[0]):
+        row = out[yy]
+        for j in range(pad):
+            row[j] = row[2 * pad - j]
+            row[pad + width + j] = row[pad + width - 2 - j]
+
+
+@jit
+def _pad_half(g, pad, out):
+    """``out`` = ``g / 2`` extended by ``pad`` px (< H, W) with ``BORDER_REFLECT_101``."""
+    height, width = g.shape
+    for yy in range(height + 2 * pad):
+        src = g[_reflect_101(yy - pad, height)]
+        dst = out[yy, pad:pad + width]
         for x in range(width):
-            a = mean[y, x]
-            b = mean[y, x + h]
-            c = mean[y + h, x]
-            d = mean[y + h, x + h]
-            # grouped as (A - D) +- (B - C) and (A + D) - (B + C): the same float32 roundings as
-            # the OpenCV expression this replaced, so the features did not change
-            ad = a - d
-            bc = b - c
-            out[0, y, x] = abs(ad + bc)
-            out[1, y, x] = abs(ad - bc)
-            out[2, y, x] = abs((a + d) - (b + c))
+            dst[x] = src[x] * np.float32(0.5)
+    _reflect_columns(out, pad, width)
+
+
+@jit
+def _pad_half_of_levels(levels, table, pad, out):
+    """As :func:`_pad_half` for 8-bit gray levels, ``g / 2`` of each level from ``table``."""
+    height, width = levels.shape
+    for yy in range(height + 2 * pad):
+        src = levels[_reflect_101(yy - pad, height)]
+        dst = out[yy, pad:pad + width]
+        for x in range(width):
+            dst[x] = table[src[x]]
+    _reflect_columns(out, pad, width)
+
+
+@jit
+def _pair_levels(p, top, length):
+    """``p[k, j]`` = sum of the ``2**k`` values ``p[0, j ..]`` for k = 1 .. top."""
+    size = 1
+    for k in range(1, top + 1):
+        length -= size
+        a = p[k - 1, :length]
+        b = p[k - 1, size:size + length]
+        c = p[k, :length]
+        for x in range(length):
+            c[x] = a[x] + b[x]
+        size <<= 1
+
+
+@jit
+def _levels_for(n):
+    """Pair levels :func:`_window_means` reads for a window of n values."""
+    if n <= 12:
+        return 1 if n > 1 else 0
+    top = 0
+    while (2 << top) <= n:
+        top += 1
+    return top
+
+
+
+@jit
+def _window_means(p, base, n, m, scale, dst, acc):
+    """``dst[x]`` = float32(sum(p[0, base + x : base + x + n]) * scale) for x < m, from the pair
+    levels ``p[1 .. _levels_for(n)]`` (:func:`_pair_levels`): for n <= 12 the pair sums and at
+    most one value, for larger windows one partial sum of 2**k values per binary digit of n.
+    The sums are exact (module docstring), so their grouping does not change the result."""
+    if n > 12:
+        a = acc[:m]
+        for x in range(m):
+            a[x] = 0.0
+        o = base
+        for k in range(_levels_for(n), -1, -1):
+            if n & (1 << k):
+                t = p[k, o:o + m]
+                for x in range(m):
+                    a[x] += t[x]
+                o += 1 << k
+        for x in range(m):
+            dst[x] = np.float32(a[x] * scale)
+        return
+    k = n >> 1  # n = 2 k (+ 1): k pair sums (and one value)
+    q = p[1, base:base + 2 * k + m]
+    v = p[0, base + 2 * k:base + 2 * k + m]
+    q0 = q[0:m]
+    if n == 1:
+        for x in range(m):
+            dst[x] = np.float32(v[x] * scale)
+    elif n == 2:
+        for x in range(m):
+            dst[x] = np.float32(q0[x] * scale)
+    elif n == 3:
+        for x in range(m):
+            dst[x] = np.float32((q0[x] + v[x]) * scale)
+    elif n <= 6:
+        q2 = q[2:2 + m]
+        if n == 4:
+            for x in range(m):
+                dst[x] = np.float32((q0[x] + q2[x]) * scale)
+        elif n == 5:
+            for x in range(m):
+                dst[x] = np.float32((q0[x] + q2[x] + v[x]) * scale)
+        else:
+            q4 = q[4:4 + m]
+            for x in range(m):
+                dst[x] = np.float32((q0[x] + q2[x] + q4[x]) * scale)
+    else:
+        q2, q4, q6 = q[2:2 + m], q[4:4 + m], q[6:6 + m]
+        if n == 7:
+            for x in range(m):
+                dst[x] = np.float32((q0[x] + q2[x] + q4[x] + v[x]) * scale)
+        elif n == 8:
+            for x in range(m):
+                dst[x] = np.float32((q0[x] + q2[x] + q4[x] + q6[x]) * scale)
+        else:
+            q8 = q[8:8 + m]
+            if n == 9:
+                for x in range(m):
+                    dst[x] = np.float32((q0[x] + q2[x] + q4[x] + q6[x] + v[x]) * scale)
+            elif n == 10:
+                for x in range(m):
+                    dst[x] = np.float32((q0[x] + q2[x] + q4[x] + q6[x] + q8[x]) * scale)
+            else:
+                q10 = q[10:10 + m]
+                if n == 11:
+                    for x in range(m):
+                        dst[x] = np.float32((q0[x] + q2[x] + q4[x] + q6[x] + q8[x] + v[x]) * scale)
+                else:
+                    for x in range(m):
+                        dst[x] = np.float32((q0[x] + q2[x] + q4[x] + q6[x] + q8[x] + q10[x]) * scale)
+
+
+@jit
+def _haar_scale(gp, off, h, n, out):
+    """``out`` (3, H, W) = window means of |H|, |V|, |D| at half-scale ``h`` and window ``n``
+    from ``gp`` = g / 2 extended by reflection, the scale's extension by ``h`` px being
+    ``gp[off:, off:]``. Row by row: block-mean rows (``h + 1`` kept), magnitude rows (``n + 1``
+    kept) and the running column sums of the window; see the module docstring."""
+    height, width = out.shape[1], out.shape[2]
+    lo = n // 2  # OpenCV's anchor: the window covers rows y - lo .. y + hi
+    hi = n - 1 - lo
+    wm = width + h  # block means per row (quadrants A, B start at x and x + h)
+    wv = wm + h - 1  # columns of gp summed per block-mean row
+    levels_h, levels_n = _levels_for(h), _levels_for(n)
+    n_levels = max(levels_h, levels_n) + 1
+    means = np.empty((h + 1, wm), np.float32)  # ring of block-mean rows
+    pm = np.empty((n_levels, wv), np.float64)  # pm[0]: running sums of h rows of gp
+    ring = min(n + 1, height)  # ring of magnitude rows (all rows for small images)
+    mag = np.empty((ring, 3, width), np.float32)
+    seg = width + n - 1  # one channel's column sums, reflected by lo / hi px at the ends
+    pv = np.empty((n_levels, 3 * seg), np.float64)  # pv[0]: running sums of n magnitude rows
+    acc = np.empty(max(wm, width), np.float64)
+    inv_h2 = 1.0 / (h * h)
+    inv_n2 = 1.0 / (n * n)
+    next_mean = 0
+    done = -1  # magnitude rows computed so far
+    for y in range(height):
+        need = height - 1 if ring == height else min(max(y + hi, lo), height - 1)
+        while done < need:
+            t = done + 1
+            while next_mean <= t + h:  # block-mean row R: gp rows R .. R + h - 1
+                r_ = next_mean
+                dst = means[r_ % (h + 1)]
+                if h == 1:
+                    src = gp[off + r_, off:off + wm]
+                    for c in range(wm):
+                        dst[c] = src[c]
+                else:
+                    col = pm[0]
+                    if r_ == 0:
+                        for c in range(wv):
+                            col[c] = 0.0
+                        for i in range(h):
+                            src = gp[off + i, off:off + wv]
+                            for c in range(wv):
+                                col[c] += src[c]
+                    else:
+                        add = gp[off + r_ + h - 1, off:off + wv]
+                        sub = gp[off + r_ - 1, off:off + wv]
+                        for c in range(wv):
+                            col[c] += np.float64(add[c]) - np.float64(sub[c])
+                    _pair_levels(pm, levels_h, wv)
+                    _window_means(pm, 0, h, wm, inv_h2, dst, acc)
+                next_mean += 1
+            top = means[t % (h + 1)]
+            bottom = means[(t + h) % (h + 1)]
+            qa, qb = top[:width], top[h:h + width]
+            qc, qd = bottom[:width], bottom[h:h + width]
+            m_h, m_v, m_d = mag[t % ring, 0], mag[t % ring, 1], mag[t % ring, 2]
+            for x in range(width):
+                a = qa[x]
+                b = qb[x]
+                c = qc[x]
+                d = qd[x]
+                # (A - D) +- (B - C) and (A + D) - (B + C): the float32 roundings of the
+                # formulation the features were first measured with
+                ad = a - d
+                bc = b - c
+                m_h[x] = abs(ad + bc)
+                m_v[x] = abs(ad - bc)
+                m_d[x] = abs((a + d) - (b + c))
+            done = t
+        for ch in range(3):
+            v = pv[0, ch * seg + lo:ch * seg + lo + width]
+            if y == 0:
+                for x in range(width):
+                    v[x] = 0.0
+                for i in range(-lo, hi + 1):
+                    src = mag[_reflect_101(i, height) % ring, ch]
+                    for x in range(width):
+                        v[x] += src[x]
+            else:
+                add = mag[_reflect_101(y + hi, height) % ring, ch]
+                sub = mag[_reflect_101(y - 1 - lo, height) % ring, ch]
+                for x in range(width):
+                    v[x] += np.float64(add[x]) - np.float64(sub[x])
+            row = pv[0, ch * seg:(ch + 1) * seg]
+            for j in range(lo):
+                row[j] = row[lo + _reflect_101(j - lo, width)]
+            for j in range(lo + width, seg):
+                row[j] = row[lo + _reflect_101(j - lo, width)]
+        _pair_levels(pv, levels_n, 3 * seg)  # the three channels side by side
+        for ch in range(3):
+            _window_means(pv, ch * seg, n, width, inv_n2, out[ch, y], acc)
 
 
 def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEFAULT_WINDOWS_PX) -> np.ndarray:
@@ -90,32 +321,34 @@ def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEF
     each feature is contiguous for the per-pixel classifiers (``np.ascontiguousarray`` gives
     the pixel-major layout where needed).
     """
-    g = gray_intensity(image)
-    height, width = g.shape
+    image = np.asarray(image)
+    if image.dtype == np.uint8 and ((image.ndim == 3 and image.shape[2] == 3) or image.ndim == 2):
+        g = None  # 8-bit gray levels, g / 2 looked up below
+        height, width = image.shape[:2]
+    else:
+        g = gray_intensity(image)  # raises for other shapes and dtypes
+        height, width = g.shape
     if height == 0 or width == 0:
         raise ValueError(f"image must be non-empty; got shape {np.shape(image)}")
     if len(scales_px) != len(windows_px) or len(scales_px) == 0:
         raise ValueError(f"scales_px and windows_px must be non-empty and of equal length; got {scales_px} and {windows_px}")
-    g_half = g * np.float32(0.5)  # the 1/2 of every coefficient, applied once
-    out = np.empty((3 * len(scales_px), height, width), dtype=np.float32)
-    magnitudes = np.empty((3, height, width), dtype=np.float32)
-    for k, (s, n) in enumerate(zip(scales_px, windows_px)):
+    for s, n in zip(scales_px, windows_px):
         s, n = int(s), int(n)
         if s < 2 or s % 2:
             raise ValueError(f"Haar scales must be even and >= 2 px; got {s}")
         if n < 1:
             raise ValueError(f"averaging windows must be >= 1 px; got {n}")
-        h = s // 2
-        if h > min(height, width) - 1:
+        if s // 2 > min(height, width) - 1:
             raise ValueError(f"Haar scale {s} px is too large for a {height}x{width} image")
-        padded = cv2.copyMakeBorder(g_half, h, h, h, h, cv2.BORDER_REFLECT_101)
-        if h == 1:
-            mean = padded
-        else:  # mean[r, c] = mean of padded[r:r+h, c:c+h]
-            mean = cv2.boxFilter(padded, cv2.CV_32F, (h, h), anchor=(0, 0), normalize=True,
-                                 borderType=cv2.BORDER_REFLECT_101)
-        _haar_magnitudes(mean, h, height, width, magnitudes)
-        for j in range(3):
-            cv2.boxFilter(magnitudes[j], cv2.CV_32F, (n, n), dst=out[3 * k + j], normalize=True,
-                          borderType=cv2.BORDER_REFLECT_101)
+    pad = max(int(s) // 2 for s in scales_px)
+    gp = np.empty((height + 2 * pad, width + 2 * pad), dtype=np.float32)
+    if g is None:
+        levels = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        _pad_half_of_levels(levels, _HALF_OF_8_BIT, pad, gp)
+    else:
+        _pad_half(g, pad, gp)
+    out = np.empty((3 * len(scales_px), height, width), dtype=np.float32)
+    for k, (s, n) in enumerate(zip(scales_px, windows_px)):
+        h = int(s) // 2
+        _haar_scale(gp, pad - h, h, int(n), out[3 * k:3 * k + 3])
     return np.moveaxis(out, 0, -1)

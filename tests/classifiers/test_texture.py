@@ -62,6 +62,8 @@ def test_bad_input():
         haar_features(np.zeros((3, 3, 2)))
     with pytest.raises(ValueError, match="even"):
         haar_features(np.zeros((20, 20)), scales_px=(3,), windows_px=(7,))
+    with pytest.raises(ValueError, match="too large"):
+        haar_features(np.zeros((12, 12, 3), np.uint8), scales_px=(2, 24), windows_px=(7, 7))
 
 
 def _box_filter_reference(g, scales_px, windows_px):
@@ -88,3 +90,59 @@ def test_features_equal_the_box_filter_definition(shape, scales, windows):
     got = haar_features(g, scales, windows)
     assert got.shape == shape + (3 * len(scales),) and got.dtype == np.float32
     np.testing.assert_allclose(got, _box_filter_reference(g, scales, windows), atol=2e-6)
+
+
+def _opencv_float32_features(image, scales_px, windows_px):
+    """The formulation the compiled pass replaced: reflect-101 padding, OpenCV's float32 box
+    filters for the block means and the windows, the magnitudes in float32 numpy."""
+    import cv2
+
+    from classifiers.texture import gray_intensity
+
+    g_half = gray_intensity(image) * np.float32(0.5)
+    H, W = g_half.shape
+    out = []
+    for s, n in zip(scales_px, windows_px):
+        h = s // 2
+        padded = cv2.copyMakeBorder(g_half, h, h, h, h, cv2.BORDER_REFLECT_101)
+        mean = padded if h == 1 else cv2.boxFilter(padded, cv2.CV_32F, (h, h), anchor=(0, 0), normalize=True,
+                                                   borderType=cv2.BORDER_REFLECT_101)
+        a, b = mean[0:H, 0:W], mean[0:H, h:h + W]
+        c, d = mean[h:h + H, 0:W], mean[h:h + H, h:h + W]
+        ad, bc = a - d, b - c
+        for m in (np.abs(ad + bc), np.abs(ad - bc), np.abs((a + d) - (b + c))):
+            out.append(cv2.boxFilter(np.ascontiguousarray(m), cv2.CV_32F, (n, n), normalize=True,
+                                     borderType=cv2.BORDER_REFLECT_101))
+    return np.stack(out, axis=-1)
+
+
+@pytest.mark.parametrize("shape,scales,windows", [
+    ((96, 128), (2, 4, 8), (7, 9, 11)),  # the defaults
+    ((41, 37), (2, 4, 6), (1, 2, 12)),  # every short-window form, an odd scale's half (3)
+    ((30, 50), (2, 8), (13, 31)),  # windows above 12 px: partial sums of 2**k values
+    ((9, 40), (2, 4, 8), (7, 9, 11)),  # windows taller than the image: reflected twice
+    ((12, 12), (2, 4), (25, 3)),  # ... and wider
+])
+def test_8_bit_features_equal_the_opencv_float32_formulation_bit_for_bit(shape, scales, windows):
+    img = np.random.default_rng(sum(shape)).integers(0, 256, shape + (3,), dtype=np.uint8)
+    got = haar_features(img, scales, windows)
+    assert got.dtype == np.float32 and np.moveaxis(got, -1, 0).flags.c_contiguous  # feature-major
+    np.testing.assert_array_equal(got, _opencv_float32_features(img, scales, windows))
+    gray = img[..., 0]  # 8-bit gray input takes the same path
+    np.testing.assert_array_equal(haar_features(gray, scales, windows), _opencv_float32_features(gray, scales, windows))
+
+
+def test_8_bit_features_of_a_textured_frame_equal_opencv_and_other_dtypes_agree_to_rounding():
+    rng = np.random.default_rng(5)
+    y, x = np.mgrid[0:120, 0:160]
+    base = 128 + 60 * np.sin(x / 3.0) * np.cos(y / 5.0) + rng.normal(0, 20, (120, 160))
+    img = np.clip(np.stack([base, base * 0.8, base * 0.6], axis=-1), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(haar_features(img), _opencv_float32_features(img, (2, 4, 8), (7, 9, 11)))
+    for other in (img.astype(np.uint16) * 257, img / 255.0, (img / 255.0).astype(np.float32)[::2, ::2]):
+        np.testing.assert_allclose(haar_features(other), _opencv_float32_features(other, (2, 4, 8), (7, 9, 11)),
+                                   rtol=1e-6, atol=1e-7)
+
+
+def test_empty_image_is_a_clear_error():
+    with pytest.raises(ValueError, match="non-empty"):
+        haar_features(np.zeros((0, 5, 3), np.uint8))
