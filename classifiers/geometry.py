@@ -13,72 +13,98 @@ For every patch (a 20 cm x 20 cm ground cell in the pipeline) the points that fa
 * ``height_range_m``: highest minus lowest z.
 
 Points are in a frame with z up (the world frame). Everything is computed for all patches at
-once: per-patch moments in two compiled passes over the points (means, then centred products
-and the z extremes) and a compiled Jacobi eigen-decomposition of every 3x3 covariance. A patch with fewer than ``min_points`` points gets
-NaN features (its plane is undefined).
+once: per-patch moments in one compiled pass over the points (sums and products of the offsets
+from each patch's first point, which keeps full precision far from the origin, and the z
+extremes) and a compiled Jacobi eigen-decomposition of every 3x3 covariance. A patch with fewer
+than ``min_points`` points gets NaN features (its plane is undefined).
+
+:func:`frame_patch_geometry` is the per-frame path from a depth image: outlier rule, world
+points, ground cells and these features in two compiled passes over the image, with the same
+result as :func:`classifiers.range_outliers.accepted_points`,
+:func:`classifiers.patches.cell_patch_index` and :func:`patch_geometry_features` one after the
+other.
 """
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from classifiers.jit import jit
+from classifiers.patches import cell_patch_index
+from classifiers.range_outliers import _check_rule, _sweep_down_row, _sweep_up_row, accepted_points
 
-__all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features"]
+__all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features", "frame_patch_geometry", "FrameGeometry", "coordinate_major"]
 
 GEOMETRY_FEATURE_NAMES = ("slope_deg", "plane_msd_m2", "height_var_m2", "height_range_m")
 
 
+# Per-patch moments are accumulated in one pass, about a reference point per patch (its first
+# point in point order): d = p - ref, then n, sum(d), sum(d d^T) and the z extremes; the
+# covariance is sum(d d^T) / n - mean(d) mean(d)^T. Shifting by a point of the patch keeps the
+# sums as small as the patch itself, so the precision does not depend on the distance from the
+# origin (the textbook one-pass formula on raw coordinates loses it). Row layout of ``acc``:
+_REF, _S1, _S2, _ZMIN, _ZMAX, _ACC = 0, 3, 6, 12, 13, 14  # ref (3), sum d (3), d d^T (6: xx xy xz yy yz zz)
+
+
 @jit
 def _patch_moments(pts, idx, n_patches):
-    """Per patch: point count, 3x3 population covariance (two passes: means, then centred
-    products, for accuracy far from the origin) and lowest / highest z. Points with a negative
-    index or a non-finite coordinate are skipped."""
+    """Per patch: point count and the accumulators above (``acc`` (n_patches, 14)). Points with
+    a negative index or a non-finite coordinate are skipped."""
     counts = np.zeros(n_patches, dtype=np.int64)
-    means = np.zeros((n_patches, 3))
-    used = np.empty(pts.shape[0], dtype=np.bool_)  # decided once, for both passes
+    acc = np.zeros((n_patches, _ACC))
     for n in range(pts.shape[0]):
         p = idx[n]
         x = pts[n, 0]
         y = pts[n, 1]
         z = pts[n, 2]
-        used[n] = p >= 0 and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)
-        if not used[n]:
+        if not (p >= 0 and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
             continue
+        if counts[p] == 0:
+            acc[p, _REF] = x
+            acc[p, _REF + 1] = y
+            acc[p, _REF + 2] = z
+            acc[p, _ZMIN] = z
+            acc[p, _ZMAX] = z
         counts[p] += 1
-        means[p, 0] += x
-        means[p, 1] += y
-        means[p, 2] += z
-    for p in range(n_patches):
-        if counts[p] > 0:
-            for a in range(3):
-                means[p, a] /= counts[p]
-    cov = np.zeros((n_patches, 3, 3))
-    z_min = np.full(n_patches, np.inf)
-    z_max = np.full(n_patches, -np.inf)
-    for n in range(pts.shape[0]):
-        if not used[n]:
+        dx = x - acc[p, _REF]
+        dy = y - acc[p, _REF + 1]
+        dz = z - acc[p, _REF + 2]
+        acc[p, _S1] += dx
+        acc[p, _S1 + 1] += dy
+        acc[p, _S1 + 2] += dz
+        acc[p, _S2] += dx * dx
+        acc[p, _S2 + 1] += dx * dy
+        acc[p, _S2 + 2] += dx * dz
+        acc[p, _S2 + 3] += dy * dy
+        acc[p, _S2 + 4] += dy * dz
+        acc[p, _S2 + 5] += dz * dz
+        acc[p, _ZMIN] = min(acc[p, _ZMIN], z)
+        acc[p, _ZMAX] = max(acc[p, _ZMAX], z)
+    return counts, acc
+
+
+@jit
+def _covariances(counts, acc, cov):
+    """(P, 3, 3) population covariances from the accumulators (diagonal clipped at 0: a
+    variance is not negative, whatever the rounding)."""
+    for p in range(counts.shape[0]):
+        n = counts[p]
+        if n == 0:
             continue
-        p = idx[n]
-        z = pts[n, 2]
-        dx = pts[n, 0] - means[p, 0]
-        dy = pts[n, 1] - means[p, 1]
-        dz = z - means[p, 2]
-        cov[p, 0, 0] += dx * dx
-        cov[p, 0, 1] += dx * dy
-        cov[p, 0, 2] += dx * dz
-        cov[p, 1, 1] += dy * dy
-        cov[p, 1, 2] += dy * dz
-        cov[p, 2, 2] += dz * dz
-        z_min[p] = min(z_min[p], z)
-        z_max[p] = max(z_max[p], z)
-    for p in range(n_patches):
-        if counts[p] > 0:
-            for a in range(3):
-                for b in range(a, 3):
-                    cov[p, a, b] /= counts[p]
-                    cov[p, b, a] = cov[p, a, b]
-    return counts, cov, z_min, z_max
+        mx = acc[p, _S1] / n
+        my = acc[p, _S1 + 1] / n
+        mz = acc[p, _S1 + 2] / n
+        cov[p, 0, 0] = max(acc[p, _S2] / n - mx * mx, 0.0)
+        cov[p, 0, 1] = acc[p, _S2 + 1] / n - mx * my
+        cov[p, 0, 2] = acc[p, _S2 + 2] / n - mx * mz
+        cov[p, 1, 1] = max(acc[p, _S2 + 3] / n - my * my, 0.0)
+        cov[p, 1, 2] = acc[p, _S2 + 4] / n - my * mz
+        cov[p, 2, 2] = max(acc[p, _S2 + 5] / n - mz * mz, 0.0)
+        cov[p, 1, 0] = cov[p, 0, 1]
+        cov[p, 2, 0] = cov[p, 0, 2]
+        cov[p, 2, 1] = cov[p, 1, 2]
 
 
 @jit
@@ -157,10 +183,18 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
         n_patches = int(used.max()) + 1 if used.size else 0
     if idx.size and idx.max() >= n_patches:
         raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
-    features = np.full((n_patches, 4), np.nan)
     if n_patches == 0:
-        return features, np.zeros(0, dtype=np.int64)
-    counts, cov, z_min, z_max = _patch_moments(pts, idx, int(n_patches))
+        return np.full((0, 4), np.nan), np.zeros(0, dtype=np.int64)
+    counts, acc = _patch_moments(pts, idx, int(n_patches))
+    return _features_from_moments(counts, acc, min_points), counts
+
+
+def _features_from_moments(counts, acc, min_points):
+    """(P, 4) features from per-patch counts and accumulators; NaN rows under ``min_points``."""
+    n_patches = counts.shape[0]
+    features = np.full((n_patches, 4), np.nan)
+    cov = np.zeros((n_patches, 3, 3))
+    _covariances(counts, acc, cov)
     ok = counts >= min_points
     smallest = np.empty(n_patches)
     normal_z = np.empty(n_patches)
@@ -168,5 +202,296 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
     features[ok, 0] = np.degrees(np.arccos(np.clip(normal_z[ok], 0.0, 1.0)))
     features[ok, 1] = np.maximum(smallest[ok], 0.0)
     features[ok, 2] = cov[ok, 2, 2]
-    features[ok, 3] = (z_max - z_min)[ok]
-    return features, counts
+    features[ok, 3] = (acc[:, _ZMAX] - acc[:, _ZMIN])[ok]
+    return features
+
+
+# ---- the per-frame path: depth -> outlier rule -> world points -> ground cells -> features ----
+
+
+@jit
+def _world_row(depth, rx, ry, rz, T, a, i, out):
+    """``out`` (W,) = world coordinate ``a`` of row ``i``'s points (the expression of
+    :func:`accepted_points`)."""
+    ta0, ta1, ta2, ta3 = T[a, 0], T[a, 1], T[a, 2], T[a, 3]
+    for c in range(depth.shape[1]):
+        d = depth[i, c]
+        out[c] = ta0 * (rx[i, c] * d) + ta1 * (ry[i, c] * d) + ta2 * (rz[i, c] * d) + ta3
+
+
+# The loops below each write one array and read at most four: LLVM vectorises a loop only when
+# it can check at run time that the arrays it writes do not overlap the others, and gives up
+# beyond a few pairs (one more array made loops here 2-3x slower).
+
+
+@jit
+def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, box):
+    """First pass, from the last image row up: the range image ``work`` (NaN = no range), the
+    world points of every pixel (``pts`` (3, H, W)), the bottom-up outlier sweep, and per
+    column the world x / y extremes of every point with finite coordinates (``box`` (4, W):
+    x min, x max, y min, y max), from which the ground cells are numbered. Returns the number
+    of points with range."""
+    height, width = depth.shape
+    bound = np.empty(width)
+    x_min, x_max, y_min, y_max = box[0], box[1], box[2], box[3]
+    px, py, pz = pts[0], pts[1], pts[2]
+    n_range = 0
+    for i in range(height - 1, -1, -1):
+        for c in range(width):
+            d = depth[i, c]
+            x = rx[i, c] * d
+            y = ry[i, c] * d
+            z = rz[i, c] * d
+            work[i, c] = np.sqrt(x * x + y * y + z * z)
+        for c in range(width):
+            r = work[i, c]
+            ok = (r > 0.0) & (r < np.inf)
+            work[i, c] = r if ok else np.nan
+            n_range += 1 if ok else 0
+        _world_row(depth, rx, ry, rz, T, 0, i, px[i])
+        _world_row(depth, rx, ry, rz, T, 1, i, py[i])
+        _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
+        # the extremes over every point with finite coordinates, a superset of those with range
+        row = px[i]
+        for c in range(width):
+            x_min[c] = row[c] if (row[c] < x_min[c]) & (row[c] > -np.inf) else x_min[c]
+        for c in range(width):
+            x_max[c] = row[c] if (row[c] > x_max[c]) & (row[c] < np.inf) else x_max[c]
+        row = py[i]
+        for c in range(width):
+            y_min[c] = row[c] if (row[c] < y_min[c]) & (row[c] > -np.inf) else y_min[c]
+        for c in range(width):
+            y_max[c] = row[c] if (row[c] > y_max[c]) & (row[c] < np.inf) else y_max[c]
+        if i < height - 1:
+            _sweep_up_row(work, i, jump_m, n_rows, bound)
+    return n_range
+
+
+@jit
+def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys, counts, acc):
+    """Second pass, from the first row down: the top-down sweep; NaN in ``pts`` (3, H, W)
+    where a point has no range or is rejected; each accepted point's cell key
+    ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point); the per-cell moment
+    accumulators of :func:`_patch_moments`, in the same point order and arithmetic.
+
+    Cell coordinates ``floor((x - ox) / cell_m)`` are computed with a multiplication by
+    ``1 / cell_m``, exact unless the quotient lies within rounding of an integer; a row with
+    such a point is recomputed with the division."""
+    height, width = work.shape
+    bound = np.empty(width)
+    inv = 1.0 / cell_m
+    for i in range(height):
+        if i > 0:
+            _sweep_down_row(work, i, jump_m, n_rows, bound)
+        bx, by, bz, w = pts[0, i], pts[1, i], pts[2, i], work[i]
+        near = 0
+        for c in range(width):
+            wx = bx[c]
+            wy = by[c]
+            fin = (w[c] == w[c]) & (np.abs(wx) < np.inf) & (np.abs(wy) < np.inf) & (np.abs(bz[c]) < np.inf)
+            ax = wx - ox
+            ay = wy - oy
+            qx = ax * inv
+            qy = ay * inv
+            # the product and the quotient differ by < 4e-16 |q|: they floor alike unless an
+            # integer is that close (or the numbers are subnormal)
+            unsure = ((np.abs(qx - np.rint(qx)) < 1e-15 * np.abs(qx)) | (np.abs(qy - np.rint(qy)) < 1e-15 * np.abs(qy))
+                      | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290)))
+            near += 1 if (fin & unsure) else 0
+            fx = np.floor(qx) if fin else 0.0
+            fy = np.floor(qy) if fin else 0.0
+            key = (np.int64(fx) - i0) * span_j + (np.int64(fy) - j0)
+            keys[i, c] = key if fin else -1
+        if near:
+            for c in range(width):
+                if keys[i, c] >= 0:
+                    keys[i, c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
+                                  + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
+        for c in range(width):
+            bx[c] = bx[c] if w[c] == w[c] else np.nan
+        for c in range(width):
+            by[c] = by[c] if w[c] == w[c] else np.nan
+        for c in range(width):
+            bz[c] = bz[c] if w[c] == w[c] else np.nan
+        # the moments of _patch_moments, the running cell's accumulators kept in registers
+        cur = -1
+        n = 0
+        x0 = y0 = z0 = 0.0
+        s1x = s1y = s1z = 0.0
+        sxx = sxy = sxz = syy = syz = szz = 0.0
+        zmn = zmx = 0.0
+        for c in range(width + 1):
+            k = keys[i, c] if c < width else -2
+            if k == -1:
+                continue
+            if k != cur:
+                if cur >= 0:
+                    counts[cur] = n
+                    acc[cur, _S1] = s1x
+                    acc[cur, _S1 + 1] = s1y
+                    acc[cur, _S1 + 2] = s1z
+                    acc[cur, _S2] = sxx
+                    acc[cur, _S2 + 1] = sxy
+                    acc[cur, _S2 + 2] = sxz
+                    acc[cur, _S2 + 3] = syy
+                    acc[cur, _S2 + 4] = syz
+                    acc[cur, _S2 + 5] = szz
+                    acc[cur, _ZMIN] = zmn
+                    acc[cur, _ZMAX] = zmx
+                if k < 0:
+                    break
+                cur = k
+                n = counts[k]
+                if n == 0:
+                    acc[k, _REF] = bx[c]
+                    acc[k, _REF + 1] = by[c]
+                    acc[k, _REF + 2] = bz[c]
+                    acc[k, _ZMIN] = bz[c]
+                    acc[k, _ZMAX] = bz[c]
+                x0 = acc[k, _REF]
+                y0 = acc[k, _REF + 1]
+                z0 = acc[k, _REF + 2]
+                s1x = acc[k, _S1]
+                s1y = acc[k, _S1 + 1]
+                s1z = acc[k, _S1 + 2]
+                sxx = acc[k, _S2]
+                sxy = acc[k, _S2 + 1]
+                sxz = acc[k, _S2 + 2]
+                syy = acc[k, _S2 + 3]
+                syz = acc[k, _S2 + 4]
+                szz = acc[k, _S2 + 5]
+                zmn = acc[k, _ZMIN]
+                zmx = acc[k, _ZMAX]
+            z = bz[c]
+            n += 1
+            dx = bx[c] - x0
+            dy = by[c] - y0
+            dz = z - z0
+            s1x += dx
+            s1y += dy
+            s1z += dz
+            sxx += dx * dx
+            sxy += dx * dy
+            sxz += dx * dz
+            syy += dy * dy
+            syz += dy * dz
+            szz += dz * dz
+            zmn = min(zmn, z)
+            zmx = max(zmx, z)
+
+
+@jit
+def _keys_to_labels(keys, label_of_key):
+    """``keys`` (N,) in place: cell key -> patch index (-1 stays -1); ``label_of_key`` holds one
+    slot more than there are keys, slot 0 for key -1."""
+    for n in range(keys.shape[0]):
+        keys[n] = label_of_key[keys[n] + 1]
+
+
+def coordinate_major(array):
+    """(..., 3) ``array`` as a view of a C-contiguous (3, ...) array (``array`` itself if it is
+    one already): each coordinate contiguous, which the per-frame path reads several times
+    faster than interleaved coordinates. Convert a camera's rays once, not every frame."""
+    a = np.asarray(array)
+    base = np.moveaxis(a, -1, 0)
+    if base.flags.c_contiguous:
+        return a
+    return np.moveaxis(np.ascontiguousarray(base), 0, -1)
+
+
+class FrameGeometry(NamedTuple):
+    """One frame's ground cells and their geometry (see :func:`frame_patch_geometry`)."""
+
+    points_m: np.ndarray | None  # (H, W, 3) float64 accepted world points, NaN elsewhere
+    patch_index: np.ndarray  # (H, W) int64 index into ``cells``, -1 for no accepted point
+    cells: np.ndarray  # (P, 2) int64 ground cells (i, j) hit, sorted
+    features: np.ndarray  # (P, 4) float64 [slope_deg, plane_msd_m2, height_var_m2, height_range_m]
+    counts: np.ndarray  # (P,) int64 points per cell
+
+
+def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0),
+                         jump_m: float = 0.5, n_rows: int = 5, min_points: int = 3,
+                         return_points: bool = True) -> FrameGeometry:
+    """A z-depth frame's ground cells and their geometric features, in two compiled passes.
+
+    The same result as the three steps it replaces::
+
+        points = accepted_points(depth_m, rays_camera, T_world_camera, jump_m, n_rows)
+        patch_index, cells = cell_patch_index(points, cell_m, origin_xy_m)
+        features, counts = patch_geometry_features(points.reshape(-1, 3), patch_index.ravel(), len(cells), min_points)
+
+    (bit-identical), without the (H, W, 3) intermediates between them: the range image and
+    the bottom-up sweep in one pass from the last row up, then, from the first row down, the
+    top-down sweep, each accepted point's world coordinates, its cell and the per-cell moments
+    row by row while the row is in cache. ``points_m`` is a view of a (3, H, W) array (each
+    coordinate contiguous; ``np.ascontiguousarray`` makes the (H, W, 3) layout), or None without
+    ``return_points``.
+    """
+    depth = np.asarray(depth_m)
+    rays = np.asarray(rays_camera)
+    if depth.ndim != 2 or rays.shape != depth.shape + (3,):
+        raise ValueError(f"rays_camera must be (H, W, 3) matching depth_m {depth.shape}; got {rays.shape}")
+    if depth.size == 0:
+        raise ValueError("depth_m must be a non-empty (H, W) array")
+    n_rows = _check_rule(jump_m, n_rows)
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be > 0; got {cell_m}")
+    if min_points < 3:
+        raise ValueError(f"min_points must be >= 3 (a plane needs three points); got {min_points}")
+    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_world_camera must be a 4x4 transform; got shape {T.shape}")
+    T = np.ascontiguousarray(T)
+    if depth.dtype not in (np.float32, np.float64):
+        depth = depth.astype(np.float64)
+    if rays.dtype not in (np.float32, np.float64):
+        rays = rays.astype(np.float64)
+    depth = np.ascontiguousarray(depth)
+    rays = coordinate_major(rays)
+    height, width = depth.shape
+    ox, oy = (float(v) for v in origin_xy_m)
+    cell_m = float(cell_m)
+
+    work = np.empty((height, width))
+    pts = np.empty((3, height, width))
+    box = np.empty((4, width))
+    box[0::2] = np.inf
+    box[1::2] = -np.inf
+    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # contiguous (H, W) each
+    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, work, pts, box)
+    x_lo, x_hi, y_lo, y_hi = box[0].min(), box[1].max(), box[2].min(), box[3].max()
+    span = None
+    if n_range and np.isfinite([x_lo, x_hi, y_lo, y_hi]).all():
+        # floor((x - ox) / cell_m) grows with x: the extremes of the points bound the cells of
+        # the accepted points
+        i0, i1 = np.floor((x_lo - ox) / cell_m), np.floor((x_hi - ox) / cell_m)
+        j0, j1 = np.floor((y_lo - oy) / cell_m), np.floor((y_hi - oy) / cell_m)
+        if max(abs(i0), abs(i1), abs(j0), abs(j1)) < 2.0**52:
+            span_i, span_j = int(i1) - int(i0) + 1, int(j1) - int(j0) + 1
+            if span_i * span_j <= 4 * n_range + 1024:  # the dense table of cell_patch_index
+                span = span_i * span_j
+    if span is None:  # no point, or cells too sparse for a dense table: the three steps
+        return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
+
+    keys = np.empty((height, width), dtype=np.int64)
+    counts = np.zeros(span, dtype=np.int64)
+    acc = np.zeros((span, _ACC))
+    _frame_cells(work, pts, float(jump_m), n_rows, cell_m, ox, oy, int(i0), int(j0), span_j, keys, counts, acc)
+    hit = np.flatnonzero(counts)
+    label_of_key = np.full(span + 1, -1, dtype=np.int64)
+    label_of_key[hit + 1] = np.arange(hit.size)
+    _keys_to_labels(keys.reshape(-1), label_of_key)
+    cells = np.stack([hit // span_j + int(i0), hit % span_j + int(j0)], axis=1).astype(np.int64)
+    counts = counts[hit]
+    acc = acc[hit]
+    features = _features_from_moments(counts, acc, min_points)
+    points = pts.transpose(1, 2, 0) if return_points else None
+    return FrameGeometry(points, keys, cells, features, counts)
+
+
+def _frame_patch_geometry_steps(depth, rays, T, cell_m, origin_xy_m, jump_m, n_rows, min_points, return_points):
+    """The three public steps one after the other (frames whose cells need the sparse numbering)."""
+    points = accepted_points(depth, rays, T, jump_m, n_rows)
+    patch_index, cells = cell_patch_index(points, cell_m, origin_xy_m)
+    features, counts = patch_geometry_features(points.reshape(-1, 3), patch_index.ravel(), len(cells), min_points)
+    return FrameGeometry(points if return_points else None, patch_index, cells, features, counts)

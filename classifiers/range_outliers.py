@@ -27,6 +27,38 @@ __all__ = ["range_outlier_mask", "reject_range_outliers", "accepted_points"]
 
 
 @jit
+def _sweep_up_row(work, i, jump_m, n_rows, bound):
+    """The bottom-up step for row ``i`` of ``work`` (H, W), rows below it already final:
+    points much closer than the closest accepted point in the ``n_rows`` rows below become NaN.
+    ``bound`` is a (W,) scratch array."""
+    height, width = work.shape
+    bound[:] = np.inf
+    for r in range(i + 1, min(height, i + 1 + n_rows)):
+        for c in range(width):
+            v = work[r, c]
+            bound[c] = v if v < bound[c] else bound[c]  # NaN (rejected, no range) never wins
+    for c in range(width):
+        # inf: no accepted point in the window, kept (as numpy's fmin of all-NaN gives)
+        if bound[c] < np.inf and work[i, c] < bound[c] - jump_m:
+            work[i, c] = np.nan
+
+
+@jit
+def _sweep_down_row(work, i, jump_m, n_rows, bound):
+    """The top-down step for row ``i``, rows above it already final: points much farther than
+    the farthest accepted point in the ``n_rows`` rows above become NaN."""
+    width = work.shape[1]
+    bound[:] = -np.inf
+    for r in range(max(0, i - n_rows), i):
+        for c in range(width):
+            v = work[r, c]
+            bound[c] = v if v > bound[c] else bound[c]
+    for c in range(width):
+        if bound[c] > -np.inf and work[i, c] > bound[c] + jump_m:
+            work[i, c] = np.nan
+
+
+@jit
 def _reject_in_place(work, jump_m, n_rows):
     """Both sweeps on ``work`` (H, W), NaN = no range; rejected points become NaN.
 
@@ -35,27 +67,10 @@ def _reject_in_place(work, jump_m, n_rows):
     """
     height, width = work.shape
     bound = np.empty(width)
-    # bottom-up: reject points much closer than the closest accepted point below
-    for i in range(height - 2, -1, -1):
-        bound[:] = np.inf
-        for r in range(i + 1, min(height, i + 1 + n_rows)):
-            for c in range(width):
-                v = work[r, c]
-                bound[c] = v if v < bound[c] else bound[c]  # NaN (rejected, no range) never wins
-        for c in range(width):
-            # inf: no accepted point in the window, kept (as numpy's fmin of all-NaN gives)
-            if bound[c] < np.inf and work[i, c] < bound[c] - jump_m:
-                work[i, c] = np.nan
-    # top-down: reject points much farther than the farthest accepted point above
-    for i in range(1, height):
-        bound[:] = -np.inf
-        for r in range(max(0, i - n_rows), i):
-            for c in range(width):
-                v = work[r, c]
-                bound[c] = v if v > bound[c] else bound[c]
-        for c in range(width):
-            if bound[c] > -np.inf and work[i, c] > bound[c] + jump_m:
-                work[i, c] = np.nan
+    for i in range(height - 2, -1, -1):  # bottom-up: much closer than the closest accepted below
+        _sweep_up_row(work, i, jump_m, n_rows, bound)
+    for i in range(1, height):  # top-down: much farther than the farthest accepted above
+        _sweep_down_row(work, i, jump_m, n_rows, bound)
 
 
 def _check_rule(jump_m, n_rows) -> int:

@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from classifiers.geometry import patch_geometry_features
+from classifiers.geometry import coordinate_major, frame_patch_geometry, patch_geometry_features
 from classifiers.patches import cell_patch_index, tile_patch_index
+from classifiers.range_outliers import accepted_points
 
 
 def tilted_plane(slope_deg, n=2000, seed=0):
@@ -80,10 +81,11 @@ def test_cells_are_numbered_in_sorted_order_whatever_the_spread(spread_m):
     assert (idx[~ok] == -1).all()
 
 
-def test_features_equal_a_per_patch_reference_far_from_the_origin():
+@pytest.mark.parametrize("offset", [(1500.0, -800.0, 30.0), (2.0e5, -3.0e4, -4000.0)])
+def test_features_equal_a_per_patch_reference_far_from_the_origin(offset):
     rng = np.random.default_rng(7)
     n, n_patches = 4000, 37
-    pts = rng.normal(0, 0.05, (n, 3)) + np.array([1500.0, -800.0, 30.0])  # far from the origin
+    pts = rng.normal(0, 0.05, (n, 3)) * [1.0, 1.0, 0.2] + np.array(offset)  # far from the origin
     idx = rng.integers(-1, n_patches, n)
     pts[rng.random(n) < 0.05, rng.integers(0, 3)] = np.nan
     feats, counts = patch_geometry_features(pts, idx, n_patches + 2)  # two empty patches at the end
@@ -114,3 +116,105 @@ def test_jacobi_smallest_eigenpairs_match_lapack():
     gap = lam[:, 1] - lam[:, 0] > 1e-3  # the eigenvector is defined
     np.testing.assert_allclose(normal_z[gap], np.abs(R[gap, 2, 0]), atol=1e-9)
     assert np.all((normal_z >= 0) & (normal_z <= 1 + 1e-12))
+
+
+def _frame(seed, h=48, w=40, far=(0.0, 0.0, 0.0), yaw_deg=30.0):
+    """A small z-depth frame of a rolling ground seen obliquely, with holes, outliers and
+    every kind of missing range, and its camera (rays for unit z-depth, T_world_camera)."""
+    rng = np.random.default_rng(seed)
+    v, u = np.mgrid[0:h, 0:w].astype(float)
+    rays = np.stack([(u - w / 2) / 30.0, (v - h / 4) / 30.0, np.ones_like(u)], axis=-1)
+    tilt, yaw = np.radians(35.0), np.radians(yaw_deg)
+    c, s = np.cos(tilt), np.sin(tilt)
+    R_tilt = np.column_stack([(0, -1, 0), (-s, 0, -c), (c, 0, -s)])  # optical axis down the slope
+    R_yaw = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = R_yaw @ R_tilt
+    T[:3, 3] = np.array([0.3, -0.2, 0.9]) + far
+    down = (rays @ T[:3, :3].T)[..., 2]
+    depth = np.where(down < -1e-3, -0.9 / np.minimum(down, -1e-3), np.nan)
+    depth *= 1.0 + 0.02 * rng.normal(size=depth.shape)
+    depth[rng.random(depth.shape) < 0.05] *= 0.3  # outliers, closer
+    depth[rng.random(depth.shape) < 0.03] *= 3.0  # and farther
+    depth[rng.random(depth.shape) < 0.03] = np.nan
+    depth[0, 0], depth[0, 1], depth[1, 0] = 0.0, np.inf, -2.0  # no range, no range, range (behind)
+    return depth, rays, T
+
+
+def _three_steps(depth, rays, T, cell_m=0.2, origin=(0.0, 0.0), min_points=3):
+    pts = accepted_points(depth, rays, T)
+    idx, cells = cell_patch_index(pts, cell_m, origin)
+    feats, counts = patch_geometry_features(pts.reshape(-1, 3), idx.ravel(), len(cells), min_points)
+    return pts, idx, cells, feats, counts
+
+
+def _assert_same(got, expected):
+    for name, a, b in zip(("points_m", "patch_index", "cells", "features", "counts"), got, expected):
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        np.testing.assert_array_equal(a, b, err_msg=name)  # NaN where NaN, bit for bit elsewhere
+
+
+def _no_fallback(monkeypatch):
+    """Make the three-step fallback fail, so that a test runs the two compiled passes."""
+    import classifiers.geometry as geometry
+
+    def fail(*args):
+        raise AssertionError("the fallback ran")
+
+    monkeypatch.setattr(geometry, "_frame_patch_geometry_steps", fail)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_frame_patch_geometry_equals_the_three_steps(seed, monkeypatch):
+    _no_fallback(monkeypatch)
+    depth, rays, T = _frame(seed)
+    expected = _three_steps(depth, rays, T, 0.2, (0.05, -0.1))
+    assert len(expected[2]) > 20 and (expected[4] >= 3).sum() > 10  # a frame worth testing
+    for d, r in ((depth, rays), (depth.astype(np.float32), coordinate_major(rays)),
+                 (depth.astype(np.float32), rays.astype(np.float32))):
+        exp = expected if d.dtype == np.float64 and r.dtype == np.float64 else _three_steps(d, r, T, 0.2, (0.05, -0.1))
+        got = frame_patch_geometry(d, r, T, 0.2, (0.05, -0.1))
+        _assert_same(got, exp)
+    got = frame_patch_geometry(depth, rays, T, 0.2, (0.05, -0.1), return_points=False)
+    assert got.points_m is None
+    _assert_same(got[1:], expected[1:])
+
+
+def test_frame_patch_geometry_far_from_the_origin_and_on_cell_edges(monkeypatch):
+    _no_fallback(monkeypatch)
+    depth, rays, T = _frame(3, far=(2.0e5, -3.0e4, 1200.0), yaw_deg=0.0)
+    _assert_same(frame_patch_geometry(depth, rays, T, 0.25), _three_steps(depth, rays, T, 0.25))
+    # points exactly on cell edges (x, y multiples of cell_m, where the division and the
+    # multiplication by its inverse can floor differently) and a cell size that is not exact
+    depth, rays, T = _frame(4, yaw_deg=0.0)
+    T[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # looking along world x, level
+    T[:3, 3] = 0.0
+    rays[..., 0] = np.round(rays[..., 0] * 10) / 10  # many rays with the same x / z
+    depth = np.round(np.clip(np.where(np.isfinite(depth), depth, 3.0), 0.0, 4.0) * 10) / 10  # on a 0.1 m grid
+    x = depth.ravel()  # world x = depth here
+    assert (np.floor(x / 0.1) != np.floor(x * (1 / 0.1))).sum() > 10  # the case worth testing
+    for cell_m in (0.1, 0.3, 0.7):
+        expected = _three_steps(depth, rays, T, cell_m)
+        _assert_same(frame_patch_geometry(depth, rays, T, cell_m), expected)
+
+
+def test_frame_patch_geometry_edge_cases():
+    depth, rays, T = _frame(5)
+    # no range at all: no cells
+    got = frame_patch_geometry(np.full_like(depth, np.nan), rays, T)
+    assert (got.patch_index == -1).all() and got.cells.shape == (0, 2) and got.features.shape == (0, 4)
+    assert np.isnan(got.points_m).all()
+    # one far point: too many empty cells for a dense table (the sparse numbering)
+    depth[30, 20] = 5e4
+    _assert_same(frame_patch_geometry(depth, rays, T), _three_steps(depth, rays, T))
+    with pytest.raises(ValueError, match="rays_camera"):
+        frame_patch_geometry(depth, rays[:, :-1], T)
+    with pytest.raises(ValueError, match="cell_m"):
+        frame_patch_geometry(depth, rays, T, cell_m=0)
+
+
+def test_coordinate_major_is_the_same_array_each_coordinate_contiguous():
+    a = np.random.default_rng(0).normal(size=(4, 5, 3))
+    b = coordinate_major(a)
+    np.testing.assert_array_equal(a, b)
+    assert np.moveaxis(b, -1, 0).flags.c_contiguous and coordinate_major(b) is b
