@@ -255,6 +255,12 @@ def _haar_scale(gp, off, h, n, out):
                     src = gp[off + r_, off:off + wm]
                     for c in range(wm):
                         dst[c] = src[c]
+                elif h == 2:  # the four values of each block directly
+                    r0 = gp[off + r_, off:off + wv]
+                    r1 = gp[off + r_ + 1, off:off + wv]
+                    r0b, r1b = r0[1:], r1[1:]
+                    for c in range(wm):
+                        dst[c] = np.float32(((np.float64(r0[c]) + np.float64(r0b[c])) + (np.float64(r1[c]) + np.float64(r1b[c]))) * inv_h2)
                 else:
                     col = pm[0]
                     if r_ == 0:
@@ -269,8 +275,13 @@ def _haar_scale(gp, off, h, n, out):
                         sub = gp[off + r_ - 1, off:off + wv]
                         for c in range(wv):
                             col[c] += np.float64(add[c]) - np.float64(sub[c])
-                    _pair_levels(pm, levels_h, wv)
-                    _window_means(pm, 0, h, wm, inv_h2, dst, acc)
+                    if h == 4:  # the four column sums of each block directly
+                        c1, c2, c3 = col[1:], col[2:], col[3:]
+                        for c in range(wm):
+                            dst[c] = np.float32(((col[c] + c1[c]) + (c2[c] + c3[c])) * inv_h2)
+                    else:
+                        _pair_levels(pm, levels_h, wv)
+                        _window_means(pm, 0, h, wm, inv_h2, dst, acc)
                 next_mean += 1
             top = means[t % (h + 1)]
             bottom = means[(t + h) % (h + 1)]
