@@ -107,58 +107,87 @@ def _covariances(counts, acc, cov):
         cov[p, 2, 1] = cov[p, 1, 2]
 
 
+_LANES = 8  # cells decomposed side by side
+
+
 @jit
 def _smallest_eigenpairs(cov, ok, out_value, out_normal_z):
     """Smallest eigenvalue and |z| of its unit eigenvector for each 3x3 symmetric ``cov[p]``
     with ``ok[p]``, by cyclic Jacobi rotations (to full double precision: rotations stop when
-    the off-diagonal part is below 1e-30 of the matrix, or after 50 sweeps)."""
-    a = np.empty((3, 3))
-    v = np.empty((3, 3))
-    for n in range(cov.shape[0]):
-        if not ok[n]:
-            continue
-        for i in range(3):
-            for j in range(3):
-                a[i, j] = cov[n, i, j]
-                v[i, j] = 1.0 if i == j else 0.0
-        scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
+    the off-diagonal part is below 1e-30 of the matrix, or after 50 sweeps).
+
+    Cells go through in groups of ``_LANES``, sweep by sweep side by side (a converged one
+    sits the rest out): each one's rotations are a chain of dependent divisions and square
+    roots, and independent chains keep the processor busy. Each cell's arithmetic is the same
+    as alone."""
+    L = _LANES
+    a = np.empty((L, 3, 3))
+    v = np.empty((L, 3, 3))
+    scale = np.empty(L)
+    active = np.empty(L, dtype=np.bool_)
+    cells = np.empty(L, dtype=np.int64)
+    n_total = cov.shape[0]
+    n = 0
+    while n < n_total:
+        m = 0
+        while m < L and n < n_total:  # the next cells to decompose
+            if ok[n]:
+                cells[m] = n
+                m += 1
+            n += 1
+        for l in range(m):
+            for i in range(3):
+                for j in range(3):
+                    a[l, i, j] = cov[cells[l], i, j]
+                    v[l, i, j] = 1.0 if i == j else 0.0
+            scale[l] = a[l, 0, 0] * a[l, 0, 0] + a[l, 1, 1] * a[l, 1, 1] + a[l, 2, 2] * a[l, 2, 2]
+            active[l] = True
         for _ in range(50):
-            off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
-            if off <= 1e-30 * (scale + off):
+            n_active = 0
+            for l in range(m):
+                if active[l]:
+                    off = a[l, 0, 1] * a[l, 0, 1] + a[l, 0, 2] * a[l, 0, 2] + a[l, 1, 2] * a[l, 1, 2]
+                    if off <= 1e-30 * (scale[l] + off):
+                        active[l] = False
+                    else:
+                        n_active += 1
+            if n_active == 0:
                 break
             for p, q in ((0, 1), (0, 2), (1, 2)):
-                apq = a[p, q]
-                if apq == 0.0:
-                    continue
-                # the rotation that zeroes a[p, q] (Rutishauser's stable form)
-                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
-                t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                if theta < 0.0:
-                    t = -t
-                c = 1.0 / np.sqrt(t * t + 1.0)
-                sn = t * c
-                for k in range(3):  # A <- A J (columns p, q)
-                    akp = a[k, p]
-                    akq = a[k, q]
-                    a[k, p] = c * akp - sn * akq
-                    a[k, q] = sn * akp + c * akq
-                for k in range(3):  # A <- J^T A (rows p, q)
-                    apk = a[p, k]
-                    aqk = a[q, k]
-                    a[p, k] = c * apk - sn * aqk
-                    a[q, k] = sn * apk + c * aqk
-                for k in range(3):  # V <- V J: the columns of V are the eigenvectors
-                    vkp = v[k, p]
-                    vkq = v[k, q]
-                    v[k, p] = c * vkp - sn * vkq
-                    v[k, q] = sn * vkp + c * vkq
-        smallest = 0
-        for i in range(1, 3):
-            if a[i, i] < a[smallest, smallest]:
-                smallest = i
-        out_value[n] = a[smallest, smallest]
-        norm = np.sqrt(v[0, smallest] ** 2 + v[1, smallest] ** 2 + v[2, smallest] ** 2)
-        out_normal_z[n] = abs(v[2, smallest]) / norm
+                for l in range(m):
+                    apq = a[l, p, q]
+                    if not active[l] or apq == 0.0:
+                        continue
+                    # the rotation that zeroes a[p, q] (Rutishauser's stable form)
+                    theta = (a[l, q, q] - a[l, p, p]) / (2.0 * apq)
+                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    if theta < 0.0:
+                        t = -t
+                    c = 1.0 / np.sqrt(t * t + 1.0)
+                    sn = t * c
+                    for k in range(3):  # A <- A J (columns p, q)
+                        akp = a[l, k, p]
+                        akq = a[l, k, q]
+                        a[l, k, p] = c * akp - sn * akq
+                        a[l, k, q] = sn * akp + c * akq
+                    for k in range(3):  # A <- J^T A (rows p, q)
+                        apk = a[l, p, k]
+                        aqk = a[l, q, k]
+                        a[l, p, k] = c * apk - sn * aqk
+                        a[l, q, k] = sn * apk + c * aqk
+                    for k in range(3):  # V <- V J: the columns of V are the eigenvectors
+                        vkp = v[l, k, p]
+                        vkq = v[l, k, q]
+                        v[l, k, p] = c * vkp - sn * vkq
+                        v[l, k, q] = sn * vkp + c * vkq
+        for l in range(m):
+            smallest = 0
+            for i in range(1, 3):
+                if a[l, i, i] < a[l, smallest, smallest]:
+                    smallest = i
+            out_value[cells[l]] = a[l, smallest, smallest]
+            norm = np.sqrt(v[l, 0, smallest] ** 2 + v[l, 1, smallest] ** 2 + v[l, 2, smallest] ** 2)
+            out_normal_z[cells[l]] = abs(v[l, 2, smallest]) / norm
 
 
 def patch_geometry_features(points_m, patch_index, n_patches: int | None = None, min_points: int = 3):
@@ -191,19 +220,27 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
 
 def _features_from_moments(counts, acc, min_points):
     """(P, 4) features from per-patch counts and accumulators; NaN rows under ``min_points``."""
+    features = np.full((counts.shape[0], 4), np.nan)
+    _moment_features(counts, acc, min_points, features)
+    return features
+
+
+@jit
+def _moment_features(counts, acc, min_points, features):
+    """``features`` rows of the patches with at least ``min_points`` points (others untouched)."""
     n_patches = counts.shape[0]
-    features = np.full((n_patches, 4), np.nan)
     cov = np.zeros((n_patches, 3, 3))
     _covariances(counts, acc, cov)
     ok = counts >= min_points
     smallest = np.empty(n_patches)
     normal_z = np.empty(n_patches)
     _smallest_eigenpairs(cov, ok, smallest, normal_z)
-    features[ok, 0] = np.degrees(np.arccos(np.clip(normal_z[ok], 0.0, 1.0)))
-    features[ok, 1] = np.maximum(smallest[ok], 0.0)
-    features[ok, 2] = cov[ok, 2, 2]
-    features[ok, 3] = (acc[:, _ZMAX] - acc[:, _ZMIN])[ok]
-    return features
+    for p in range(n_patches):
+        if ok[p]:
+            features[p, 0] = np.degrees(np.arccos(min(max(normal_z[p], 0.0), 1.0)))
+            features[p, 1] = max(smallest[p], 0.0)
+            features[p, 2] = cov[p, 2, 2]
+            features[p, 3] = acc[p, _ZMAX] - acc[p, _ZMIN]
 
 
 # ---- the per-frame path: depth -> outlier rule -> world points -> ground cells -> features ----
@@ -288,7 +325,7 @@ def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys
         for c in range(width):
             wx = bx[c]
             wy = by[c]
-            fin = (w[c] == w[c]) & (np.abs(wx) < np.inf) & (np.abs(wy) < np.inf) & (np.abs(bz[c]) < np.inf)
+            fin = w[c] == w[c]  # accepted: finite range, so finite world coordinates (T is finite)
             ax = wx - ox
             ay = wy - oy
             qx = ax * inv
@@ -308,11 +345,10 @@ def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys
                     keys[i, c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
                                   + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
         for c in range(width):
-            bx[c] = bx[c] if w[c] == w[c] else np.nan
-        for c in range(width):
-            by[c] = by[c] if w[c] == w[c] else np.nan
-        for c in range(width):
-            bz[c] = bz[c] if w[c] == w[c] else np.nan
+            if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
+                bx[c] = np.nan
+                by[c] = np.nan
+                bz[c] = np.nan
         # the moments of _patch_moments, the running cell's accumulators kept in registers
         cur = -1
         n = 0
@@ -381,11 +417,29 @@ def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys
 
 
 @jit
-def _keys_to_labels(keys, label_of_key):
-    """``keys`` (N,) in place: cell key -> patch index (-1 stays -1); ``label_of_key`` holds one
-    slot more than there are keys, slot 0 for key -1."""
+def _cells_hit(keys, counts, acc, i0, j0, span_j):
+    """The cells hit, numbered in key order = (i, j) order: ``keys`` (N,) turned in place into
+    patch indices (-1 stays -1); returns the cells (P, 2), their counts and accumulators."""
+    label_of_key = np.empty(counts.shape[0] + 1, dtype=np.int64)  # slot 0 for key -1
+    label_of_key[0] = -1
+    n_cells = 0
+    for k in range(counts.shape[0]):
+        label_of_key[k + 1] = n_cells if counts[k] > 0 else -1
+        n_cells += 1 if counts[k] > 0 else 0
+    cells = np.empty((n_cells, 2), dtype=np.int64)
+    cell_counts = np.empty(n_cells, dtype=np.int64)
+    cell_acc = np.empty((n_cells, acc.shape[1]))
+    for k in range(counts.shape[0]):
+        p = label_of_key[k + 1]
+        if p >= 0:
+            cells[p, 0] = k // span_j + i0
+            cells[p, 1] = k % span_j + j0
+            cell_counts[p] = counts[k]
+            for a in range(acc.shape[1]):
+                cell_acc[p, a] = acc[k, a]
     for n in range(keys.shape[0]):
         keys[n] = label_of_key[keys[n] + 1]
+    return cells, cell_counts, cell_acc
 
 
 def coordinate_major(array):
@@ -453,7 +507,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     cell_m = float(cell_m)
 
     work = np.empty((height, width))
-    pts = np.empty((3, height, width))
+    pts = np.empty((3, height, width))  # written either way: cheaper than computing them twice
     box = np.empty((4, width))
     box[0::2] = np.inf
     box[1::2] = -np.inf
@@ -470,6 +524,8 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
             span_i, span_j = int(i1) - int(i0) + 1, int(j1) - int(j0) + 1
             if span_i * span_j <= 4 * n_range + 1024:  # the dense table of cell_patch_index
                 span = span_i * span_j
+    if not (np.isfinite(T).all() and np.abs(T).max() < 1e100):
+        span = None  # a point with range could have non-finite world coordinates
     if span is None:  # no point, or cells too sparse for a dense table: the three steps
         return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
 
@@ -477,13 +533,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     counts = np.zeros(span, dtype=np.int64)
     acc = np.zeros((span, _ACC))
     _frame_cells(work, pts, float(jump_m), n_rows, cell_m, ox, oy, int(i0), int(j0), span_j, keys, counts, acc)
-    hit = np.flatnonzero(counts)
-    label_of_key = np.full(span + 1, -1, dtype=np.int64)
-    label_of_key[hit + 1] = np.arange(hit.size)
-    _keys_to_labels(keys.reshape(-1), label_of_key)
-    cells = np.stack([hit // span_j + int(i0), hit % span_j + int(j0)], axis=1).astype(np.int64)
-    counts = counts[hit]
-    acc = acc[hit]
+    cells, counts, acc = _cells_hit(keys.reshape(-1), counts, acc, int(i0), int(j0), span_j)
     features = _features_from_moments(counts, acc, min_points)
     points = pts.transpose(1, 2, 0) if return_points else None
     return FrameGeometry(points, keys, cells, features, counts)
