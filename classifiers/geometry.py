@@ -269,7 +269,7 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, box):
     x min, x max, y min, y max), from which the ground cells are numbered. Returns the number
     of points with range."""
     height, width = depth.shape
-    bound = np.empty(width)
+    state = np.empty((n_rows + 1, width))
     x_min, x_max, y_min, y_max = box[0], box[1], box[2], box[3]
     px, py, pz = pts[0], pts[1], pts[2]
     n_range = 0
@@ -299,8 +299,7 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, box):
             y_min[c] = row[c] if (row[c] < y_min[c]) & (row[c] > -np.inf) else y_min[c]
         for c in range(width):
             y_max[c] = row[c] if (row[c] > y_max[c]) & (row[c] < np.inf) else y_max[c]
-        if i < height - 1:
-            _sweep_up_row(work, i, jump_m, n_rows, bound)
+        _sweep_up_row(work, i, jump_m, n_rows, state)
     return n_range
 
 
@@ -315,11 +314,10 @@ def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys
     ``1 / cell_m``, exact unless the quotient lies within rounding of an integer; a row with
     such a point is recomputed with the division."""
     height, width = work.shape
-    bound = np.empty(width)
+    state = np.empty((n_rows + 1, width))
     inv = 1.0 / cell_m
     for i in range(height):
-        if i > 0:
-            _sweep_down_row(work, i, jump_m, n_rows, bound)
+        _sweep_down_row(work, i, jump_m, n_rows, state)
         bx, by, bz, w = pts[0, i], pts[1, i], pts[2, i], work[i]
         near = 0
         for c in range(width):

@@ -26,36 +26,92 @@ from classifiers.jit import jit
 __all__ = ["range_outlier_mask", "reject_range_outliers", "accepted_points"]
 
 
-@jit
-def _sweep_up_row(work, i, jump_m, n_rows, bound):
-    """The bottom-up step for row ``i`` of ``work`` (H, W), rows below it already final:
-    points much closer than the closest accepted point in the ``n_rows`` rows below become NaN.
-    ``bound`` is a (W,) scratch array."""
-    height, width = work.shape
-    bound[:] = np.inf
-    for r in range(i + 1, min(height, i + 1 + n_rows)):
-        for c in range(width):
-            v = work[r, c]
-            bound[c] = v if v < bound[c] else bound[c]  # NaN (rejected, no range) never wins
-    for c in range(width):
-        # inf: no accepted point in the window, kept (as numpy's fmin of all-NaN gives)
-        if bound[c] < np.inf and work[i, c] < bound[c] - jump_m:
-            work[i, c] = np.nan
+# Each sweep needs, for every row, the extreme of the accepted points in the n_rows rows just
+# swept. Rows are taken in blocks of n_rows in sweep order (van Herk / Gil-Werman): the window
+# of a row is the end of the previous block (a suffix extreme, computed once when that block is
+# complete) plus the start of the current one (a running extreme), so about three comparisons
+# per point instead of n_rows. Extremes are exact, so the bounds are the same as by rescanning.
+# ``state`` (n_rows + 1, W): row 0 the running extreme, rows 1.. the previous block's suffixes.
+# classifiers.geometry's compiled per-frame passes call these steps; numba's cache does not see
+# changes in functions called from another file, so after editing them touch geometry.py (its
+# tests compare the two paths and fail on a stale cache).
 
 
 @jit
-def _sweep_down_row(work, i, jump_m, n_rows, bound):
-    """The top-down step for row ``i``, rows above it already final: points much farther than
-    the farthest accepted point in the ``n_rows`` rows above become NaN."""
+def _sweep_row(work, i, s, step, jump_m, n_rows, state, up):
+    """Judge row ``i`` of ``work`` (H, W), the ``s``-th row of its sweep (the rows swept before
+    it are final; ``step`` = -1 bottom-up, +1 top-down), then fold it into ``state``. ``up``:
+    reject points more than ``jump_m`` closer than the closest accepted point in the window
+    (else farther than the farthest). NaN (rejected, no range) never wins a comparison."""
     width = work.shape[1]
-    bound[:] = -np.inf
-    for r in range(max(0, i - n_rows), i):
+    run = state[0]
+    m = s % n_rows
+    row = work[i]
+    if s > 0:
+        if m == 0:  # the previous block (the last n_rows rows swept) is complete: its suffixes
+            suf = state[1:]
+            prev = work[i - step]
+            for c in range(width):
+                suf[n_rows - 1, c] = prev[c] if prev[c] == prev[c] else (np.inf if up else -np.inf)
+            for j in range(n_rows - 2, -1, -1):
+                r = work[i - (n_rows - j) * step]
+                nxt = suf[j + 1]
+                cur = suf[j]
+                if up:
+                    for c in range(width):
+                        cur[c] = r[c] if r[c] < nxt[c] else nxt[c]
+                else:
+                    for c in range(width):
+                        cur[c] = r[c] if r[c] > nxt[c] else nxt[c]
+            bound = suf[0]  # the window is that whole block
+        elif s < n_rows:
+            bound = run  # the window is every row swept so far, all in the running extreme
+        else:
+            bound = state[m + 1]  # with the running extreme below
+        if up:
+            if m == 0 or s < n_rows:
+                for c in range(width):
+                    # inf: no accepted point in the window, kept (as numpy's fmin of all-NaN gives)
+                    if bound[c] < np.inf and row[c] < bound[c] - jump_m:
+                        row[c] = np.nan
+            else:
+                for c in range(width):
+                    b = bound[c] if bound[c] < run[c] else run[c]
+                    if b < np.inf and row[c] < b - jump_m:
+                        row[c] = np.nan
+        else:
+            if m == 0 or s < n_rows:
+                for c in range(width):
+                    if bound[c] > -np.inf and row[c] > bound[c] + jump_m:
+                        row[c] = np.nan
+            else:
+                for c in range(width):
+                    b = bound[c] if bound[c] > run[c] else run[c]
+                    if b > -np.inf and row[c] > b + jump_m:
+                        row[c] = np.nan
+    if m == 0:  # a block starts
         for c in range(width):
-            v = work[r, c]
-            bound[c] = v if v > bound[c] else bound[c]
-    for c in range(width):
-        if bound[c] > -np.inf and work[i, c] > bound[c] + jump_m:
-            work[i, c] = np.nan
+            run[c] = row[c] if row[c] == row[c] else (np.inf if up else -np.inf)
+    elif up:
+        for c in range(width):
+            run[c] = row[c] if row[c] < run[c] else run[c]
+    else:
+        for c in range(width):
+            run[c] = row[c] if row[c] > run[c] else run[c]
+
+
+@jit
+def _sweep_up_row(work, i, jump_m, n_rows, state):
+    """The bottom-up step for row ``i`` (every row from the last one up, in turn): points much
+    closer than the closest accepted point in the ``n_rows`` rows below become NaN."""
+    _sweep_row(work, i, work.shape[0] - 1 - i, -1, jump_m, n_rows, state, True)
+
+
+@jit
+def _sweep_down_row(work, i, jump_m, n_rows, state):
+    """The top-down step for row ``i`` (every row from the first one down, in turn): points
+    much farther than the farthest accepted point in the ``n_rows`` rows above become NaN."""
+    _sweep_row(work, i, i, 1, jump_m, n_rows, state, False)
 
 
 @jit
@@ -66,11 +122,11 @@ def _reject_in_place(work, jump_m, n_rows):
     (vectorised), while rows stay sequential as the rule requires.
     """
     height, width = work.shape
-    bound = np.empty(width)
-    for i in range(height - 2, -1, -1):  # bottom-up: much closer than the closest accepted below
-        _sweep_up_row(work, i, jump_m, n_rows, bound)
-    for i in range(1, height):  # top-down: much farther than the farthest accepted above
-        _sweep_down_row(work, i, jump_m, n_rows, bound)
+    state = np.empty((n_rows + 1, width))
+    for i in range(height - 1, -1, -1):  # bottom-up: much closer than the closest accepted below
+        _sweep_up_row(work, i, jump_m, n_rows, state)
+    for i in range(height):  # top-down: much farther than the farthest accepted above
+        _sweep_down_row(work, i, jump_m, n_rows, state)
 
 
 def _check_rule(jump_m, n_rows) -> int:

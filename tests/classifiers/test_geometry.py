@@ -116,6 +116,14 @@ def test_jacobi_smallest_eigenpairs_match_lapack():
     gap = lam[:, 1] - lam[:, 0] > 1e-3  # the eigenvector is defined
     np.testing.assert_allclose(normal_z[gap], np.abs(R[gap, 2, 0]), atol=1e-9)
     assert np.all((normal_z >= 0) & (normal_z <= 1 + 1e-12))
+    # cells are decomposed in groups side by side: each result is the same whatever the others
+    some = np.zeros(500, bool)
+    some[rng.choice(500, 77, replace=False)] = True
+    value_some, normal_some = np.full(500, -1.0), np.full(500, -1.0)
+    _smallest_eigenpairs(cov, some, value_some, normal_some)
+    np.testing.assert_array_equal(value_some[some], value[some])
+    np.testing.assert_array_equal(normal_some[some], normal_z[some])
+    assert (value_some[~some] == -1).all()  # the others untouched
 
 
 def _frame(seed, h=48, w=40, far=(0.0, 0.0, 0.0), yaw_deg=30.0):
