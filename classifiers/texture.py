@@ -248,14 +248,10 @@ def _haar_scale(gp, off, h, n, out):
         need = height - 1 if ring == height else min(max(y + hi, lo), height - 1)
         while done < need:
             t = done + 1
-            while next_mean <= t + h:  # block-mean row R: gp rows R .. R + h - 1
+            while h > 1 and next_mean <= t + h:  # block-mean row R: gp rows R .. R + h - 1
                 r_ = next_mean
                 dst = means[r_ % (h + 1)]
-                if h == 1:
-                    src = gp[off + r_, off:off + wm]
-                    for c in range(wm):
-                        dst[c] = src[c]
-                elif h == 2:  # the four values of each block directly
+                if h == 2:  # the four values of each block directly
                     r0 = gp[off + r_, off:off + wv]
                     r1 = gp[off + r_ + 1, off:off + wv]
                     r0b, r1b = r0[1:], r1[1:]
@@ -283,8 +279,12 @@ def _haar_scale(gp, off, h, n, out):
                         _pair_levels(pm, levels_h, wv)
                         _window_means(pm, 0, h, wm, inv_h2, dst, acc)
                 next_mean += 1
-            top = means[t % (h + 1)]
-            bottom = means[(t + h) % (h + 1)]
+            if h == 1:  # the block means are gp itself
+                top = gp[off + t, off:off + wm]
+                bottom = gp[off + t + 1, off:off + wm]
+            else:
+                top = means[t % (h + 1)]
+                bottom = means[(t + h) % (h + 1)]
             qa, qb = top[:width], top[h:h + width]
             qc, qd = bottom[:width], bottom[h:h + width]
             m_h, m_v, m_d = mag[t % ring, 0], mag[t % ring, 1], mag[t % ring, 2]
