@@ -22,8 +22,10 @@ vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 1
 
 Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``.
 
-How it is computed: one compiled pass per scale, row by row, keeping only a few rows in cache
-(no padded copies, no full-size block-mean or magnitude images): block sums of ``g / 2`` by
+How it is computed: ``g / 2`` extended by reflection once for all scales (8-bit images: from a
+256-entry table of the same float32 products as :func:`gray_intensity`), then one compiled pass
+per scale, row by row, keeping only a few rows in cache (no per-scale padded copies, no
+full-size block-mean or magnitude images): block sums of ``g / 2`` by
 running sums down the columns and pair sums along the rows, the block means rounded to float32
 (``A .. D``), the three magnitudes in float32, then the window sums by running sums down the
 columns and pair sums along the rows, each feature rounded once to float32 as
