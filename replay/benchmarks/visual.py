@@ -76,9 +76,9 @@ def run(quick: bool, seed: int) -> dict:
 
     from classifiers.colour import hsv_features
     from classifiers.fusion import fuse_log_likelihoods, log_likelihoods
-    from classifiers.geometry import patch_geometry_features
+    from classifiers.geometry import frame_patch_geometry, patch_geometry_features
     from classifiers.patches import cell_patch_index
-    from classifiers.range_outliers import accepted_points, range_outlier_mask
+    from classifiers.range_outliers import range_outlier_mask
     from classifiers.texture import haar_features
     from classifiers.visual import VisualClassifier
 
@@ -124,9 +124,10 @@ def run(quick: bool, seed: int) -> dict:
             t0 = _clock()
             cf, tf = hsv_features(img), haar_features(img)
             t1 = _clock()
-            w = accepted_points(depth, rays, T)
-            idx, cl = cell_patch_index(w, 0.2)
-            gf, _ = patch_geometry_features(w.reshape(-1, 3), idx.ravel(), len(cl))
+            # outlier rule, world points, cells and geometry features in one call (the
+            # classifier's own per-frame path; the same result as the three steps)
+            geo = frame_patch_geometry(depth, rays, T, 0.2, return_points=False)
+            idx, cl, gf = geo.patch_index, geo.cells, geo.features
             t2 = _clock()
             # per-pixel probabilities of both pixel modes, reduced to per-patch log geometric
             # means chunk by chunk (the classifier's own path)
