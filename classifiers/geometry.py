@@ -261,17 +261,54 @@ def _world_row(depth, rx, ry, rz, T, a, i, out):
 # beyond a few pairs (one more array made loops here 2-3x slower).
 
 
+_I32 = 2**31  # cell coordinates are packed two per int64 between the passes
+
+
 @jit
-def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, box):
+def _cell_row(bx, by, w, k, ox, oy, inv):
+    """``k`` = the packed cell of each point of a row with range (``w`` not NaN), from its
+    world x and y and ``inv`` = 1 / cell_m; returns how many points need the division."""
+    lim = float(_I32)
+    near = 0
+    for c in range(bx.shape[0]):
+        fin = w[c] == w[c]  # a range, so finite world coordinates (T is finite)
+        ax = bx[c] - ox
+        ay = by[c] - oy
+        qx = ax * inv
+        qy = ay * inv
+        fx = np.floor(qx)
+        fy = np.floor(qy)
+        unsure = ((np.abs(qx - np.rint(qx)) < 1e-15 * np.abs(qx)) | (np.abs(qy - np.rint(qy)) < 1e-15 * np.abs(qy))
+                  | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290))
+                  | (np.abs(fx) >= lim) | (np.abs(fy) >= lim))
+        near += 1 if (fin & unsure) else 0
+        fx = fx if fin else 0.0
+        fy = fy if fin else 0.0
+        k[c] = (np.int64(fx) << 32) + (np.int64(fy) & 0xFFFFFFFF)
+    return near
+
+
+@jit
+def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pts, keys, box):
     """First pass, from the last image row up: the range image ``work`` (NaN = no range), the
-    world points of every pixel (``pts`` (3, H, W)), the bottom-up outlier sweep, and per
-    column the world x / y extremes of every point with finite coordinates (``box`` (4, W):
-    x min, x max, y min, y max), from which the ground cells are numbered. Returns the number
-    of points with range."""
+    world points of every pixel (``pts`` (3, H, W)), the bottom-up outlier sweep, and the
+    ground cell ``(i, j) = floor((x - ox, y - oy) / cell_m)`` of every point with range,
+    packed as ``i * 2**32 + j`` into ``keys``, with the extremes of i and j over those points
+    (``box`` = i min, i max, j min, j max; clipped to int32, so an extreme on the limit means
+    the packing failed). Returns the number of points with range.
+
+    The cell coordinates are computed with a multiplication by ``1 / cell_m``: the product and
+    the quotient differ by less than 4e-16 of their size, so they floor alike unless an
+    integer is that close (or the numbers are subnormal); a row with such a point is computed
+    again with the division."""
     height, width = depth.shape
     state = np.empty((n_rows + 1, width))
-    x_min, x_max, y_min, y_max = box[0], box[1], box[2], box[3]
     px, py, pz = pts[0], pts[1], pts[2]
+    inv = 1.0 / cell_m
+    lo = -float(_I32)
+    hi = float(_I32 - 1)
+    i_min = j_min = _I32
+    i_max = j_max = -_I32 - 1
     n_range = 0
     for i in range(height - 1, -1, -1):
         for c in range(width):
@@ -288,60 +325,48 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, box):
         _world_row(depth, rx, ry, rz, T, 0, i, px[i])
         _world_row(depth, rx, ry, rz, T, 1, i, py[i])
         _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
-        # the extremes over every point with finite coordinates, a superset of those with range
-        row = px[i]
+        bx, by, w, k = px[i], py[i], work[i], keys[i]
+        near = _cell_row(bx, by, w, k, ox, oy, inv)
+        if near:
+            for c in range(width):
+                fx = min(max(np.floor((bx[c] - ox) / cell_m), lo), hi) if w[c] == w[c] else 0.0
+                fy = min(max(np.floor((by[c] - oy) / cell_m), lo), hi) if w[c] == w[c] else 0.0
+                k[c] = (np.int64(fx) << 32) + (np.int64(fy) & 0xFFFFFFFF)
         for c in range(width):
-            x_min[c] = row[c] if (row[c] < x_min[c]) & (row[c] > -np.inf) else x_min[c]
+            ci = k[c] >> 32 if w[c] == w[c] else _I32
+            i_min = ci if ci < i_min else i_min
         for c in range(width):
-            x_max[c] = row[c] if (row[c] > x_max[c]) & (row[c] < np.inf) else x_max[c]
-        row = py[i]
+            ci = k[c] >> 32 if w[c] == w[c] else -_I32 - 1
+            i_max = ci if ci > i_max else i_max
         for c in range(width):
-            y_min[c] = row[c] if (row[c] < y_min[c]) & (row[c] > -np.inf) else y_min[c]
+            cj = (k[c] << 32) >> 32 if w[c] == w[c] else _I32
+            j_min = cj if cj < j_min else j_min
         for c in range(width):
-            y_max[c] = row[c] if (row[c] > y_max[c]) & (row[c] < np.inf) else y_max[c]
+            cj = (k[c] << 32) >> 32 if w[c] == w[c] else -_I32 - 1
+            j_max = cj if cj > j_max else j_max
         _sweep_up_row(work, i, jump_m, n_rows, state)
+    box[0] = i_min
+    box[1] = i_max
+    box[2] = j_min
+    box[3] = j_max
     return n_range
 
 
 @jit
-def _frame_cells(work, pts, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys, counts, acc):
+def _frame_cells(work, pts, jump_m, n_rows, i0, j0, span_j, keys, counts, acc):
     """Second pass, from the first row down: the top-down sweep; NaN in ``pts`` (3, H, W)
     where a point has no range or is rejected; each accepted point's cell key
-    ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point); the per-cell moment
-    accumulators of :func:`_patch_moments`, in the same point order and arithmetic.
-
-    Cell coordinates ``floor((x - ox) / cell_m)`` are computed with a multiplication by
-    ``1 / cell_m``, exact unless the quotient lies within rounding of an integer; a row with
-    such a point is recomputed with the division."""
+    ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point; the first pass left the
+    packed cell coordinates there); the per-cell moment accumulators of :func:`_patch_moments`,
+    in the same point order and arithmetic."""
     height, width = work.shape
     state = np.empty((n_rows + 1, width))
-    inv = 1.0 / cell_m
     for i in range(height):
         _sweep_down_row(work, i, jump_m, n_rows, state)
-        bx, by, bz, w = pts[0, i], pts[1, i], pts[2, i], work[i]
-        near = 0
+        bx, by, bz, w, k = pts[0, i], pts[1, i], pts[2, i], work[i], keys[i]
         for c in range(width):
-            wx = bx[c]
-            wy = by[c]
-            fin = w[c] == w[c]  # accepted: finite range, so finite world coordinates (T is finite)
-            ax = wx - ox
-            ay = wy - oy
-            qx = ax * inv
-            qy = ay * inv
-            # the product and the quotient differ by < 4e-16 |q|: they floor alike unless an
-            # integer is that close (or the numbers are subnormal)
-            unsure = ((np.abs(qx - np.rint(qx)) < 1e-15 * np.abs(qx)) | (np.abs(qy - np.rint(qy)) < 1e-15 * np.abs(qy))
-                      | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290)))
-            near += 1 if (fin & unsure) else 0
-            fx = np.floor(qx) if fin else 0.0
-            fy = np.floor(qy) if fin else 0.0
-            key = (np.int64(fx) - i0) * span_j + (np.int64(fy) - j0)
-            keys[i, c] = key if fin else -1
-        if near:
-            for c in range(width):
-                if keys[i, c] >= 0:
-                    keys[i, c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
-                                  + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
+            key = ((k[c] >> 32) - i0) * span_j + (((k[c] << 32) >> 32) - j0)
+            k[c] = key if w[c] == w[c] else -1
         for c in range(width):
             if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
                 bx[c] = np.nan
@@ -504,33 +529,25 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     ox, oy = (float(v) for v in origin_xy_m)
     cell_m = float(cell_m)
 
-    work = np.empty((height, width))
-    pts = np.empty((3, height, width))  # written either way: cheaper than computing them twice
-    box = np.empty((4, width))
-    box[0::2] = np.inf
-    box[1::2] = -np.inf
-    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # contiguous (H, W) each
-    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, work, pts, box)
-    x_lo, x_hi, y_lo, y_hi = box[0].min(), box[1].max(), box[2].min(), box[3].max()
-    span = None
-    if n_range and np.isfinite([x_lo, x_hi, y_lo, y_hi]).all():
-        # floor((x - ox) / cell_m) grows with x: the extremes of the points bound the cells of
-        # the accepted points
-        i0, i1 = np.floor((x_lo - ox) / cell_m), np.floor((x_hi - ox) / cell_m)
-        j0, j1 = np.floor((y_lo - oy) / cell_m), np.floor((y_hi - oy) / cell_m)
-        if max(abs(i0), abs(i1), abs(j0), abs(j1)) < 2.0**52:
-            span_i, span_j = int(i1) - int(i0) + 1, int(j1) - int(j0) + 1
-            if span_i * span_j <= 4 * n_range + 1024:  # the dense table of cell_patch_index
-                span = span_i * span_j
-    if not (np.isfinite(T).all() and np.abs(T).max() < 1e100):
-        span = None  # a point with range could have non-finite world coordinates
-    if span is None:  # no point, or cells too sparse for a dense table: the three steps
+    if not (np.isfinite(T).all() and np.abs(T).max() < 1e100):  # a point with range may map to inf or NaN
         return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
 
+    work = np.empty((height, width))
+    pts = np.empty((3, height, width))  # written either way: cheaper than computing them twice
     keys = np.empty((height, width), dtype=np.int64)
+    box = np.empty(4, dtype=np.int64)
+    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # contiguous (H, W) each
+    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, cell_m, ox, oy, work, pts, keys, box)
+    i0, i1, j0, j1 = (int(v) for v in box)
+    span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
+    if not n_range or i0 <= -_I32 or i1 >= _I32 - 1 or j0 <= -_I32 or j1 >= _I32 - 1 or span_i * span_j > 4 * n_range + 1024:
+        # no point, cells beyond the packing, or too sparse for a dense table (the rule of
+        # cell_patch_index): the three steps
+        return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
+    span = span_i * span_j
     counts = np.zeros(span, dtype=np.int64)
     acc = np.zeros((span, _ACC))
-    _frame_cells(work, pts, float(jump_m), n_rows, cell_m, ox, oy, int(i0), int(j0), span_j, keys, counts, acc)
+    _frame_cells(work, pts, float(jump_m), n_rows, i0, j0, span_j, keys, counts, acc)
     cells, counts, acc = _cells_hit(keys.reshape(-1), counts, acc, int(i0), int(j0), span_j)
     features = _features_from_moments(counts, acc, min_points)
     points = pts.transpose(1, 2, 0) if return_points else None

@@ -215,6 +215,14 @@ def test_frame_patch_geometry_edge_cases():
     # one far point: too many empty cells for a dense table (the sparse numbering)
     depth[30, 20] = 5e4
     _assert_same(frame_patch_geometry(depth, rays, T), _three_steps(depth, rays, T))
+    # cell numbers beyond 32 bits, a transform with NaN
+    depth[30, 20] = 2.0
+    T_far = T.copy()
+    T_far[:3, 3] += 1e9
+    _assert_same(frame_patch_geometry(depth, rays, T_far), _three_steps(depth, rays, T_far))
+    T_nan = T.copy()
+    T_nan[2, 1] = np.nan
+    _assert_same(frame_patch_geometry(depth, rays, T_nan), _three_steps(depth, rays, T_nan))
     with pytest.raises(ValueError, match="rays_camera"):
         frame_patch_geometry(depth, rays[:, :-1], T)
     with pytest.raises(ValueError, match="cell_m"):
