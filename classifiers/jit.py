@@ -12,7 +12,8 @@ rule, per-patch moments) is written as plain loops and compiled by numba:
   every run and agree with the numpy/LIBSVM definitions to rounding. The one exception is
   opt-in (``fma=True``): LLVM may fuse ``a * b + c`` into one fused multiply-add (fastmath's
   ``contract`` flag alone: one rounding instead of two, deterministic on a given machine), for
-  sums of products such as the quadratic decision values, which BLAS computed with FMA too.
+  the sums of products of the quadratic decision values (which BLAS computed with FMA too) and
+  of the pairwise coupling.
 """
 
 from __future__ import annotations
