@@ -107,7 +107,38 @@ def _covariances(counts, acc, cov):
         cov[p, 2, 1] = cov[p, 1, 2]
 
 
-_LANES = 8  # cells decomposed side by side
+_LANES = 16  # cells decomposed side by side (LLVM vectorises loops of 16 iterations and more)
+
+
+@jit
+def _rotate_lanes(m, active, p, q):
+    """One Jacobi rotation (p, q) on every lane of ``m`` (see _smallest_eigenpairs): the one
+    that zeroes a[p, q], in Rutishauser's stable form; a lane inactive or with a[p, q] = 0
+    keeps its values (selects, so that the lanes run side by side in vector registers)."""
+    L = _LANES
+    for l in range(L):
+        apq = m[(3 * p + q) * L + l]
+        do = active[l] & (apq != 0.0)
+        theta = (m[(4 * q) * L + l] - m[(4 * p) * L + l]) / (2.0 * apq)
+        t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
+        t = -t if theta < 0.0 else t
+        c = 1.0 / np.sqrt(t * t + 1.0)
+        sn = t * c
+        for k in range(3):  # A <- A J (columns p, q)
+            akp = m[(3 * k + p) * L + l]
+            akq = m[(3 * k + q) * L + l]
+            m[(3 * k + p) * L + l] = c * akp - sn * akq if do else akp
+            m[(3 * k + q) * L + l] = sn * akp + c * akq if do else akq
+        for k in range(3):  # A <- J^T A (rows p, q)
+            apk = m[(3 * p + k) * L + l]
+            aqk = m[(3 * q + k) * L + l]
+            m[(3 * p + k) * L + l] = c * apk - sn * aqk if do else apk
+            m[(3 * q + k) * L + l] = sn * apk + c * aqk if do else aqk
+        for k in range(3):  # V <- V J: the columns of V are the eigenvectors
+            vkp = m[(9 + 3 * k + p) * L + l]
+            vkq = m[(9 + 3 * k + q) * L + l]
+            m[(9 + 3 * k + p) * L + l] = c * vkp - sn * vkq if do else vkp
+            m[(9 + 3 * k + q) * L + l] = sn * vkp + c * vkq if do else vkq
 
 
 @jit
@@ -116,78 +147,54 @@ def _smallest_eigenpairs(cov, ok, out_value, out_normal_z):
     with ``ok[p]``, by cyclic Jacobi rotations (to full double precision: rotations stop when
     the off-diagonal part is below 1e-30 of the matrix, or after 50 sweeps).
 
-    Cells go through in groups of ``_LANES``, sweep by sweep side by side (a converged one
-    sits the rest out): each one's rotations are a chain of dependent divisions and square
-    roots, and independent chains keep the processor busy. Each cell's arithmetic is the same
-    as alone."""
+    Cells go through ``_LANES`` at a time, side by side in vector registers, sweep by sweep
+    (``m`` (18 L): the entries of A then V, row-major, each entry's lanes contiguous); a
+    converged cell sits the rest out. Each cell's arithmetic is the same as alone."""
     L = _LANES
-    a = np.empty((L, 3, 3))
-    v = np.empty((L, 3, 3))
+    m = np.empty(18 * L)
     scale = np.empty(L)
-    active = np.empty(L, dtype=np.bool_)
+    active = np.zeros(L, dtype=np.bool_)
     cells = np.empty(L, dtype=np.int64)
     n_total = cov.shape[0]
     n = 0
     while n < n_total:
-        m = 0
-        while m < L and n < n_total:  # the next cells to decompose
+        n_lanes = 0
+        while n_lanes < L and n < n_total:  # the next cells to decompose
             if ok[n]:
-                cells[m] = n
-                m += 1
+                cells[n_lanes] = n
+                n_lanes += 1
             n += 1
-        for l in range(m):
+        for l in range(L):
+            src = cells[l] if l < n_lanes else cells[0]  # spare lanes repeat a cell, unused
             for i in range(3):
                 for j in range(3):
-                    a[l, i, j] = cov[cells[l], i, j]
-                    v[l, i, j] = 1.0 if i == j else 0.0
-            scale[l] = a[l, 0, 0] * a[l, 0, 0] + a[l, 1, 1] * a[l, 1, 1] + a[l, 2, 2] * a[l, 2, 2]
-            active[l] = True
+                    m[(3 * i + j) * L + l] = cov[src, i, j]
+                    m[(9 + 3 * i + j) * L + l] = 1.0 if i == j else 0.0
+            scale[l] = m[l] * m[l] + m[4 * L + l] * m[4 * L + l] + m[8 * L + l] * m[8 * L + l]
+            active[l] = l < n_lanes
         for _ in range(50):
             n_active = 0
-            for l in range(m):
-                if active[l]:
-                    off = a[l, 0, 1] * a[l, 0, 1] + a[l, 0, 2] * a[l, 0, 2] + a[l, 1, 2] * a[l, 1, 2]
-                    if off <= 1e-30 * (scale[l] + off):
-                        active[l] = False
-                    else:
-                        n_active += 1
+            for l in range(L):
+                off = m[L + l] * m[L + l] + m[2 * L + l] * m[2 * L + l] + m[5 * L + l] * m[5 * L + l]
+                go = active[l] & (not off <= 1e-30 * (scale[l] + off))
+                active[l] = go
+                n_active += 1 if go else 0
             if n_active == 0:
                 break
-            for p, q in ((0, 1), (0, 2), (1, 2)):
-                for l in range(m):
-                    apq = a[l, p, q]
-                    if not active[l] or apq == 0.0:
-                        continue
-                    # the rotation that zeroes a[p, q] (Rutishauser's stable form)
-                    theta = (a[l, q, q] - a[l, p, p]) / (2.0 * apq)
-                    t = 1.0 / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                    if theta < 0.0:
-                        t = -t
-                    c = 1.0 / np.sqrt(t * t + 1.0)
-                    sn = t * c
-                    for k in range(3):  # A <- A J (columns p, q)
-                        akp = a[l, k, p]
-                        akq = a[l, k, q]
-                        a[l, k, p] = c * akp - sn * akq
-                        a[l, k, q] = sn * akp + c * akq
-                    for k in range(3):  # A <- J^T A (rows p, q)
-                        apk = a[l, p, k]
-                        aqk = a[l, q, k]
-                        a[l, p, k] = c * apk - sn * aqk
-                        a[l, q, k] = sn * apk + c * aqk
-                    for k in range(3):  # V <- V J: the columns of V are the eigenvectors
-                        vkp = v[l, k, p]
-                        vkq = v[l, k, q]
-                        v[l, k, p] = c * vkp - sn * vkq
-                        v[l, k, q] = sn * vkp + c * vkq
-        for l in range(m):
+            _rotate_lanes(m, active, 0, 1)
+            _rotate_lanes(m, active, 0, 2)
+            _rotate_lanes(m, active, 1, 2)
+        for l in range(n_lanes):
             smallest = 0
             for i in range(1, 3):
-                if a[l, i, i] < a[l, smallest, smallest]:
+                if m[(4 * i) * L + l] < m[(4 * smallest) * L + l]:
                     smallest = i
-            out_value[cells[l]] = a[l, smallest, smallest]
-            norm = np.sqrt(v[l, 0, smallest] ** 2 + v[l, 1, smallest] ** 2 + v[l, 2, smallest] ** 2)
-            out_normal_z[cells[l]] = abs(v[l, 2, smallest]) / norm
+            out_value[cells[l]] = m[(4 * smallest) * L + l]
+            v0 = m[(9 + smallest) * L + l]
+            v1 = m[(12 + smallest) * L + l]
+            v2 = m[(15 + smallest) * L + l]
+            norm = np.sqrt(v0 ** 2 + v1 ** 2 + v2 ** 2)
+            out_normal_z[cells[l]] = abs(v2) / norm
 
 
 def patch_geometry_features(points_m, patch_index, n_patches: int | None = None, min_points: int = 3):
