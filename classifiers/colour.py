@@ -10,8 +10,9 @@ The conversion runs as one compiled pass from the image itself (no float copy of
 interleaved HSV image) that repeats OpenCV's vector code operation by operation in float32:
 ``eps`` = FLT_EPSILON, ``s = (v - min) / (|v| + eps)``, ``h = (d * (60 / (v - min + eps)) + o)``
 with ``d, o`` = (g - b, 0 or 360 when g < b), (b - r, 120), (r - g, 240) when the maximum is r, g,
-b (first match), the multiply-add rounded once (OpenCV fuses it: computed in float64, where the
-product is exact, then rounded to float32). The result equals ``cv2.cvtColor`` bit for bit on all
+b (first match), the multiply-add rounded once as OpenCV's fused one (here in float64, where the
+product is exact, then to float32; a double rounding could differ from the fused one in rare
+ties, and none occurs on 8-bit colours). The result equals ``cv2.cvtColor`` bit for bit on all
 2**24 8-bit colours (checked once, exhaustively, on this machine: OpenCV 5.1, AVX-512); images
 narrower than 16 px, which OpenCV converts with its scalar formula instead, still go through
 OpenCV. Sine and cosine are numpy's float32 ones, as before.
