@@ -504,12 +504,16 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         patch_index, cells = cell_patch_index(points, cell_m, origin_xy_m)
         features, counts = patch_geometry_features(points.reshape(-1, 3), patch_index.ravel(), len(cells), min_points)
 
-    (bit-identical), without the (H, W, 3) intermediates between them: the range image and
-    the bottom-up sweep in one pass from the last row up, then, from the first row down, the
-    top-down sweep, each accepted point's world coordinates, its cell and the per-cell moments
-    row by row while the row is in cache. ``points_m`` is a view of a (3, H, W) array (each
-    coordinate contiguous; ``np.ascontiguousarray`` makes the (H, W, 3) layout), or None without
-    ``return_points``.
+    (bit-identical), with two passes over the image instead of a dozen: from the last row up,
+    the range image, the world points, their cells and the bottom-up sweep; from the first row
+    down, the top-down sweep, the rejected points dropped and the per-cell moments, row by row
+    while the row is in cache. Frames whose cells are too spread for a dense table (or with a
+    non-finite transform) go through the three steps themselves.
+
+    ``rays_camera`` may be in any layout; :func:`coordinate_major` rays (converted once per
+    camera) are read fastest (about 1 ms less per 640 x 480 frame). ``points_m`` is a view of a
+    (3, H, W) array (each coordinate contiguous; ``np.ascontiguousarray`` makes the (H, W, 3)
+    layout), or None without ``return_points``.
     """
     depth = np.asarray(depth_m)
     rays = np.asarray(rays_camera)
@@ -531,7 +535,6 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     if rays.dtype not in (np.float32, np.float64):
         rays = rays.astype(np.float64)
     depth = np.ascontiguousarray(depth)
-    rays = coordinate_major(rays)
     height, width = depth.shape
     ox, oy = (float(v) for v in origin_xy_m)
     cell_m = float(cell_m)
@@ -543,7 +546,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     pts = np.empty((3, height, width))  # written either way: cheaper than computing them twice
     keys = np.empty((height, width), dtype=np.int64)
     box = np.empty(4, dtype=np.int64)
-    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # contiguous (H, W) each
+    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # each contiguous if rays are coordinate-major
     n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, cell_m, ox, oy, work, pts, keys, box)
     i0, i1, j0, j1 = (int(v) for v in box)
     span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
