@@ -272,10 +272,12 @@ _I32 = 2**31  # cell coordinates are packed two per int64 between the passes
 
 
 @jit
-def _cell_row(bx, by, w, k, ox, oy, inv):
+def _cell_row(bx, by, w, k, ox, oy, inv, ext):
     """``k`` = the packed cell of each point of a row with range (``w`` not NaN), from its
-    world x and y and ``inv`` = 1 / cell_m; returns how many points need the division."""
+    world x and y and ``inv`` = 1 / cell_m; ``ext`` (4,) int64 = i min, i max, j min, j max so
+    far, updated; returns how many points need the division."""
     lim = float(_I32)
+    i_min, i_max, j_min, j_max = ext[0], ext[1], ext[2], ext[3]
     near = 0
     for c in range(bx.shape[0]):
         fin = w[c] == w[c]  # a range, so finite world coordinates (T is finite)
@@ -289,9 +291,14 @@ def _cell_row(bx, by, w, k, ox, oy, inv):
                   | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290))
                   | (np.abs(fx) >= lim) | (np.abs(fy) >= lim))
         near += 1 if (fin & unsure) else 0
-        fx = fx if fin else 0.0
-        fy = fy if fin else 0.0
-        k[c] = (np.int64(fx) << 32) + (np.int64(fy) & 0xFFFFFFFF)
+        ci = np.int64(min(max(fx, -lim), lim) if fin else 0.0)  # beyond int32: caught on the extremes
+        cj = np.int64(min(max(fy, -lim), lim) if fin else 0.0)
+        k[c] = (ci << 32) + (cj & 0xFFFFFFFF)
+        i_min = min(i_min, ci if fin else _I32)
+        i_max = max(i_max, ci if fin else -_I32 - 1)
+        j_min = min(j_min, cj if fin else _I32)
+        j_max = max(j_max, cj if fin else -_I32 - 1)
+    ext[0], ext[1], ext[2], ext[3] = i_min, i_max, j_min, j_max
     return near
 
 
@@ -314,8 +321,8 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
     inv = 1.0 / cell_m
     lo = -float(_I32)
     hi = float(_I32 - 1)
-    i_min = j_min = _I32
-    i_max = j_max = -_I32 - 1
+    box[0] = box[2] = _I32
+    box[1] = box[3] = -_I32 - 1
     n_range = 0
     for i in range(height - 1, -1, -1):
         for c in range(width):
@@ -333,29 +340,18 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
         _world_row(depth, rx, ry, rz, T, 1, i, py[i])
         _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
         bx, by, w, k = px[i], py[i], work[i], keys[i]
-        near = _cell_row(bx, by, w, k, ox, oy, inv)
-        if near:
+        if _cell_row(bx, by, w, k, ox, oy, inv, box):  # recompute the row with the division
             for c in range(width):
                 fx = min(max(np.floor((bx[c] - ox) / cell_m), lo), hi) if w[c] == w[c] else 0.0
                 fy = min(max(np.floor((by[c] - oy) / cell_m), lo), hi) if w[c] == w[c] else 0.0
                 k[c] = (np.int64(fx) << 32) + (np.int64(fy) & 0xFFFFFFFF)
-        for c in range(width):
-            ci = k[c] >> 32 if w[c] == w[c] else _I32
-            i_min = ci if ci < i_min else i_min
-        for c in range(width):
-            ci = k[c] >> 32 if w[c] == w[c] else -_I32 - 1
-            i_max = ci if ci > i_max else i_max
-        for c in range(width):
-            cj = (k[c] << 32) >> 32 if w[c] == w[c] else _I32
-            j_min = cj if cj < j_min else j_min
-        for c in range(width):
-            cj = (k[c] << 32) >> 32 if w[c] == w[c] else -_I32 - 1
-            j_max = cj if cj > j_max else j_max
+            for c in range(width):  # the extremes of the row's cells
+                if w[c] == w[c]:
+                    box[0] = min(box[0], k[c] >> 32)
+                    box[1] = max(box[1], k[c] >> 32)
+                    box[2] = min(box[2], (k[c] << 32) >> 32)
+                    box[3] = max(box[3], (k[c] << 32) >> 32)
         _sweep_up_row(work, i, jump_m, n_rows, state)
-    box[0] = i_min
-    box[1] = i_max
-    box[2] = j_min
-    box[3] = j_max
     return n_range
 
 
