@@ -303,9 +303,10 @@ def _cell_row(bx, by, w, k, ox, oy, inv, ext):
 
 
 @jit
-def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pts, keys, box):
+def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pts, write_points, keys, box):
     """First pass, from the last image row up: the range image ``work`` (NaN = no range), the
-    world points of every pixel (``pts`` (3, H, W)), the bottom-up outlier sweep, and the
+    world points of every pixel (into ``pts`` (3, H, W) if ``write_points``, else only row by
+    row), the bottom-up outlier sweep, and the
     ground cell ``(i, j) = floor((x - ox, y - oy) / cell_m)`` of every point with range,
     packed as ``i * 2**32 + j`` into ``keys``, with the extremes of i and j over those points
     (``box`` = i min, i max, j min, j max; clipped to int32, so an extreme on the limit means
@@ -318,6 +319,8 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
     height, width = depth.shape
     state = np.empty((n_rows + 1, width))
     px, py, pz = pts[0], pts[1], pts[2]
+    row_x = np.empty(width)
+    row_y = np.empty(width)
     inv = 1.0 / cell_m
     lo = -float(_I32)
     hi = float(_I32 - 1)
@@ -336,10 +339,15 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
             ok = (r > 0.0) & (r < np.inf)
             work[i, c] = r if ok else np.nan
             n_range += 1 if ok else 0
-        _world_row(depth, rx, ry, rz, T, 0, i, px[i])
-        _world_row(depth, rx, ry, rz, T, 1, i, py[i])
-        _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
-        bx, by, w, k = px[i], py[i], work[i], keys[i]
+        if write_points:
+            bx, by = px[i], py[i]
+        else:
+            bx, by = row_x, row_y
+        _world_row(depth, rx, ry, rz, T, 0, i, bx)
+        _world_row(depth, rx, ry, rz, T, 1, i, by)
+        if write_points:
+            _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
+        w, k = work[i], keys[i]
         if _cell_row(bx, by, w, k, ox, oy, inv, box):  # recompute the row with the division
             for c in range(width):
                 fx = min(max(np.floor((bx[c] - ox) / cell_m), lo), hi) if w[c] == w[c] else 0.0
@@ -356,25 +364,38 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
 
 
 @jit
-def _frame_cells(work, pts, jump_m, n_rows, i0, j0, span_j, keys, counts, acc):
+def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, i0, j0, span_j, keys, counts, acc):
     """Second pass, from the first row down: the top-down sweep; NaN in ``pts`` (3, H, W)
-    where a point has no range or is rejected; each accepted point's cell key
+    where a point has no range or is rejected (``have_points``: the first pass wrote them;
+    else they are computed again, row by row: reading the rays again costs less than writing
+    and reading the points); each accepted point's cell key
     ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point; the first pass left the
     packed cell coordinates there); the per-cell moment accumulators of :func:`_patch_moments`,
     in the same point order and arithmetic."""
     height, width = work.shape
     state = np.empty((n_rows + 1, width))
+    row_x = np.empty(width)
+    row_y = np.empty(width)
+    row_z = np.empty(width)
     for i in range(height):
         _sweep_down_row(work, i, jump_m, n_rows, state)
-        bx, by, bz, w, k = pts[0, i], pts[1, i], pts[2, i], work[i], keys[i]
+        w, k = work[i], keys[i]
+        if have_points:
+            bx, by, bz = pts[0, i], pts[1, i], pts[2, i]
+        else:
+            bx, by, bz = row_x, row_y, row_z
+            _world_row(depth, rx, ry, rz, T, 0, i, bx)
+            _world_row(depth, rx, ry, rz, T, 1, i, by)
+            _world_row(depth, rx, ry, rz, T, 2, i, bz)
         for c in range(width):
             key = ((k[c] >> 32) - i0) * span_j + (((k[c] << 32) >> 32) - j0)
             k[c] = key if w[c] == w[c] else -1
-        for c in range(width):
-            if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
-                bx[c] = np.nan
-                by[c] = np.nan
-                bz[c] = np.nan
+        if have_points:
+            for c in range(width):
+                if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
+                    bx[c] = np.nan
+                    by[c] = np.nan
+                    bz[c] = np.nan
         # the moments of _patch_moments, the running cell's accumulators kept in registers
         cur = -1
         n = 0
@@ -539,11 +560,12 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
 
     work = np.empty((height, width))
-    pts = np.empty((3, height, width))  # written either way: cheaper than computing them twice
+    pts = np.empty((3, height, width)) if return_points else np.empty((3, 1, 1))  # unused without
     keys = np.empty((height, width), dtype=np.int64)
     box = np.empty(4, dtype=np.int64)
     rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # each contiguous if rays are coordinate-major
-    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, cell_m, ox, oy, work, pts, keys, box)
+    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, cell_m, ox, oy, work, pts, bool(return_points), keys,
+                            box)
     i0, i1, j0, j1 = (int(v) for v in box)
     span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
     if not n_range or i0 <= -_I32 or i1 >= _I32 - 1 or j0 <= -_I32 or j1 >= _I32 - 1 or span_i * span_j > 4 * n_range + 1024:
@@ -553,7 +575,8 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     span = span_i * span_j
     counts = np.zeros(span, dtype=np.int64)
     acc = np.zeros((span, _ACC))
-    _frame_cells(work, pts, float(jump_m), n_rows, i0, j0, span_j, keys, counts, acc)
+    _frame_cells(depth, rx, ry, rz, T, work, pts, bool(return_points), float(jump_m), n_rows, i0, j0, span_j, keys, counts,
+                 acc)
     cells, counts, acc = _cells_hit(keys.reshape(-1), counts, acc, int(i0), int(j0), span_j)
     features = _features_from_moments(counts, acc, min_points)
     points = pts.transpose(1, 2, 0) if return_points else None

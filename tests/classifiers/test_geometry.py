@@ -186,6 +186,12 @@ def test_frame_patch_geometry_equals_the_three_steps(seed, monkeypatch):
     got = frame_patch_geometry(depth, rays, T, 0.2, (0.05, -0.1), return_points=False)
     assert got.points_m is None
     _assert_same(got[1:], expected[1:])
+    # another outlier rule and minimum patch size
+    pts = accepted_points(depth, rays, T, 0.2, 3)
+    idx, cells = cell_patch_index(pts, 0.3)
+    feats, counts = patch_geometry_features(pts.reshape(-1, 3), idx.ravel(), len(cells), 5)
+    got = frame_patch_geometry(depth, rays, T, 0.3, jump_m=0.2, n_rows=3, min_points=5)
+    _assert_same(got, (pts, idx, cells, feats, counts))
 
 
 def test_frame_patch_geometry_far_from_the_origin_and_on_cell_edges(monkeypatch):
