@@ -568,9 +568,10 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
                             box)
     i0, i1, j0, j1 = (int(v) for v in box)
     span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
-    if not n_range or i0 <= -_I32 or i1 >= _I32 - 1 or j0 <= -_I32 or j1 >= _I32 - 1 or span_i * span_j > 4 * n_range + 1024:
-        # no point, cells beyond the packing, or too sparse for a dense table (the rule of
-        # cell_patch_index): the three steps
+    if not n_range or i0 <= -_I32 or i1 >= _I32 - 1 or j0 <= -_I32 or j1 >= _I32 - 1 or span_i * span_j > n_range + 4096:
+        # no point, cells beyond the packing, or too sparse for a dense table of accumulators
+        # (112 bytes a cell; cell_patch_index numbers cells through a dense table up to four
+        # times sparser, then sorts): the three steps
         return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
     span = span_i * span_j
     counts = np.zeros(span, dtype=np.int64)
