@@ -268,64 +268,50 @@ def _world_row(depth, rx, ry, rz, T, a, i, out):
 # beyond a few pairs (one more array made loops here 2-3x slower).
 
 
-_I32 = 2**31  # cell coordinates are packed two per int64 between the passes
+_LOW63 = 2**63 - 1  # a double's bits as int64, xor this if negative, are in the order of its value
 
 
 @jit
-def _cell_row(bx, by, w, k, ox, oy, inv, ext):
-    """``k`` = the packed cell of each point of a row with range (``w`` not NaN), from its
-    world x and y and ``inv`` = 1 / cell_m; ``ext`` (4,) int64 = i min, i max, j min, j max so
-    far, updated; returns how many points need the division."""
-    lim = float(_I32)
-    i_min, i_max, j_min, j_max = ext[0], ext[1], ext[2], ext[3]
+def _cell_row(bx, by, w, k, ox, oy, inv, i0, j0, span_j):
+    """``k`` = the cell key ``(i - i0) * span_j + (j - j0)`` of each point of a row with ``w``
+    not NaN (-1 for the others), ``(i, j) = floor((x - ox, y - oy) * inv)`` from its world x,
+    y and ``inv`` = 1 / cell_m; returns how many need the division instead.
+
+    The product by ``1 / cell_m`` and the quotient by ``cell_m`` differ by less than 4e-16 of
+    their size, so they floor alike unless an integer is that close (or the numbers are
+    subnormal): such a point needs the division (the caller does the row again)."""
     near = 0
     for c in range(bx.shape[0]):
-        fin = w[c] == w[c]  # a range, so finite world coordinates (T is finite)
+        fin = w[c] == w[c]  # finite world coordinates (T is finite)
         ax = bx[c] - ox
         ay = by[c] - oy
         qx = ax * inv
         qy = ay * inv
-        fx = np.floor(qx)
-        fy = np.floor(qy)
         unsure = ((np.abs(qx - np.rint(qx)) < 1e-15 * np.abs(qx)) | (np.abs(qy - np.rint(qy)) < 1e-15 * np.abs(qy))
-                  | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290))
-                  | (np.abs(fx) >= lim) | (np.abs(fy) >= lim))
+                  | ((ax != 0.0) & (np.abs(ax) < 1e-290)) | ((ay != 0.0) & (np.abs(ay) < 1e-290)))
         near += 1 if (fin & unsure) else 0
-        ci = np.int64(min(max(fx, -lim), lim) if fin else 0.0)  # beyond int32: caught on the extremes
-        cj = np.int64(min(max(fy, -lim), lim) if fin else 0.0)
-        k[c] = (ci << 32) + (cj & 0xFFFFFFFF)
-        i_min = min(i_min, ci if fin else _I32)
-        i_max = max(i_max, ci if fin else -_I32 - 1)
-        j_min = min(j_min, cj if fin else _I32)
-        j_max = max(j_max, cj if fin else -_I32 - 1)
-    ext[0], ext[1], ext[2], ext[3] = i_min, i_max, j_min, j_max
+        fx = np.floor(qx) if fin else 0.0
+        fy = np.floor(qy) if fin else 0.0
+        key = (np.int64(fx) - i0) * span_j + (np.int64(fy) - j0)
+        k[c] = key if fin else -1
     return near
 
 
 @jit
-def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pts, write_points, keys, box):
+def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, write_points, box):
     """First pass, from the last image row up: the range image ``work`` (NaN = no range), the
     world points of every pixel (into ``pts`` (3, H, W) if ``write_points``, else only row by
-    row), the bottom-up outlier sweep, and the
-    ground cell ``(i, j) = floor((x - ox, y - oy) / cell_m)`` of every point with range,
-    packed as ``i * 2**32 + j`` into ``keys``, with the extremes of i and j over those points
-    (``box`` = i min, i max, j min, j max; clipped to int32, so an extreme on the limit means
-    the packing failed). Returns the number of points with range.
-
-    The cell coordinates are computed with a multiplication by ``1 / cell_m``: the product and
-    the quotient differ by less than 4e-16 of their size, so they floor alike unless an
-    integer is that close (or the numbers are subnormal); a row with such a point is computed
-    again with the division."""
+    row), the bottom-up outlier sweep, and the extreme world x and y of the points with range
+    (``box`` (4,) int64: x min, x max, y min, y max as ordered bits, see ``_LOW63``; integer
+    extremes vectorise, floating-point ones would not without fastmath). Returns the number of
+    points with range."""
     height, width = depth.shape
     state = np.empty((n_rows + 1, width))
     px, py, pz = pts[0], pts[1], pts[2]
     row_x = np.empty(width)
     row_y = np.empty(width)
-    inv = 1.0 / cell_m
-    lo = -float(_I32)
-    hi = float(_I32 - 1)
-    box[0] = box[2] = _I32
-    box[1] = box[3] = -_I32 - 1
+    x_lo = y_lo = _LOW63
+    x_hi = y_hi = -_LOW63
     n_range = 0
     for i in range(height - 1, -1, -1):
         for c in range(width):
@@ -347,36 +333,38 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, cell_m, ox, oy, work, pt
         _world_row(depth, rx, ry, rz, T, 1, i, by)
         if write_points:
             _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
-        w, k = work[i], keys[i]
-        if _cell_row(bx, by, w, k, ox, oy, inv, box):  # recompute the row with the division
-            for c in range(width):
-                fx = min(max(np.floor((bx[c] - ox) / cell_m), lo), hi) if w[c] == w[c] else 0.0
-                fy = min(max(np.floor((by[c] - oy) / cell_m), lo), hi) if w[c] == w[c] else 0.0
-                k[c] = (np.int64(fx) << 32) + (np.int64(fy) & 0xFFFFFFFF)
-            for c in range(width):  # the extremes of the row's cells
-                if w[c] == w[c]:
-                    box[0] = min(box[0], k[c] >> 32)
-                    box[1] = max(box[1], k[c] >> 32)
-                    box[2] = min(box[2], (k[c] << 32) >> 32)
-                    box[3] = max(box[3], (k[c] << 32) >> 32)
+        w = work[i]
+        xb = bx.view(np.int64)
+        yb = by.view(np.int64)
+        for c in range(width):
+            o = xb[c] if xb[c] >= 0 else xb[c] ^ _LOW63
+            x_lo = min(x_lo, o if w[c] == w[c] else _LOW63)
+            x_hi = max(x_hi, o if w[c] == w[c] else -_LOW63)
+        for c in range(width):
+            o = yb[c] if yb[c] >= 0 else yb[c] ^ _LOW63
+            y_lo = min(y_lo, o if w[c] == w[c] else _LOW63)
+            y_hi = max(y_hi, o if w[c] == w[c] else -_LOW63)
         _sweep_up_row(work, i, jump_m, n_rows, state)
+    box[0], box[1], box[2], box[3] = x_lo, x_hi, y_lo, y_hi
     return n_range
 
 
 @jit
-def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, i0, j0, span_j, keys, counts, acc):
+def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, cell_m, ox, oy, i0, j0, span_j, keys,
+                 counts, acc):
     """Second pass, from the first row down: the top-down sweep; NaN in ``pts`` (3, H, W)
     where a point has no range or is rejected (``have_points``: the first pass wrote them;
     else they are computed again, row by row: reading the rays again costs less than writing
     and reading the points); each accepted point's cell key
-    ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point; the first pass left the
-    packed cell coordinates there); the per-cell moment accumulators of :func:`_patch_moments`,
-    in the same point order and arithmetic."""
+    ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point; see :func:`_cell_row`);
+    the per-cell moment accumulators of :func:`_patch_moments`, in the same point order and
+    arithmetic."""
     height, width = work.shape
     state = np.empty((n_rows + 1, width))
     row_x = np.empty(width)
     row_y = np.empty(width)
     row_z = np.empty(width)
+    inv = 1.0 / cell_m
     for i in range(height):
         _sweep_down_row(work, i, jump_m, n_rows, state)
         w, k = work[i], keys[i]
@@ -387,9 +375,11 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, i
             _world_row(depth, rx, ry, rz, T, 0, i, bx)
             _world_row(depth, rx, ry, rz, T, 1, i, by)
             _world_row(depth, rx, ry, rz, T, 2, i, bz)
-        for c in range(width):
-            key = ((k[c] >> 32) - i0) * span_j + (((k[c] << 32) >> 32) - j0)
-            k[c] = key if w[c] == w[c] else -1
+        if _cell_row(bx, by, w, k, ox, oy, inv, i0, j0, span_j):  # the row again with the division
+            for c in range(width):
+                if w[c] == w[c]:
+                    k[c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
+                            + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
         if have_points:
             for c in range(width):
                 if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
@@ -561,23 +551,30 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
 
     work = np.empty((height, width))
     pts = np.empty((3, height, width)) if return_points else np.empty((3, 1, 1))  # unused without
-    keys = np.empty((height, width), dtype=np.int64)
     box = np.empty(4, dtype=np.int64)
     rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # each contiguous if rays are coordinate-major
-    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, cell_m, ox, oy, work, pts, bool(return_points), keys,
-                            box)
-    i0, i1, j0, j1 = (int(v) for v in box)
-    span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
-    if not n_range or i0 <= -_I32 or i1 >= _I32 - 1 or j0 <= -_I32 or j1 >= _I32 - 1 or span_i * span_j > n_range + 4096:
-        # no point, cells beyond the packing, or too sparse for a dense table of accumulators
-        # (112 bytes a cell; cell_patch_index numbers cells through a dense table up to four
-        # times sparser, then sorts): the three steps
+    n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, work, pts, bool(return_points), box)
+    span_i = span_j = 0
+    if n_range:
+        # back from ordered bits to the extreme world x / y of the points with range; floor((x - ox)
+        # / cell_m) grows with x, so these bound the cells of the accepted points
+        x_lo, x_hi, y_lo, y_hi = (np.int64(v if v >= 0 else v ^ _LOW63).view(np.float64) for v in box)
+        i0, i1 = np.floor((x_lo - ox) / cell_m), np.floor((x_hi - ox) / cell_m)
+        j0, j1 = np.floor((y_lo - oy) / cell_m), np.floor((y_hi - oy) / cell_m)
+        if np.isfinite([i0, i1, j0, j1]).all() and max(abs(i0), abs(i1), abs(j0), abs(j1)) < 2.0**52:
+            i0, i1, j0, j1 = int(i0), int(i1), int(j0), int(j1)
+            span_i, span_j = i1 - i0 + 1, j1 - j0 + 1
+    if not span_i or span_i * span_j > n_range + 4096:
+        # no point, or too sparse for a dense table of accumulators (112 bytes a cell;
+        # cell_patch_index numbers cells through a dense table up to four times sparser, then
+        # sorts): the three steps
         return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
     span = span_i * span_j
+    keys = np.empty((height, width), dtype=np.int64)
     counts = np.zeros(span, dtype=np.int64)
     acc = np.zeros((span, _ACC))
-    _frame_cells(depth, rx, ry, rz, T, work, pts, bool(return_points), float(jump_m), n_rows, i0, j0, span_j, keys, counts,
-                 acc)
+    _frame_cells(depth, rx, ry, rz, T, work, pts, bool(return_points), float(jump_m), n_rows, cell_m, ox, oy, i0, j0, span_j,
+                 keys, counts, acc)
     cells, counts, acc = _cells_hit(keys.reshape(-1), counts, acc, int(i0), int(j0), span_j)
     features = _features_from_moments(counts, acc, min_points)
     points = pts.transpose(1, 2, 0) if return_points else None

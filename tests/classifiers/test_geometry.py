@@ -221,6 +221,9 @@ def test_frame_patch_geometry_edge_cases():
     # one far point: too many empty cells for a dense table (the sparse numbering)
     depth[30, 20] = 5e4
     _assert_same(frame_patch_geometry(depth, rays, T), _three_steps(depth, rays, T))
+    # a depth so large that its range overflows (no range)
+    depth[30, 20] = 1e306
+    _assert_same(frame_patch_geometry(depth, rays, T), _three_steps(depth, rays, T))
     # cell numbers beyond 32 bits, a transform with NaN
     depth[30, 20] = 2.0
     T_far = T.copy()
