@@ -35,7 +35,8 @@ from classifiers.jit import jit
 from classifiers.patches import cell_patch_index
 from classifiers.range_outliers import _check_rule, _sweep_down_row, _sweep_up_row, accepted_points
 
-__all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features", "frame_patch_geometry", "FrameGeometry", "coordinate_major"]
+__all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features", "frame_patch_geometry", "FrameGeometry", "ray_planes",
+           "RayPlanes", "coordinate_major"]
 
 GEOMETRY_FEATURE_NAMES = ("slope_deg", "plane_msd_m2", "height_var_m2", "height_range_m")
 
@@ -254,13 +255,24 @@ def _moment_features(counts, acc, min_points, features):
 
 
 @jit
-def _world_row(depth, rx, ry, rz, T, a, i, out):
-    """``out`` (W,) = world coordinate ``a`` of row ``i``'s points (the expression of
-    :func:`accepted_points`)."""
+def _ray_row(r, i, buf):
+    """Row ``i`` of a ray plane held whole (H, W): a view; held as one row (1, W), one column
+    (H, 1) or one value (1, 1): that row, in ``buf`` (W,) if it has to be filled."""
+    if r.shape[1] == 1:
+        v = r[i if r.shape[0] > 1 else 0, 0]
+        for c in range(buf.shape[0]):
+            buf[c] = v
+        return buf
+    return r[i if r.shape[0] > 1 else 0]
+
+
+@jit
+def _world_row(d, x, y, z, T, a, out):
+    """``out`` (W,) = world coordinate ``a`` of a row's points from its depths ``d`` and rays
+    (the expression of :func:`accepted_points`)."""
     ta0, ta1, ta2, ta3 = T[a, 0], T[a, 1], T[a, 2], T[a, 3]
-    for c in range(depth.shape[1]):
-        d = depth[i, c]
-        out[c] = ta0 * (rx[i, c] * d) + ta1 * (ry[i, c] * d) + ta2 * (rz[i, c] * d) + ta3
+    for c in range(d.shape[0]):
+        out[c] = ta0 * (x[c] * d[c]) + ta1 * (y[c] * d[c]) + ta2 * (z[c] * d[c]) + ta3
 
 
 # The loops below each write one array and read at most four: LLVM vectorises a loop only when
@@ -313,12 +325,18 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, write_points,
     x_lo = y_lo = _LOW63
     x_hi = y_hi = -_LOW63
     n_range = 0
+    buf_x = np.empty(width, dtype=rx.dtype)
+    buf_y = np.empty(width, dtype=ry.dtype)
+    buf_z = np.empty(width, dtype=rz.dtype)
     for i in range(height - 1, -1, -1):
+        ray_x = _ray_row(rx, i, buf_x)
+        ray_y = _ray_row(ry, i, buf_y)
+        ray_z = _ray_row(rz, i, buf_z)
+        dr = depth[i]
         for c in range(width):
-            d = depth[i, c]
-            x = rx[i, c] * d
-            y = ry[i, c] * d
-            z = rz[i, c] * d
+            x = ray_x[c] * dr[c]
+            y = ray_y[c] * dr[c]
+            z = ray_z[c] * dr[c]
             work[i, c] = np.sqrt(x * x + y * y + z * z)
         for c in range(width):
             r = work[i, c]
@@ -329,10 +347,10 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, write_points,
             bx, by = px[i], py[i]
         else:
             bx, by = row_x, row_y
-        _world_row(depth, rx, ry, rz, T, 0, i, bx)
-        _world_row(depth, rx, ry, rz, T, 1, i, by)
+        _world_row(dr, ray_x, ray_y, ray_z, T, 0, bx)
+        _world_row(dr, ray_x, ray_y, ray_z, T, 1, by)
         if write_points:
-            _world_row(depth, rx, ry, rz, T, 2, i, pz[i])
+            _world_row(dr, ray_x, ray_y, ray_z, T, 2, pz[i])
         w = work[i]
         xb = bx.view(np.int64)
         yb = by.view(np.int64)
@@ -364,6 +382,9 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
     row_x = np.empty(width)
     row_y = np.empty(width)
     row_z = np.empty(width)
+    buf_x = np.empty(width, dtype=rx.dtype)
+    buf_y = np.empty(width, dtype=ry.dtype)
+    buf_z = np.empty(width, dtype=rz.dtype)
     inv = 1.0 / cell_m
     for i in range(height):
         _sweep_down_row(work, i, jump_m, n_rows, state)
@@ -372,9 +393,12 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
             bx, by, bz = pts[0, i], pts[1, i], pts[2, i]
         else:
             bx, by, bz = row_x, row_y, row_z
-            _world_row(depth, rx, ry, rz, T, 0, i, bx)
-            _world_row(depth, rx, ry, rz, T, 1, i, by)
-            _world_row(depth, rx, ry, rz, T, 2, i, bz)
+            ray_x = _ray_row(rx, i, buf_x)
+            ray_y = _ray_row(ry, i, buf_y)
+            ray_z = _ray_row(rz, i, buf_z)
+            _world_row(depth[i], ray_x, ray_y, ray_z, T, 0, bx)
+            _world_row(depth[i], ray_x, ray_y, ray_z, T, 1, by)
+            _world_row(depth[i], ray_x, ray_y, ray_z, T, 2, bz)
         if _cell_row(bx, by, w, k, ox, oy, inv, i0, j0, span_j):  # the row again with the division
             for c in range(width):
                 if w[c] == w[c]:
@@ -490,6 +514,38 @@ def coordinate_major(array):
     return np.moveaxis(np.ascontiguousarray(base), 0, -1)
 
 
+class RayPlanes(NamedTuple):
+    """Each pixel's ray for unit z-depth as three planes (x, y, z), each (H, W), or (1, W) for
+    the same row everywhere, (H, 1) for the same column everywhere, (1, 1) for one value; see
+    :func:`ray_planes`."""
+
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+
+
+def ray_planes(rays_camera) -> RayPlanes:
+    """(H, W, 3) rays as the (H, W) planes :func:`frame_patch_geometry` reads; compute once per
+    camera.
+
+    Rays of a pinhole camera (``CameraModel.rays_camera``: x the same down every column, y the
+    same along every row, z = 1, checked exactly) become one row of x, one column of y and a
+    1, so that a frame reads hardly more than its depth image (the rays were 7.4 of the 8.6 MB
+    a 640 x 480 frame read, twice); any other rays become contiguous copies of their three
+    coordinates.
+    """
+    rays = np.asarray(rays_camera)
+    if rays.dtype not in (np.float32, np.float64):
+        rays = rays.astype(np.float64)
+    if rays.ndim != 3 or rays.shape[2] != 3:
+        raise ValueError(f"rays_camera must be (H, W, 3); got shape {rays.shape}")
+    height, width = rays.shape[:2]
+    x, y, z = rays[..., 0], rays[..., 1], rays[..., 2]
+    if (x == x[:1]).all() and (y == y[:, :1]).all() and (z == 1.0).all():
+        return RayPlanes(x[:1].copy(), y[:, :1].copy(), np.ones((1, 1), dtype=rays.dtype))
+    return RayPlanes(np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(z))
+
+
 class FrameGeometry(NamedTuple):
     """One frame's ground cells and their geometry (see :func:`frame_patch_geometry`)."""
 
@@ -517,15 +573,31 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     while the row is in cache. Frames whose cells are too spread for a dense table (or with a
     non-finite transform) go through the three steps themselves.
 
-    ``rays_camera`` may be in any layout; :func:`coordinate_major` rays (converted once per
-    camera) are read fastest (about 1 ms less per 640 x 480 frame). ``points_m`` is a view of a
-    (3, H, W) array (each coordinate contiguous; ``np.ascontiguousarray`` makes the (H, W, 3)
-    layout), or None without ``return_points``.
+    ``rays_camera``: (H, W, 3) rays in any layout, or, read fastest, their :func:`ray_planes`
+    (computed once per camera: for a pinhole camera a row, a column and a 1 instead of 7 MB
+    read twice per frame; in the benchmark's frame 4.6 ms instead of 7.0 ms with (H, W, 3)
+    rays, which are copied plane by plane unless :func:`coordinate_major`). ``points_m`` is a
+    view of a (3, H, W) array (each coordinate contiguous; ``np.ascontiguousarray`` makes the
+    (H, W, 3) layout), or None without ``return_points``.
     """
     depth = np.asarray(depth_m)
-    rays = np.asarray(rays_camera)
-    if depth.ndim != 2 or rays.shape != depth.shape + (3,):
-        raise ValueError(f"rays_camera must be (H, W, 3) matching depth_m {depth.shape}; got {rays.shape}")
+    if isinstance(rays_camera, RayPlanes):
+        planes = RayPlanes(*(np.ascontiguousarray(p if np.asarray(p).dtype in (np.float32, np.float64)
+                                                  else np.asarray(p, dtype=np.float64)) for p in rays_camera))
+        if depth.ndim != 2 or any(p.ndim != 2 or p.shape[0] not in (1, depth.shape[0]) or p.shape[1] not in (1, depth.shape[1])
+                                  for p in planes):
+            raise ValueError(f"rays_camera planes must be (H, W), (1, W), (H, 1) or (1, 1) for depth_m {depth.shape}; "
+                             f"got {[p.shape for p in planes]}")
+        rays = None  # the (H, W, 3) rays only if the three steps need them
+    else:
+        rays = np.asarray(rays_camera)
+        if depth.ndim != 2 or rays.shape != depth.shape + (3,):
+            raise ValueError(f"rays_camera must be (H, W, 3) matching depth_m {depth.shape}; got {rays.shape}")
+        if rays.dtype not in (np.float32, np.float64):
+            rays = rays.astype(np.float64)
+        # each plane contiguous: views of coordinate-major rays, else copies (use ray_planes once
+        # per camera instead)
+        planes = RayPlanes(*(np.ascontiguousarray(rays[..., k]) for k in range(3)))
     if depth.size == 0:
         raise ValueError("depth_m must be a non-empty (H, W) array")
     n_rows = _check_rule(jump_m, n_rows)
@@ -539,20 +611,19 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     T = np.ascontiguousarray(T)
     if depth.dtype not in (np.float32, np.float64):
         depth = depth.astype(np.float64)
-    if rays.dtype not in (np.float32, np.float64):
-        rays = rays.astype(np.float64)
     depth = np.ascontiguousarray(depth)
     height, width = depth.shape
     ox, oy = (float(v) for v in origin_xy_m)
     cell_m = float(cell_m)
 
     if not (np.isfinite(T).all() and np.abs(T).max() < 1e100):  # a point with range may map to inf or NaN
-        return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
+        return _frame_patch_geometry_steps(depth, rays, planes, T, cell_m, (ox, oy), jump_m, n_rows, min_points,
+                                           return_points)
 
     work = np.empty((height, width))
     pts = np.empty((3, height, width)) if return_points else np.empty((3, 1, 1))  # unused without
     box = np.empty(4, dtype=np.int64)
-    rx, ry, rz = rays[..., 0], rays[..., 1], rays[..., 2]  # each contiguous if rays are coordinate-major
+    rx, ry, rz = planes
     n_range = _frame_ranges(depth, rx, ry, rz, T, float(jump_m), n_rows, work, pts, bool(return_points), box)
     span_i = span_j = 0
     if n_range:
@@ -568,7 +639,8 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         # no point, or too sparse for a dense table of accumulators (112 bytes a cell;
         # cell_patch_index numbers cells through a dense table up to four times sparser, then
         # sorts): the three steps
-        return _frame_patch_geometry_steps(depth, rays, T, cell_m, (ox, oy), jump_m, n_rows, min_points, return_points)
+        return _frame_patch_geometry_steps(depth, rays, planes, T, cell_m, (ox, oy), jump_m, n_rows, min_points,
+                                           return_points)
     span = span_i * span_j
     keys = np.empty((height, width), dtype=np.int64)
     counts = np.zeros(span, dtype=np.int64)
@@ -581,8 +653,10 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     return FrameGeometry(points, keys, cells, features, counts)
 
 
-def _frame_patch_geometry_steps(depth, rays, T, cell_m, origin_xy_m, jump_m, n_rows, min_points, return_points):
+def _frame_patch_geometry_steps(depth, rays, planes, T, cell_m, origin_xy_m, jump_m, n_rows, min_points, return_points):
     """The three public steps one after the other (frames whose cells need the sparse numbering)."""
+    if rays is None:
+        rays = np.stack([np.broadcast_to(p, depth.shape) for p in planes], axis=-1)
     points = accepted_points(depth, rays, T, jump_m, n_rows)
     patch_index, cells = cell_patch_index(points, cell_m, origin_xy_m)
     features, counts = patch_geometry_features(points.reshape(-1, 3), patch_index.ravel(), len(cells), min_points)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from classifiers.geometry import coordinate_major, frame_patch_geometry, patch_geometry_features
+from classifiers.geometry import RayPlanes, coordinate_major, frame_patch_geometry, patch_geometry_features, ray_planes
 from classifiers.patches import cell_patch_index, tile_patch_index
 from classifiers.range_outliers import accepted_points
 
@@ -236,6 +236,35 @@ def test_frame_patch_geometry_edge_cases():
         frame_patch_geometry(depth, rays[:, :-1], T)
     with pytest.raises(ValueError, match="cell_m"):
         frame_patch_geometry(depth, rays, T, cell_m=0)
+
+
+def test_ray_planes_of_a_pinhole_camera_and_of_any_rays(monkeypatch):
+    depth, rays, T = _frame(6)  # a pinhole camera's rays: x by column, y by row, z = 1
+    expected = _three_steps(depth, rays, T)
+    planes = ray_planes(rays)
+    assert [p.shape for p in planes] == [(1, rays.shape[1]), (rays.shape[0], 1), (1, 1)]
+    for a, p in enumerate(planes):
+        np.testing.assert_array_equal(np.broadcast_to(p, depth.shape), rays[..., a])
+    _no_fallback(monkeypatch)
+    _assert_same(frame_patch_geometry(depth, planes, T), expected)
+    planes32 = ray_planes(rays.astype(np.float32))
+    assert planes32.z.dtype == np.float32
+    _assert_same(frame_patch_geometry(depth.astype(np.float32), planes32, T),
+                 _three_steps(depth.astype(np.float32), rays.astype(np.float32), T))
+    # rays of a lens with distortion: three whole planes
+    bent = rays.copy()
+    bent[..., :2] *= 1 + 0.01 * (bent[..., :1] ** 2 + bent[..., 1:2] ** 2)
+    planes = ray_planes(bent)
+    assert all(p.shape == depth.shape for p in planes)
+    _assert_same(frame_patch_geometry(depth, planes, T), _three_steps(depth, bent, T))
+    with pytest.raises(ValueError, match="planes"):
+        frame_patch_geometry(depth, RayPlanes(planes.x[:2], planes.y, planes.z), T)
+
+
+def test_ray_planes_through_the_three_steps():
+    depth, rays, T = _frame(7)
+    depth[30, 20] = 5e4  # cells too sparse for the dense table: the fallback rebuilds the rays
+    _assert_same(frame_patch_geometry(depth, ray_planes(rays), T), _three_steps(depth, rays, T))
 
 
 def test_coordinate_major_is_the_same_array_each_coordinate_contiguous():
