@@ -435,18 +435,23 @@ class VisualClassifier:
             return fused
         return fused, {m: fuse_log_likelihoods([ll]) for m, ll in per_mode.items()}
 
-    def predict_image(self, image, patch_index, n_patches: int, points_m=None, return_modes: bool = False):
+    def predict_image(self, image, patch_index, n_patches: int, points_m=None, return_modes: bool = False,
+                      geometry_features=None):
         """Fused patch probabilities for one image; geometry from ``points_m`` (H, W, 3), z up.
 
         Feature extraction for every trained mode the input allows: pixel modes from the image,
-        geometry from the points (NaN = no range) grouped by ``patch_index``.
+        geometry from the points (NaN = no range) grouped by ``patch_index``, or directly from
+        ``geometry_features`` (n_patches, 4) when the caller has them
+        (:func:`classifiers.geometry.frame_patch_geometry` gives them with the patch index).
         """
         self._check_fitted()
         pix = pixel_features(image, [m for m in self.trained_modes_ if m in PIXEL_MODES], self.feature_params_)
         patch = {}
         if "patch_texture" in self.svms_:
             patch["patch_texture"] = patch_texture_features(image, patch_index, n_patches, self.feature_params_, pix)
-        if points_m is not None and "geometry" in self.svms_:
+        if geometry_features is not None and "geometry" in self.svms_:
+            patch["geometry"] = np.asarray(geometry_features, dtype=np.float64)
+        elif points_m is not None and "geometry" in self.svms_:
             pts = np.asarray(points_m, dtype=np.float64)
             if pts.shape != tuple(np.shape(patch_index)) + (3,):
                 raise ValueError(f"points_m must be (H, W, 3) matching patch_index {np.shape(patch_index)}; got {pts.shape}")

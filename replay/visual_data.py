@@ -14,7 +14,8 @@ labelled and the majority holds at least ``min_purity`` of them; other tiles are
 
 From a traverse log the patches are 20 cm ground cells: depth -> 2.5-D outlier rule (on the
 Euclidean range) -> camera points -> world frame through the ground-truth pose at the frame
-time -> :func:`classifiers.patches.cell_patch_index`.
+time -> cells, all in :func:`classifiers.geometry.frame_patch_geometry` (which also gives the
+cells' geometry features).
 """
 
 from __future__ import annotations
@@ -26,9 +27,8 @@ import cv2
 import numpy as np
 
 from classifiers.colour import is_grayscale
-from classifiers.geometry import patch_geometry_features
-from classifiers.patches import cell_patch_index, tile_patch_index
-from classifiers.range_outliers import accepted_points
+from classifiers.geometry import frame_patch_geometry, patch_geometry_features, ray_planes
+from classifiers.patches import tile_patch_index
 from classifiers.visual import PIXEL_MODES, patch_texture_features, pixel_features
 
 __all__ = [
@@ -151,6 +151,7 @@ class ImagePatches:
     n_patches: int
     patch_label: np.ndarray | None  # (n_patches,) -1 unlabelled
     points_m: np.ndarray | None = None  # (H, W, 3) world points (z up), NaN no range
+    geometry_features: np.ndarray | None = None  # (n_patches, 4) geometry features of the patches (NaN rows: too few points)
 
 
 def image_patches(item: LabelledImage, n_classes: int, patch_px: int, ignore: int = 255,
@@ -181,8 +182,10 @@ def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float 
                       rays_camera: np.ndarray | None = None) -> ImagePatches:
     """One traverse-log frame cut into ground cells through depth, camera model and GT pose.
 
-    ``rays_camera`` is ``log.camera.rays_camera()``, which callers cutting many frames of one
-    log can compute once and pass.
+    ``rays_camera`` is ``ray_planes(log.camera.rays_camera())`` (or the (H, W, 3) rays
+    themselves), which callers cutting many frames of one log can compute once and pass. The
+    outlier rule, world points, cells and geometry features come from one call
+    (:func:`classifiers.geometry.frame_patch_geometry`).
     """
     gt = log.ground_truth()
     if gt is None:
@@ -190,15 +193,16 @@ def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float 
     frame = log.frame(index)
     cam = log.camera
     T = _pose_at(gt, frame.t) @ np.asarray(cam.T_body_camera)
-    rays = cam.rays_camera() if rays_camera is None else rays_camera
-    pts_world = accepted_points(frame.depth_m, rays, T, jump_m, n_rows)
-    patch_index, cells = cell_patch_index(pts_world, cell_m)
-    n_patches = cells.shape[0]
+    rays = ray_planes(cam.rays_camera()) if rays_camera is None else rays_camera
+    geo = frame_patch_geometry(frame.depth_m, rays, T, cell_m, jump_m=jump_m, n_rows=n_rows, return_points=True)
+    pts_world, patch_index = np.ascontiguousarray(geo.points_m), geo.patch_index
+    n_patches = geo.cells.shape[0]
     labels = log.labels(index)
     k = len(log.terrain_names)
     plabels = None if labels is None else patch_labels(labels, patch_index, n_patches, k, min_labelled, min_purity)
     rgb = np.asarray(frame.colour_rgb)
-    return ImagePatches(f"frame{index:06d}", rgb, is_grayscale(rgb), labels, patch_index, n_patches, plabels, pts_world)
+    return ImagePatches(f"frame{index:06d}", rgb, is_grayscale(rgb), labels, patch_index, n_patches, plabels, pts_world,
+                        geo.features)
 
 
 def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: int = 400, seed: int = 0,
@@ -268,7 +272,9 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
                                                    pixel=pixel_feats)[ok])
                 pt_y.append(ps.patch_label[ok])
         if "geometry" in modes and ps.points_m is not None and ps.patch_label is not None:
-            feats, _ = patch_geometry_features(ps.points_m.reshape(-1, 3), ps.patch_index.reshape(-1), ps.n_patches)
+            feats = ps.geometry_features
+            if feats is None:
+                feats, _ = patch_geometry_features(ps.points_m.reshape(-1, 3), ps.patch_index.reshape(-1), ps.n_patches)
             ok = (ps.patch_label >= 0) & np.isfinite(feats).all(axis=1)
             geo_X.append(feats[ok])
             geo_y.append(ps.patch_label[ok])

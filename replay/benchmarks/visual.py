@@ -76,7 +76,7 @@ def run(quick: bool, seed: int) -> dict:
 
     from classifiers.colour import hsv_features
     from classifiers.fusion import fuse_log_likelihoods, log_likelihoods
-    from classifiers.geometry import frame_patch_geometry, patch_geometry_features
+    from classifiers.geometry import frame_patch_geometry, patch_geometry_features, ray_planes
     from classifiers.patches import cell_patch_index
     from classifiers.range_outliers import range_outlier_mask
     from classifiers.texture import haar_features
@@ -88,6 +88,7 @@ def run(quick: bool, seed: int) -> dict:
     rng = np.random.default_rng(seed)
     T = np.asarray(cam.T_body_camera)
     rays = cam.rays_camera()
+    rays_planes = ray_planes(rays)  # once per camera, as a log's frames are cut
 
     def geometry_points(depth_m):  # the straightforward expression (baseline)
         pts = rays * depth_m[..., None]
@@ -126,7 +127,7 @@ def run(quick: bool, seed: int) -> dict:
             t1 = _clock()
             # outlier rule, world points, cells and geometry features in one call (the
             # classifier's own per-frame path; the same result as the three steps)
-            geo = frame_patch_geometry(depth, rays, T, 0.2, return_points=False)
+            geo = frame_patch_geometry(depth, rays_planes, T, 0.2, return_points=False)
             idx, cl, gf = geo.patch_index, geo.cells, geo.features
             t2 = _clock()
             # per-pixel probabilities of both pixel modes, reduced to per-patch log geometric

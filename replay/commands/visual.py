@@ -281,6 +281,7 @@ def _parse_frames(text, available):
 
 
 def _train(args) -> int:
+    from classifiers.geometry import ray_planes
     from classifiers.visual import VisualClassifier
     from replay import visual_data as vd
 
@@ -300,7 +301,7 @@ def _train(args) -> int:
             raise ValueError(f"{args.log}: no labelled frames to train on")
         modes = tuple((args.modes or "colour,texture,geometry").split(","))
 
-        rays = log.camera.rays_camera()  # the same for every frame
+        rays = ray_planes(log.camera.rays_camera())  # the same for every frame
 
         def patch_sets():
             for i in tqdm(frames, desc="frames", disable=None, file=sys.stderr, leave=False):
@@ -382,6 +383,7 @@ def _ints(text, option):
 
 
 def _evaluate(args) -> int:
+    from classifiers.geometry import ray_planes
     from replay import visual_data as vd
     from classifiers.visual import VisualClassifier
     from replay.evaluation import classification_metrics, save_confusion_png, save_roc_png
@@ -403,7 +405,7 @@ def _evaluate(args) -> int:
             raise ValueError(f"{args.log}: terrain names {list(log.terrain_names)} differ from the model's classes {classes}")
         frames = _parse_frames(args.frames, [r.index for r in log.frames if r.labels])
         cell_m = args.cell_m or info.get("cell_m", 0.2)
-        rays = log.camera.rays_camera()  # the same for every frame
+        rays = ray_planes(log.camera.rays_camera())  # the same for every frame
         sources = [(f"frame {i}", lambda i=i: vd.log_frame_patches(log, i, cell_m, min_lab, min_pur, rays_camera=rays))
                    for i in frames]
         n_items = len(frames)
@@ -420,7 +422,7 @@ def _evaluate(args) -> int:
         if "colour" in model.trained_modes_ and ps.grayscale:
             raise ValueError(f"{name}: grayscale image, but the model uses the colour mode")
         proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, points_m=ps.points_m,
-                                           return_modes=True)
+                                           return_modes=True, geometry_features=ps.geometry_features)
         ok = (ps.patch_label >= 0) & np.isfinite(proba).all(axis=1)
         y_true.append(ps.patch_label[ok])
         fused.append(proba[ok])

@@ -183,3 +183,21 @@ def test_bad_lbp_context_and_neighbour_options_are_refused():
                           ({"neighbour_weight": float("nan")}, "neighbour_weight")):
         with pytest.raises(ValueError, match=match):
             VisualClassifier(CLASSES, modes=("colour",), **kwargs).fit({"colour": s["colour"]})
+
+
+def test_geometry_features_given_or_from_the_points_give_the_same_prediction(fitted):
+    from classifiers.geometry import patch_geometry_features
+
+    model, img, _ = fitted
+    idx, _ = tile_patch_index(48, 48, 16)
+    yy, xx = np.mgrid[0:48, 0:48] * 0.01
+    tilt = np.where(xx < 0.16, 0.05, 0.4)  # gentle on the left third, steep elsewhere
+    rng = np.random.default_rng(4)
+    pts = np.stack([xx, yy, tilt * xx + rng.normal(0, 1e-3, xx.shape)], axis=-1)
+    pts[:3, :3] = np.nan  # no range
+    feats, _ = patch_geometry_features(pts.reshape(-1, 3), idx.ravel(), 9)
+    from_points = model.predict_image(img, idx, 9, points_m=pts)
+    given = model.predict_image(img, idx, 9, points_m=pts, geometry_features=feats)
+    np.testing.assert_array_equal(given, from_points)
+    # the given features are what is used: changing them changes the prediction
+    assert not np.array_equal(model.predict_image(img, idx, 9, geometry_features=feats[::-1].copy()), from_points)
