@@ -67,16 +67,16 @@ def _make_unrolled_forms(D: int, P: int, QUADRATIC: bool):
     DD = D * D
 
     @jit(fma=True)
-    def unrolled_forms(X, mean, inv_scale, quad, lin, const, out):
+    def unrolled_forms(X, first, mean, inv_scale, quad, lin, const, out):
         """``out`` (P, n) = ``const_p + sum_i z_i (lin_pi + sum_{j >= i} quad_pij z_j)`` for the
-        rows of X, ``quad`` (P D D,) the upper-triangular coefficients (off-diagonal doubled);
-        NaN for rows with a non-finite feature."""
-        n = X.shape[0]
+        n rows of X from ``first`` on, ``quad`` (P D D,) the upper-triangular coefficients
+        (off-diagonal doubled); NaN for rows with a non-finite feature."""
+        n = out.shape[1]
         z = np.empty((D, _UNROLLED_BLOCK))
         nan = np.empty(_UNROLLED_BLOCK)
         for start in range(0, n, _UNROLLED_BLOCK):
             m = min(_UNROLLED_BLOCK, n - start)
-            _standardise(X, start, m, mean, inv_scale, z, nan)
+            _standardise(X, first + start, m, mean, inv_scale, z, nan)
             for p in range(P):
                 f = out[p, start:start + m]
                 c = const[p]
@@ -106,16 +106,17 @@ def _unrolled_forms(d: int, n_pairs: int, quadratic: bool):
 
 
 @jit
-def _linear_forms(X, mean, inv_scale, coef, out):
-    """``out`` (P, n) = ``coef @ [z, 1]`` for every row of X, in cache-sized blocks (linear
-    kernels on more than ``_UNROLLED_MAX_FEATURES`` features)."""
-    n, d = X.shape
+def _linear_forms(X, first, mean, inv_scale, coef, out):
+    """``out`` (P, n) = ``coef @ [z, 1]`` for the n rows of X from ``first`` on, in cache-sized
+    blocks (linear kernels on more than ``_UNROLLED_MAX_FEATURES`` features)."""
+    n = out.shape[1]
+    d = X.shape[1]
     rows = np.empty((d + 1, _BLOCK))
     part = np.empty((coef.shape[0], _BLOCK))
     nan = np.empty(_BLOCK)
     for start in range(0, n, _BLOCK):
         m = min(_BLOCK, n - start)
-        _standardise(X, start, m, mean, inv_scale, rows, nan)
+        _standardise(X, first + start, m, mean, inv_scale, rows, nan)
         for b in range(m):
             rows[d, b] = 1.0 + nan[b]  # NaN for a row with a non-finite feature
         if m == _BLOCK:
@@ -126,20 +127,22 @@ def _linear_forms(X, mean, inv_scale, coef, out):
 
 
 @jit
-def _stacked_quadratic_forms(X, mean, inv_scale, stack, const, out):
-    """``out`` (P, n) = ``const_p + b_p^T z + z^T A_p z`` for every row of X, with ``stack`` =
+def _stacked_quadratic_forms(X, first, mean, inv_scale, stack, const, out):
+    """``out`` (P, n) = ``const_p + b_p^T z + z^T A_p z`` for the n rows of X from ``first`` on,
+    with ``stack`` =
     ``[A_0; ..; A_{P-1}; b_0^T; ..; b_{P-1}^T]`` ((P d + P, d)): one matrix product per block
     gives every ``A_p z`` and ``b_p^T z``, then ``z^T (A_p z)`` in one pass (quadratic kernels
     on more than ``_UNROLLED_MAX_FEATURES`` features; less memory traffic than the rows of all
     ``z_i z_j`` products)."""
-    n, d = X.shape
+    n = out.shape[1]
+    d = X.shape[1]
     P = const.shape[0]
     z = np.empty((d, _BLOCK))
     y = np.empty((stack.shape[0], _BLOCK))
     nan = np.empty(_BLOCK)
     for start in range(0, n, _BLOCK):
         m = min(_BLOCK, n - start)
-        _standardise(X, start, m, mean, inv_scale, z, nan)
+        _standardise(X, first + start, m, mean, inv_scale, z, nan)
         if m == _BLOCK:
             np.dot(stack, z, y)
         else:
@@ -492,16 +495,18 @@ class PixelSVM:
         self._forms(X, False, out)
         return out.T
 
-    def _forms(self, X, platt: bool, out) -> None:
-        """``out`` (P, n) = decision values f (or Platt's ``A f + B``) of the rows of X."""
+    def _forms(self, X, platt: bool, out, first: int = 0) -> None:
+        """``out`` (P, n) = decision values f (or Platt's ``A f + B``) of the n rows of X from
+        ``first`` on. X is passed whole rather than sliced: a slice of a feature-major image
+        loses its known layout for the compiled loop (1.4x slower measured)."""
         if self._unrolled:
             kernel = _unrolled_forms(self.n_features_in_, self.n_pairs_, self.A_ is not None)
-            kernel(X, self.mean_, self.inv_scale_, *(self._platt_flat if platt else self._flat), out)
+            kernel(X, first, self.mean_, self.inv_scale_, *(self._platt_flat if platt else self._flat), out)
         elif self.A_ is None:
-            _linear_forms(X, self.mean_, self.inv_scale_, self._platt_coef if platt else self._coef, out)
+            _linear_forms(X, first, self.mean_, self.inv_scale_, self._platt_coef if platt else self._coef, out)
         else:
             stack, const = (self._platt_stack, self._platt_const) if platt else (self._stack, self.c_)
-            _stacked_quadratic_forms(X, self.mean_, self.inv_scale_, stack, const, out)
+            _stacked_quadratic_forms(X, first, self.mean_, self.inv_scale_, stack, const, out)
 
     def predict_proba(self, X, chunk: int = _CHUNK) -> np.ndarray:
         """(n, k) class probabilities, equal to LIBSVM's ``-b 1`` output to rounding.
@@ -541,12 +546,14 @@ class PixelSVM:
         out = np.empty((k, chunk))
         pair_i, pair_j = _pair_arrays(k)
         for start in range(0, n, chunk):
-            part = X[start:start + chunk]
-            m = part.shape[0]
-            ec = e[:, :m]
-            target = out[:, :m]
+            m = min(chunk, n - start)
+            if m < chunk:  # the last chunk: buffers of its own size (contiguous, as the others)
+                e, out = np.empty((self.n_pairs_, m)), np.empty((k, m))
+                r = np.empty_like(e) if k != 3 else None
+            ec = e
+            target = out
             # Platt's A f + B in the same product, then numpy's vectorised exp
-            self._forms(part, True, ec)
+            self._forms(X, True, ec, start)
             with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
                 np.exp(ec, out=ec)
             if k == 3:
@@ -554,10 +561,10 @@ class PixelSVM:
             else:
                 _sigmoid_from_exp(e, 0, m, r)
                 if k == 2:
-                    target[0] = r[0, :m]
-                    np.subtract(1.0, r[0, :m], out=target[1])
+                    target[0] = r[0]
+                    np.subtract(1.0, r[0], out=target[1])
                 else:
-                    _couple_general(r[:, :m], k, pair_i, pair_j, target)
+                    _couple_general(r, k, pair_i, pair_j, target)
             yield start, target
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:
