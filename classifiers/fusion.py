@@ -201,13 +201,56 @@ def sum_log_likelihoods(mode_log_likelihoods) -> tuple[np.ndarray, np.ndarray]:
     shape = arrays[0].shape
     if len(shape) != 2 or any(a.shape != shape for a in arrays):
         raise ValueError(f"every mode must give (n_patches, k) log-likelihoods of one shape; got {[a.shape for a in arrays]}")
-    total = np.zeros(shape)
-    n_modes = np.zeros(shape[0], dtype=np.int64)
-    for a in arrays:
-        present = np.isfinite(a).all(axis=1)
-        total += np.where(present[:, None], a, 0.0)  # cheaper than boolean indexing, same sums
-        n_modes += present
+    total = np.empty(shape)
+    n_modes = np.empty(shape[0], dtype=np.int64)
+    _sum_present_rows(np.stack(arrays), total, n_modes)
     return total, n_modes
+
+
+@jit
+def _sum_present_rows(logs, total, n_modes):
+    """``total[b]`` = sum over modes m (in order) of ``logs[m, b]`` where that row is finite,
+    ``n_modes[b]`` = how many were; ``logs`` is (modes, patches, k)."""
+    M, P, k = logs.shape
+    for b in range(P):
+        n = 0
+        for c in range(k):
+            total[b, c] = 0.0
+        for m in range(M):
+            present = True
+            for c in range(k):
+                present = present and np.isfinite(logs[m, b, c])
+            if present:
+                n += 1
+                for c in range(k):
+                    total[b, c] += logs[m, b, c]
+        n_modes[b] = n
+
+
+@jit
+def _normalise_rows(total):
+    """In place: each row minus its maximum (before the exp), for :func:`fuse_log_likelihoods`."""
+    for b in range(total.shape[0]):
+        top = total[b, 0]
+        for c in range(1, total.shape[1]):
+            top = max(top, total[b, c])
+        for c in range(total.shape[1]):
+            total[b, c] -= top
+
+
+@jit
+def _scale_rows(fused, n_modes):
+    """In place: each row divided by its sum; NaN rows where no mode was present."""
+    for b in range(fused.shape[0]):
+        if n_modes[b] == 0:
+            for c in range(fused.shape[1]):
+                fused[b, c] = np.nan
+            continue
+        total = 0.0
+        for c in range(fused.shape[1]):
+            total += fused[b, c]
+        for c in range(fused.shape[1]):
+            fused[b, c] /= total
 
 
 def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
@@ -227,10 +270,9 @@ def fuse_log_likelihoods(mode_log_likelihoods, class_prior=None) -> np.ndarray:
         if prior.shape != (shape[1],) or not np.all(prior > 0):
             raise ValueError(f"class_prior must be {shape[1]} positive numbers; got {class_prior!r}")
         total = total + np.log(prior / prior.sum())
-    total -= total.max(axis=1, keepdims=True)
-    fused = np.exp(total)
-    fused /= fused.sum(axis=1, keepdims=True)
-    fused[n_modes == 0] = np.nan
+    _normalise_rows(total)
+    fused = np.exp(total)  # numpy's exp, as before the compiled rows
+    _scale_rows(fused, n_modes)
     return fused
 
 
