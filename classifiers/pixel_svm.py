@@ -35,7 +35,7 @@ from classifiers.svm import LibsvmClassifier, class_pairs
 
 __all__ = ["PixelSVM", "compilable", "couple_pairwise"]
 
-_CHUNK = 16384  # pixels per chunk of predict_proba: its decision values stay in the L2 cache
+_CHUNK = 32768  # pixels per chunk of predict_proba: its buffers (1.5 MB) stay in the L2 cache (16384: more calls, slower)
 _BLOCK = 128  # pixels per block of the BLAS path: its stacked products stay in the L1 cache
 _COUPLE_BLOCK = 64  # pixels iterated together by the coupling: a few vector registers wide
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
