@@ -1,7 +1,8 @@
 """Visual classifier speed: one 640x480 frame, all three modes, against a straightforward path.
 
-Fast path (what the agent runs per stereo frame): HSV and Haar features, the 2.5-D outlier
-rule, camera points to 20 cm ground cells, geometry features, per-pixel probabilities of the
+Fast path (the classifier's per-frame path): HSV and Haar features, the 2.5-D outlier rule,
+camera points to 20 cm ground cells and their geometry features (one call,
+:func:`classifiers.geometry.frame_patch_geometry`), per-pixel probabilities of the
 colour and texture SVMs (compiled :class:`classifiers.pixel_svm.PixelSVM`, LIBSVM-exact) with
 their per-patch geometric means, the geometry SVM and the naive-Bayes fusion. Baseline, same
 frame, same run: ``pywt.swt2`` + ``scipy.ndimage`` filters for texture, OpenCV HSV,
