@@ -165,6 +165,8 @@ def _smallest_eigenpairs(cov, ok, out_value, out_normal_z):
                 cells[n_lanes] = n
                 n_lanes += 1
             n += 1
+        if n_lanes == 0:  # the cells left are all without ``ok`` (cells[0] may not be set yet)
+            break
         for l in range(L):
             src = cells[l] if l < n_lanes else cells[0]  # spare lanes repeat a cell, unused
             for i in range(3):

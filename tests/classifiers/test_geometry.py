@@ -49,6 +49,29 @@ def test_small_and_empty_patches_are_nan():
     assert counts.tolist() == [8, 2, 0]
 
 
+
+def test_no_patch_with_enough_points_reads_no_memory_out_of_bounds(tmp_path):
+    """Every patch under ``min_points``: NaN features. Run with numba's bounds checks in a
+    child process (own cache), where reading a cell index not yet set raises instead of
+    reading stray memory (or crashing)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = (
+        "import numpy as np\n"
+        "from classifiers.geometry import patch_geometry_features\n"
+        "rng = np.random.default_rng(0)\n"
+        "for n in (1, 5, 16, 17, 40):\n"
+        "    feats, counts = patch_geometry_features(rng.normal(size=(2 * n, 3)), np.arange(2 * n) % n, n)\n"
+        "    assert np.isnan(feats).all() and (counts == 2).all()\n"
+    )
+    env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path))
+    repo = Path(__file__).resolve().parents[2]
+    done = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+
 def test_bad_input():
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         patch_geometry_features(np.zeros((4, 2)), np.zeros(4, int))
