@@ -172,13 +172,14 @@ def _window_means(p, base, n, m, scale, dst, acc):
             dst[x] = np.float32(a[x] * scale)
         return
     k = n >> 1  # n = 2 k (+ 1): k pair sums (and one value)
-    q = p[1, base:base + 2 * k + m]
     v = p[0, base + 2 * k:base + 2 * k + m]
-    q0 = q[0:m]
-    if n == 1:
+    if n == 1:  # the values themselves (p may hold no pair level: _levels_for(1) = 0)
         for x in range(m):
             dst[x] = np.float32(v[x] * scale)
-    elif n == 2:
+        return
+    q = p[1, base:base + 2 * k + m]
+    q0 = q[0:m]
+    if n == 2:
         for x in range(m):
             dst[x] = np.float32(q0[x] * scale)
     elif n == 3:
