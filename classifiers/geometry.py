@@ -615,6 +615,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         depth = depth.astype(np.float64)
     depth = np.ascontiguousarray(depth)
     height, width = depth.shape
+    n_rows = min(n_rows, height)  # a window taller than the image holds the same rows (and state stays small)
     ox, oy = (float(v) for v in origin_xy_m)
     cell_m = float(cell_m)
 

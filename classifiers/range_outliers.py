@@ -122,6 +122,7 @@ def _reject_in_place(work, jump_m, n_rows):
     (vectorised), while rows stay sequential as the rule requires.
     """
     height, width = work.shape
+    n_rows = min(n_rows, height)  # a window taller than the image holds the same rows (and state stays small)
     state = np.empty((n_rows + 1, width))
     for i in range(height - 1, -1, -1):  # bottom-up: much closer than the closest accepted below
         _sweep_up_row(work, i, jump_m, n_rows, state)

@@ -172,8 +172,8 @@ def _frame(seed, h=48, w=40, far=(0.0, 0.0, 0.0), yaw_deg=30.0):
     return depth, rays, T
 
 
-def _three_steps(depth, rays, T, cell_m=0.2, origin=(0.0, 0.0), min_points=3):
-    pts = accepted_points(depth, rays, T)
+def _three_steps(depth, rays, T, cell_m=0.2, origin=(0.0, 0.0), min_points=3, n_rows=5):
+    pts = accepted_points(depth, rays, T, n_rows=n_rows)
     idx, cells = cell_patch_index(pts, cell_m, origin)
     feats, counts = patch_geometry_features(pts.reshape(-1, 3), idx.ravel(), len(cells), min_points)
     return pts, idx, cells, feats, counts
@@ -215,6 +215,9 @@ def test_frame_patch_geometry_equals_the_three_steps(seed, monkeypatch):
     feats, counts = patch_geometry_features(pts.reshape(-1, 3), idx.ravel(), len(cells), 5)
     got = frame_patch_geometry(depth, rays, T, 0.3, jump_m=0.2, n_rows=3, min_points=5)
     _assert_same(got, (pts, idx, cells, feats, counts))
+    # a window taller than the frame: every row above / below
+    expected = _three_steps(depth, rays, T, n_rows=depth.shape[0])
+    _assert_same(frame_patch_geometry(depth, rays, T, n_rows=10**12), expected)
 
 
 def test_frame_patch_geometry_far_from_the_origin_and_on_cell_edges(monkeypatch):

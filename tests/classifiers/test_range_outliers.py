@@ -113,7 +113,8 @@ def test_mask_equals_the_row_by_row_definition_on_noisy_range_images(seed):
     r[rng.random(r.shape) < 0.1] *= rng.uniform(0.1, 3.0)  # jumps both ways
     r[rng.random(r.shape) < 0.05] = np.nan
     r[rng.random(r.shape) < 0.02] = -1.0
-    for jump_m, n_rows in ((0.5, 5), (0.2, 1), (0.3, 2), (0.4, 3), (1.0, 9), (0.5, 59), (0.5, 60), (0.5, 100)):
+    for jump_m, n_rows in ((0.5, 5), (0.2, 1), (0.3, 2), (0.4, 3), (1.0, 9), (0.5, 59), (0.5, 60), (0.5, 100),
+                           (0.5, 10**12)):  # a window of every row, whatever n_rows beyond the height
         np.testing.assert_array_equal(range_outlier_mask(r, jump_m, n_rows), _reference_mask(r, jump_m, n_rows))
     # the rows come in blocks of n_rows: image heights around multiples of it
     for height in (1, 2, 4, 5, 6, 11):
