@@ -390,7 +390,7 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
     inv = 1.0 / cell_m
     for i in range(height):
         _sweep_down_row(work, i, jump_m, n_rows, state)
-        w, k = work[i], keys[i]
+        w, kr = work[i], keys[i]
         if have_points:
             bx, by, bz = pts[0, i], pts[1, i], pts[2, i]
         else:
@@ -401,82 +401,90 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
             _world_row(depth[i], ray_x, ray_y, ray_z, T, 0, bx)
             _world_row(depth[i], ray_x, ray_y, ray_z, T, 1, by)
             _world_row(depth[i], ray_x, ray_y, ray_z, T, 2, bz)
-        if _cell_row(bx, by, w, k, ox, oy, inv, i0, j0, span_j):  # the row again with the division
+        if _cell_row(bx, by, w, kr, ox, oy, inv, i0, j0, span_j):  # the row again with the division
             for c in range(width):
                 if w[c] == w[c]:
-                    k[c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
-                            + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
+                    kr[c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
+                             + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
         if have_points:
             for c in range(width):
                 if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
                     bx[c] = np.nan
                     by[c] = np.nan
                     bz[c] = np.nan
-        # the moments of _patch_moments, the running cell's accumulators kept in registers
-        cur = -1
-        n = 0
-        x0 = y0 = z0 = 0.0
-        s1x = s1y = s1z = 0.0
-        sxx = sxy = sxz = syy = syz = szz = 0.0
-        zmn = zmx = 0.0
-        for c in range(width + 1):
-            k = keys[i, c] if c < width else -2
-            if k == -1:
-                continue
-            if k != cur:
-                if cur >= 0:
-                    counts[cur] = n
-                    acc[cur, _S1] = s1x
-                    acc[cur, _S1 + 1] = s1y
-                    acc[cur, _S1 + 2] = s1z
-                    acc[cur, _S2] = sxx
-                    acc[cur, _S2 + 1] = sxy
-                    acc[cur, _S2 + 2] = sxz
-                    acc[cur, _S2 + 3] = syy
-                    acc[cur, _S2 + 4] = syz
-                    acc[cur, _S2 + 5] = szz
-                    acc[cur, _ZMIN] = zmn
-                    acc[cur, _ZMAX] = zmx
-                if k < 0:
-                    break
-                cur = k
-                n = counts[k]
-                if n == 0:
-                    acc[k, _REF] = bx[c]
-                    acc[k, _REF + 1] = by[c]
-                    acc[k, _REF + 2] = bz[c]
-                    acc[k, _ZMIN] = bz[c]
-                    acc[k, _ZMAX] = bz[c]
-                x0 = acc[k, _REF]
-                y0 = acc[k, _REF + 1]
-                z0 = acc[k, _REF + 2]
-                s1x = acc[k, _S1]
-                s1y = acc[k, _S1 + 1]
-                s1z = acc[k, _S1 + 2]
-                sxx = acc[k, _S2]
-                sxy = acc[k, _S2 + 1]
-                sxz = acc[k, _S2 + 2]
-                syy = acc[k, _S2 + 3]
-                syz = acc[k, _S2 + 4]
-                szz = acc[k, _S2 + 5]
-                zmn = acc[k, _ZMIN]
-                zmx = acc[k, _ZMAX]
-            z = bz[c]
-            n += 1
-            dx = bx[c] - x0
-            dy = by[c] - y0
-            dz = z - z0
-            s1x += dx
-            s1y += dy
-            s1z += dz
-            sxx += dx * dx
-            sxy += dx * dy
-            sxz += dx * dz
-            syy += dy * dy
-            syz += dy * dz
-            szz += dz * dz
-            zmn = min(zmn, z)
-            zmx = max(zmx, z)
+        _row_moments(bx, by, bz, kr, counts, acc)
+
+
+@jit
+def _row_moments(bx, by, bz, key_row, counts, acc):
+    """Fold a row's points into the per-cell accumulators of :func:`_patch_moments` (the same
+    arithmetic, in point order): ``key_row`` (W,) each point's cell key, -1 for none; runs of
+    one cell along the row are summed in registers and written back once."""
+    width = key_row.shape[0]
+    cur = -1
+    n = 0
+    x0 = y0 = z0 = 0.0
+    s1x = s1y = s1z = 0.0
+    sxx = sxy = sxz = syy = syz = szz = 0.0
+    zmn = zmx = 0.0
+    for c in range(width + 1):
+        k = key_row[c] if c < width else -2
+        if k == -1:
+            continue
+        if k != cur:
+            if cur >= 0:
+                counts[cur] = n
+                acc[cur, _S1] = s1x
+                acc[cur, _S1 + 1] = s1y
+                acc[cur, _S1 + 2] = s1z
+                acc[cur, _S2] = sxx
+                acc[cur, _S2 + 1] = sxy
+                acc[cur, _S2 + 2] = sxz
+                acc[cur, _S2 + 3] = syy
+                acc[cur, _S2 + 4] = syz
+                acc[cur, _S2 + 5] = szz
+                acc[cur, _ZMIN] = zmn
+                acc[cur, _ZMAX] = zmx
+            if k < 0:
+                break
+            cur = k
+            n = counts[k]
+            if n == 0:
+                acc[k, _REF] = bx[c]
+                acc[k, _REF + 1] = by[c]
+                acc[k, _REF + 2] = bz[c]
+                acc[k, _ZMIN] = bz[c]
+                acc[k, _ZMAX] = bz[c]
+            x0 = acc[k, _REF]
+            y0 = acc[k, _REF + 1]
+            z0 = acc[k, _REF + 2]
+            s1x = acc[k, _S1]
+            s1y = acc[k, _S1 + 1]
+            s1z = acc[k, _S1 + 2]
+            sxx = acc[k, _S2]
+            sxy = acc[k, _S2 + 1]
+            sxz = acc[k, _S2 + 2]
+            syy = acc[k, _S2 + 3]
+            syz = acc[k, _S2 + 4]
+            szz = acc[k, _S2 + 5]
+            zmn = acc[k, _ZMIN]
+            zmx = acc[k, _ZMAX]
+        z = bz[c]
+        n += 1
+        dx = bx[c] - x0
+        dy = by[c] - y0
+        dz = z - z0
+        s1x += dx
+        s1y += dy
+        s1z += dz
+        sxx += dx * dx
+        sxy += dx * dy
+        sxz += dx * dz
+        syy += dy * dy
+        syz += dy * dz
+        szz += dz * dz
+        zmn = min(zmn, z)
+        zmx = max(zmx, z)
 
 
 @jit
