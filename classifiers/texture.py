@@ -224,6 +224,65 @@ def _window_means(p, base, n, m, scale, dst, acc):
 
 
 @jit
+def _block_mean_row(gp, off, r, h, pm, levels_h, inv_h2, dst, acc):
+    """``dst`` (W + h,) = the float32 means of the h x h blocks (h >= 2) of ``gp[off:, off:]``
+    on rows ``r .. r + h - 1``, one per first column. For h > 2 the column sums over those rows
+    are carried in ``pm[0]`` from row ``r - 1`` (rows taken in order from 0: add the new row,
+    take off the old one)."""
+    wm = dst.shape[0]
+    wv = wm + h - 1  # columns of gp summed
+    if h == 2:  # the four values of each block directly
+        r0 = gp[off + r, off:off + wv]
+        r1 = gp[off + r + 1, off:off + wv]
+        r0b, r1b = r0[1:], r1[1:]
+        for c in range(wm):
+            dst[c] = np.float32(((np.float64(r0[c]) + np.float64(r0b[c])) + (np.float64(r1[c]) + np.float64(r1b[c]))) * inv_h2)
+        return
+    col = pm[0]
+    if r == 0:
+        for c in range(wv):
+            col[c] = 0.0
+        for i in range(h):
+            src = gp[off + i, off:off + wv]
+            for c in range(wv):
+                col[c] += src[c]
+    else:
+        add = gp[off + r + h - 1, off:off + wv]
+        sub = gp[off + r - 1, off:off + wv]
+        for c in range(wv):
+            col[c] += np.float64(add[c]) - np.float64(sub[c])
+    if h == 4:  # the four column sums of each block directly
+        c1, c2, c3 = col[1:], col[2:], col[3:]
+        for c in range(wm):
+            dst[c] = np.float32(((col[c] + c1[c]) + (c2[c] + c3[c])) * inv_h2)
+    else:
+        _pair_levels(pm, levels_h, wv)
+        _window_means(pm, 0, h, wm, inv_h2, dst, acc)
+
+
+@jit
+def _magnitude_row(top, bottom, h, mag):
+    """``mag`` (3, W) = |H|, |V|, |D| of one row of wavelets from the block-mean rows of their
+    top (A at x, B at x + h) and bottom (C, D) quadrants."""
+    width = mag.shape[1]
+    qa, qb = top[:width], top[h:h + width]
+    qc, qd = bottom[:width], bottom[h:h + width]
+    m_h, m_v, m_d = mag[0], mag[1], mag[2]
+    for x in range(width):
+        a = qa[x]
+        b = qb[x]
+        c = qc[x]
+        d = qd[x]
+        # (A - D) +- (B - C) and (A + D) - (B + C): the float32 roundings of the
+        # formulation the features were first measured with
+        ad = a - d
+        bc = b - c
+        m_h[x] = abs(ad + bc)
+        m_v[x] = abs(ad - bc)
+        m_d[x] = abs((a + d) - (b + c))
+
+
+@jit
 def _haar_scale(gp, off, h, n, out):
     """``out`` (3, H, W) = window means of |H|, |V|, |D| at half-scale ``h`` and window ``n``
     from ``gp`` = g / 2 extended by reflection, the scale's extension by ``h`` px being
@@ -252,35 +311,7 @@ def _haar_scale(gp, off, h, n, out):
         while done < need:
             t = done + 1
             while h > 1 and next_mean <= t + h:  # block-mean row R: gp rows R .. R + h - 1
-                r_ = next_mean
-                dst = means[r_ % (h + 1)]
-                if h == 2:  # the four values of each block directly
-                    r0 = gp[off + r_, off:off + wv]
-                    r1 = gp[off + r_ + 1, off:off + wv]
-                    r0b, r1b = r0[1:], r1[1:]
-                    for c in range(wm):
-                        dst[c] = np.float32(((np.float64(r0[c]) + np.float64(r0b[c])) + (np.float64(r1[c]) + np.float64(r1b[c]))) * inv_h2)
-                else:
-                    col = pm[0]
-                    if r_ == 0:
-                        for c in range(wv):
-                            col[c] = 0.0
-                        for i in range(h):
-                            src = gp[off + i, off:off + wv]
-                            for c in range(wv):
-                                col[c] += src[c]
-                    else:
-                        add = gp[off + r_ + h - 1, off:off + wv]
-                        sub = gp[off + r_ - 1, off:off + wv]
-                        for c in range(wv):
-                            col[c] += np.float64(add[c]) - np.float64(sub[c])
-                    if h == 4:  # the four column sums of each block directly
-                        c1, c2, c3 = col[1:], col[2:], col[3:]
-                        for c in range(wm):
-                            dst[c] = np.float32(((col[c] + c1[c]) + (c2[c] + c3[c])) * inv_h2)
-                    else:
-                        _pair_levels(pm, levels_h, wv)
-                        _window_means(pm, 0, h, wm, inv_h2, dst, acc)
+                _block_mean_row(gp, off, next_mean, h, pm, levels_h, inv_h2, means[next_mean % (h + 1)], acc)
                 next_mean += 1
             if h == 1:  # the block means are gp itself
                 top = gp[off + t, off:off + wm]
@@ -288,21 +319,7 @@ def _haar_scale(gp, off, h, n, out):
             else:
                 top = means[t % (h + 1)]
                 bottom = means[(t + h) % (h + 1)]
-            qa, qb = top[:width], top[h:h + width]
-            qc, qd = bottom[:width], bottom[h:h + width]
-            m_h, m_v, m_d = mag[t % ring, 0], mag[t % ring, 1], mag[t % ring, 2]
-            for x in range(width):
-                a = qa[x]
-                b = qb[x]
-                c = qc[x]
-                d = qd[x]
-                # (A - D) +- (B - C) and (A + D) - (B + C): the float32 roundings of the
-                # formulation the features were first measured with
-                ad = a - d
-                bc = b - c
-                m_h[x] = abs(ad + bc)
-                m_v[x] = abs(ad - bc)
-                m_d[x] = abs((a + d) - (b + c))
+            _magnitude_row(top, bottom, h, mag[t % ring])
             done = t
         for ch in range(3):
             v = pv[0, ch * seg + lo:ch * seg + lo + width]
