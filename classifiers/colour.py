@@ -15,7 +15,7 @@ product is exact, then to float32; a double rounding could differ from the fused
 ties, and none occurs on 8-bit colours). The result equals ``cv2.cvtColor`` bit for bit on all
 2**24 8-bit colours (checked once, exhaustively, on this machine: OpenCV 5.1, AVX-512); images
 narrower than 16 px, which OpenCV converts with its scalar formula instead, still go through
-OpenCV. Sine and cosine are numpy's float32 ones, as before.
+OpenCV. Sine and cosine are numpy's float32 ones.
 """
 
 from __future__ import annotations
