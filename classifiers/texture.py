@@ -150,7 +150,6 @@ def _levels_for(n):
     return top
 
 
-
 @jit
 def _window_means(p, base, n, m, scale, dst, acc):
     """``dst[x]`` = float32(sum(p[0, base + x : base + x + n]) * scale) for x < m, from the pair
