@@ -335,39 +335,33 @@ class VisualClassifier:
         d = mode_dimension(mode, self.feature_params_)
         if X.ndim != 2 or X.shape[1] != d:
             raise ValueError(f"{mode} features must be (n, {d}); got shape {X.shape}")
+        if mode in self._compiled_svms:  # gives NaN rows for non-finite rows itself
+            return self._expand(mode, self._compiled_svms[mode].predict_proba(X))
         out = np.full((X.shape[0], len(self.mode_classes_[mode])), np.nan)
         finite = np.isfinite(X).all(axis=1)
         if finite.any():
-            if mode in self._compiled_svms:
-                out[finite] = self._compiled_svms[mode].predict_proba(X[finite])
-            else:
-                out[finite] = self.svms_[mode].predict_proba(X[finite])
+            out[finite] = self.svms_[mode].predict_proba(X[finite])
         return self._expand(mode, out)
 
-    def _pixel_mode_log_likelihoods(self, mode, features, patch_index, n_patches: int) -> np.ndarray:
+    def _pixel_mode_log_likelihoods(self, mode, features, idx, keep, n_patches: int) -> np.ndarray:
         """(n_patches, k) log geometric means of a pixel mode's likelihoods over each patch.
 
-        Probabilities are reduced chunk by chunk as they are computed (never stored for the
-        whole image); when most pixels lie outside the patches (sky, range holes), only the
-        patches' pixels are classified. A pixel with a non-finite feature gets NaN probabilities
-        (:class:`~classifiers.pixel_svm.PixelSVM`) and is not counted. Equal to
-        ``patch_log_likelihoods(predict_proba_pixels(...))``.
+        ``idx`` is the patch of every pixel classified: all pixels (``keep`` None) or, when
+        most pixels lie outside the patches (sky, range holes), only those where ``keep`` is
+        True (see :meth:`mode_log_likelihoods`). Probabilities are reduced chunk by chunk as
+        they are computed (never stored for the whole image). A pixel with a non-finite feature
+        gets NaN probabilities (:class:`~classifiers.pixel_svm.PixelSVM`) and is not counted.
+        Equal to ``patch_log_likelihoods(predict_proba_pixels(...))``.
         """
         d = mode_dimension(mode, self.feature_params_)
         if features.shape[-1] != d:
             raise ValueError(f"{mode} features must be (H, W, {d}); got shape {features.shape}")
         rows = features.reshape(-1, d)
-        idx = patch_index.reshape(-1)
-        if not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"patch_index must be integers; got dtype {idx.dtype}")
-        keep = idx >= 0
-        n_keep = int(np.count_nonzero(keep))
-        if n_keep < 0.75 * keep.size:  # much sky or few ranges: classify only the patches' pixels
+        if keep is not None:
             if rows.strides[0] == rows.itemsize:  # feature-major (the feature images): keep it so
                 rows = rows.T[:, keep].T
             else:
                 rows = rows[keep]
-            idx = idx[keep]
         cols = self.mode_classes_[mode]
         means = PatchLogMeans(n_patches, cols.size, self.floor)
         for start, proba in self._pixel_svms[mode].iter_proba_chunks(rows):
@@ -393,6 +387,7 @@ class VisualClassifier:
         patch_features = patch_features or {}
         patch_index = np.asarray(patch_index)
         out = {}
+        idx = keep = None  # the pixels to classify, decided once for every pixel mode
         for mode in self.trained_modes_:
             if mode in PIXEL_MODES and mode in pixel_features:
                 f = np.asarray(pixel_features[mode])
@@ -400,7 +395,12 @@ class VisualClassifier:
                     raise ValueError(
                         f"{mode} features {f.shape} do not match patch_index {patch_index.shape} (expected (H, W, d))"
                     )
-                out[mode] = self._pixel_mode_log_likelihoods(mode, f, patch_index, n_patches)
+                if idx is None:
+                    idx = patch_index.reshape(-1)
+                    inside = idx >= 0
+                    if np.count_nonzero(inside) < 0.75 * inside.size:  # much sky or few ranges
+                        keep, idx = inside, idx[inside]  # classify only the patches' pixels
+                out[mode] = self._pixel_mode_log_likelihoods(mode, f, idx, keep, n_patches)
             elif mode in PATCH_MODES and mode in patch_features:
                 f = np.asarray(patch_features[mode], dtype=np.float64)
                 if f.shape[0] != n_patches:
