@@ -160,14 +160,19 @@ def _stacked_quadratic_forms(X, first, mean, inv_scale, stack, const, out):
 
 
 @jit
-def _sigmoid_from_exp(e, start, m, r):
-    """``r[:, :m]`` = LIBSVM's ``1 / (1 + exp(A f + B))`` clipped to [1e-7, 1 - 1e-7], from
-    ``e[:, start:start + m]`` = ``exp(A f + B)`` (an overflow to inf gives 0, then the clip, as
-    LIBSVM's overflow-avoiding branch gives)."""
+def _clipped_sigmoid(e):
+    """LIBSVM's pairwise probability ``1 / (1 + exp(A f + B))`` clipped to [1e-7, 1 - 1e-7], from
+    ``e = exp(A f + B)`` (an overflow to inf gives 0, then the clip, as LIBSVM's
+    overflow-avoiding branch gives; NaN stays NaN)."""
+    return min(max(1.0 / (1.0 + e), _MIN_PROB), 1.0 - _MIN_PROB)
+
+
+@jit
+def _sigmoid_from_exp(e, r):
+    """``r`` = :func:`_clipped_sigmoid` of every entry of ``e``."""
     for q in range(e.shape[0]):
-        for b in range(m):
-            v = 1.0 / (1.0 + e[q, start + b])
-            r[q, b] = min(max(v, _MIN_PROB), 1.0 - _MIN_PROB)
+        for b in range(e.shape[1]):
+            r[q, b] = _clipped_sigmoid(e[q, b])
 
 
 @jit(fma=True)
@@ -196,9 +201,9 @@ def _couple3(x, from_exp, out):
             r02 = x[1, start + b]
             r12 = x[2, start + b]
             if from_exp:
-                r01 = min(max(1.0 / (1.0 + r01), _MIN_PROB), 1.0 - _MIN_PROB)
-                r02 = min(max(1.0 / (1.0 + r02), _MIN_PROB), 1.0 - _MIN_PROB)
-                r12 = min(max(1.0 / (1.0 + r12), _MIN_PROB), 1.0 - _MIN_PROB)
+                r01 = _clipped_sigmoid(r01)
+                r02 = _clipped_sigmoid(r02)
+                r12 = _clipped_sigmoid(r12)
             r10 = 1.0 - r01
             r20 = 1.0 - r02
             r21 = 1.0 - r12
@@ -550,22 +555,20 @@ class PixelSVM:
             if m < chunk:  # the last chunk: buffers of its own size (contiguous, as the others)
                 e, out = np.empty((self.n_pairs_, m)), np.empty((k, m))
                 r = np.empty_like(e) if k != 3 else None
-            ec = e
-            target = out
             # Platt's A f + B in the same product, then numpy's vectorised exp
-            self._forms(X, True, ec, start)
+            self._forms(X, True, e, start)
             with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
-                np.exp(ec, out=ec)
+                np.exp(e, out=e)
             if k == 3:
-                _couple3(ec, True, target)
+                _couple3(e, True, out)
             else:
-                _sigmoid_from_exp(e, 0, m, r)
+                _sigmoid_from_exp(e, r)
                 if k == 2:
-                    target[0] = r[0]
-                    np.subtract(1.0, r[0], out=target[1])
+                    out[0] = r[0]
+                    np.subtract(1.0, r[0], out=out[1])
                 else:
-                    _couple_general(r, k, pair_i, pair_j, target)
-            yield start, target
+                    _couple_general(r, k, pair_i, pair_j, out)
+            yield start, out
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:
         """(H, W, k) probabilities from an (H, W, d) feature image."""
