@@ -129,10 +129,10 @@ def tile_patch_index(height_px: int, width_px: int, patch_px: int, drop_partial:
     return index.astype(np.int64), (n_rows, n_cols)
 
 
-def patch_means(features, patch_index, n_patches: int, squared: bool = False) -> np.ndarray:
-    """(n_patches, d) mean over each patch's pixels of (..., d) pixel features (or, with
-    ``squared``, of their squares, in float64); pixels with index -1 are ignored; NaN rows for
-    patches without pixels. Vectorised with ``np.bincount``."""
+def _patch_sums(features, patch_index, n_patches: int, squares: bool):
+    """Per-patch pixel counts (float64) and sums of (..., d) pixel features in float64 (and,
+    with ``squares``, of their squares): the one pass behind :func:`patch_means` and
+    :func:`patch_feature_statistics`. Pixels with index -1 are ignored."""
     f = np.asarray(features)
     idx = np.asarray(patch_index)
     if f.ndim < 2 or f.shape[:-1] != idx.shape:
@@ -144,14 +144,30 @@ def patch_means(features, patch_index, n_patches: int, squared: bool = False) ->
     if not use.all():
         f, idx = f[use], idx[use]
     counts = np.bincount(idx, minlength=n_patches).astype(np.float64)
-    out = np.empty((n_patches, d))
+    sums = np.empty((n_patches, d))
+    sums_sq = np.empty((n_patches, d)) if squares else None
     for j in range(d):  # one pass per feature channel
         col = f[:, j].astype(np.float64)
-        out[:, j] = np.bincount(idx, weights=col * col if squared else col, minlength=n_patches)
+        sums[:, j] = np.bincount(idx, weights=col, minlength=n_patches)
+        if squares:
+            sums_sq[:, j] = np.bincount(idx, weights=col * col, minlength=n_patches)
+    return counts, sums, sums_sq
+
+
+def _per_pixel(sums, counts):
+    """``sums`` (in place) divided by the pixel counts; NaN rows for patches without pixels."""
     with np.errstate(invalid="ignore", divide="ignore"):
-        out /= counts[:, None]
-    out[counts == 0] = np.nan
-    return out
+        sums /= counts[:, None]
+    sums[counts == 0] = np.nan
+    return sums
+
+
+def patch_means(features, patch_index, n_patches: int) -> np.ndarray:
+    """(n_patches, d) mean over each patch's pixels of (..., d) pixel features, in float64;
+    pixels with index -1 are ignored; NaN rows for patches without pixels. Vectorised with
+    ``np.bincount``."""
+    counts, sums, _ = _patch_sums(features, patch_index, n_patches, squares=False)
+    return _per_pixel(sums, counts)
 
 
 def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarray:
@@ -160,6 +176,7 @@ def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarra
     Columns ``[mean_0 .. mean_{d-1}, std_0 .. std_{d-1}]`` (population std); NaN rows for
     patches without pixels. Pixels with index -1 are ignored.
     """
-    mean = patch_means(features, patch_index, n_patches)
-    mean_sq = patch_means(features, patch_index, n_patches, squared=True)
+    counts, sums, sums_sq = _patch_sums(features, patch_index, n_patches, squares=True)
+    mean = _per_pixel(sums, counts)
+    mean_sq = _per_pixel(sums_sq, counts)
     return np.hstack([mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))])
