@@ -37,10 +37,15 @@ def _check_rgb(image_rgb: np.ndarray, name: str = "image_rgb") -> np.ndarray:
     return image_rgb
 
 
+_UNIT_SCALE = {np.dtype(np.uint8): np.float32(1.0 / 255.0), np.dtype(np.uint16): np.float32(1.0 / 65535.0)}
+"""The float32 factor that takes each integer dtype's full scale to 1."""
+
+
 def _to_unit_float32(image: np.ndarray) -> np.ndarray:
-    if image.dtype in (np.uint8, np.uint16):
+    scale = _UNIT_SCALE.get(image.dtype)
+    if scale is not None:
         out = image.astype(np.float32)
-        out *= np.float32(1.0 / (255.0 if image.dtype == np.uint8 else 65535.0))  # in place: one array
+        out *= scale  # in place: one array
         return out
     if np.issubdtype(image.dtype, np.floating):
         return np.ascontiguousarray(image, dtype=np.float32)
@@ -99,9 +104,9 @@ def hsv_features(image_rgb: np.ndarray) -> np.ndarray:
         out[2] = hsv[..., 1]
         out[3] = hsv[..., 2]
     else:
-        if image_rgb.dtype == np.uint8 or image_rgb.dtype == np.uint16:
+        scale = _UNIT_SCALE.get(image_rgb.dtype)
+        if scale is not None:
             rgb = np.ascontiguousarray(image_rgb)
-            scale = np.float32(1.0 / (255.0 if image_rgb.dtype == np.uint8 else 65535.0))
         else:
             rgb, scale = _to_unit_float32(image_rgb), np.float32(1.0)  # raises for other dtypes
         _hue_saturation_value(rgb.reshape(height, 3 * width), scale, out)

@@ -61,13 +61,9 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     """(H, W) float32 intensity in [0, 1] from an (H, W, 3) RGB or (H, W) gray image."""
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 3:
-        if image.dtype == np.uint8:
-            g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
-            g *= np.float32(1.0 / 255.0)
-            return g
-        rgb = image.astype(np.float32)
-        if image.dtype == np.uint16:
-            rgb *= np.float32(1.0 / 65535.0)
+        if image.dtype == np.uint8:  # 8-bit gray levels first (OpenCV's rounding), then scaled
+            return _to_unit_float32(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
+        rgb = _to_unit_float32(image) if image.dtype == np.uint16 else image.astype(np.float32)
         return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
     if image.ndim == 2 and (image.dtype in (np.uint8, np.uint16) or np.issubdtype(image.dtype, np.floating)):
         return _to_unit_float32(image)
@@ -77,7 +73,7 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     )
 
 
-_HALF_OF_8_BIT = (np.arange(256, dtype=np.float32) * np.float32(1.0 / 255.0)) * np.float32(0.5)  # g / 2 of each level
+_HALF_OF_8_BIT = _to_unit_float32(np.arange(256, dtype=np.uint8)) * np.float32(0.5)  # g / 2 of each level
 
 
 @jit
