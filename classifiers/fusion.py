@@ -16,7 +16,8 @@ import numpy as np
 
 from classifiers.jit import jit
 
-__all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "sum_log_likelihoods", "log_likelihoods", "fuse_log_likelihoods", "fuse"]
+__all__ = ["DEFAULT_FLOOR", "PatchLogMeans", "patch_log_likelihoods", "sum_log_likelihoods", "log_likelihoods",
+           "fuse_log_likelihoods", "fuse"]
 
 DEFAULT_FLOOR = 1e-6
 
