@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from classifiers.colour import is_grayscale
-from classifiers.geometry import frame_patch_geometry, patch_geometry_features, ray_planes
+from classifiers.geometry import frame_patch_geometry, ray_planes
 from classifiers.patches import tile_patch_index
 from classifiers.visual import PIXEL_MODES, patch_texture_features, pixel_features
 
@@ -150,8 +150,7 @@ class ImagePatches:
     patch_index: np.ndarray  # (H, W) int64, -1 none
     n_patches: int
     patch_label: np.ndarray | None  # (n_patches,) -1 unlabelled
-    points_m: np.ndarray | None = None  # (H, W, 3) world points (z up), NaN no range
-    geometry_features: np.ndarray | None = None  # (n_patches, 4) geometry features of the patches (NaN rows: too few points)
+    geometry_features: np.ndarray | None = None  # (n_patches, 4) from depth (NaN rows: too few points); None: no depth
 
 
 def image_patches(item: LabelledImage, n_classes: int, patch_px: int, ignore: int = 255,
@@ -194,14 +193,14 @@ def log_frame_patches(log, index: int, cell_m: float = 0.2, min_labelled: float 
     cam = log.camera
     T = _pose_at(gt, frame.t) @ np.asarray(cam.T_body_camera)
     rays = ray_planes(cam.rays_camera()) if rays_camera is None else rays_camera
-    geo = frame_patch_geometry(frame.depth_m, rays, T, cell_m, jump_m=jump_m, n_rows=n_rows, return_points=True)
-    pts_world, patch_index = np.ascontiguousarray(geo.points_m), geo.patch_index
+    geo = frame_patch_geometry(frame.depth_m, rays, T, cell_m, jump_m=jump_m, n_rows=n_rows, return_points=False)
+    patch_index = geo.patch_index
     n_patches = geo.cells.shape[0]
     labels = log.labels(index)
     k = len(log.terrain_names)
     plabels = None if labels is None else patch_labels(labels, patch_index, n_patches, k, min_labelled, min_purity)
     rgb = np.asarray(frame.colour_rgb)
-    return ImagePatches(f"frame{index:06d}", rgb, is_grayscale(rgb), labels, patch_index, n_patches, plabels, pts_world,
+    return ImagePatches(f"frame{index:06d}", rgb, is_grayscale(rgb), labels, patch_index, n_patches, plabels,
                         geo.features)
 
 
@@ -271,10 +270,8 @@ def sample_training_data(patch_sets, n_classes: int, modes, samples_per_class: i
                 pt_X.append(patch_texture_features(ps.image_rgb, ps.patch_index, ps.n_patches, feature_params,
                                                    pixel=pixel_feats)[ok])
                 pt_y.append(ps.patch_label[ok])
-        if "geometry" in modes and ps.points_m is not None and ps.patch_label is not None:
+        if "geometry" in modes and ps.geometry_features is not None and ps.patch_label is not None:
             feats = ps.geometry_features
-            if feats is None:
-                feats, _ = patch_geometry_features(ps.points_m.reshape(-1, 3), ps.patch_index.reshape(-1), ps.n_patches)
             ok = (ps.patch_label >= 0) & np.isfinite(feats).all(axis=1)
             geo_X.append(feats[ok])
             geo_y.append(ps.patch_label[ok])

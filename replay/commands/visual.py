@@ -421,8 +421,8 @@ def _evaluate(args) -> int:
         ps = load()
         if "colour" in model.trained_modes_ and ps.grayscale:
             raise ValueError(f"{name}: grayscale image, but the model uses the colour mode")
-        proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, points_m=ps.points_m,
-                                           return_modes=True, geometry_features=ps.geometry_features)
+        proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, return_modes=True,
+                                           geometry_features=ps.geometry_features)
         ok = (ps.patch_label >= 0) & np.isfinite(proba).all(axis=1)
         y_true.append(ps.patch_label[ok])
         fused.append(proba[ok])
