@@ -33,7 +33,8 @@ import numpy as np
 
 from classifiers.jit import jit
 from classifiers.patches import cell_patch_index
-from classifiers.range_outliers import _check_rule, _sweep_down_row, _sweep_up_row, accepted_points
+from classifiers.range_outliers import (_check_rule, _float_array, _sweep_down_row, _sweep_up_row, _world_transform,
+                                        accepted_points)
 
 __all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features", "frame_patch_geometry", "FrameGeometry", "ray_planes",
            "RayPlanes", "coordinate_major"]
@@ -544,9 +545,7 @@ def ray_planes(rays_camera) -> RayPlanes:
     a 640 x 480 frame read, twice); any other rays become contiguous copies of their three
     coordinates.
     """
-    rays = np.asarray(rays_camera)
-    if rays.dtype not in (np.float32, np.float64):
-        rays = rays.astype(np.float64)
+    rays = _float_array(rays_camera)
     if rays.ndim != 3 or rays.shape[2] != 3:
         raise ValueError(f"rays_camera must be (H, W, 3); got shape {rays.shape}")
     height, width = rays.shape[:2]
@@ -592,8 +591,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
     """
     depth = np.asarray(depth_m)
     if isinstance(rays_camera, RayPlanes):
-        planes = RayPlanes(*(np.ascontiguousarray(p if np.asarray(p).dtype in (np.float32, np.float64)
-                                                  else np.asarray(p, dtype=np.float64)) for p in rays_camera))
+        planes = RayPlanes(*(np.ascontiguousarray(_float_array(p)) for p in rays_camera))
         if depth.ndim != 2 or any(p.ndim != 2 or p.shape[0] not in (1, depth.shape[0]) or p.shape[1] not in (1, depth.shape[1])
                                   for p in planes):
             raise ValueError(f"rays_camera planes must be (H, W), (1, W), (H, 1) or (1, 1) for depth_m {depth.shape}; "
@@ -603,8 +601,7 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         rays = np.asarray(rays_camera)
         if depth.ndim != 2 or rays.shape != depth.shape + (3,):
             raise ValueError(f"rays_camera must be (H, W, 3) matching depth_m {depth.shape}; got {rays.shape}")
-        if rays.dtype not in (np.float32, np.float64):
-            rays = rays.astype(np.float64)
+        rays = _float_array(rays)
         # each plane contiguous: views of coordinate-major rays, else copies (use ray_planes once
         # per camera instead)
         planes = RayPlanes(*(np.ascontiguousarray(rays[..., k]) for k in range(3)))
@@ -615,13 +612,8 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
         raise ValueError(f"cell_m must be > 0; got {cell_m}")
     if min_points < 3:
         raise ValueError(f"min_points must be >= 3 (a plane needs three points); got {min_points}")
-    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=np.float64)
-    if T.shape != (4, 4):
-        raise ValueError(f"T_world_camera must be a 4x4 transform; got shape {T.shape}")
-    T = np.ascontiguousarray(T)
-    if depth.dtype not in (np.float32, np.float64):
-        depth = depth.astype(np.float64)
-    depth = np.ascontiguousarray(depth)
+    T = _world_transform(T_world_camera)
+    depth = np.ascontiguousarray(_float_array(depth))
     height, width = depth.shape
     n_rows = min(n_rows, height)  # a window taller than the image holds the same rows (and state stays small)
     ox, oy = (float(v) for v in origin_xy_m)

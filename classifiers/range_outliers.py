@@ -138,6 +138,21 @@ def _check_rule(jump_m, n_rows) -> int:
     return int(n_rows)
 
 
+def _float_array(a) -> np.ndarray:
+    """``a`` as an array of float32 or float64 (itself if it is one, else a float64 copy): the
+    dtypes the compiled passes are specialised for."""
+    a = np.asarray(a)
+    return a if a.dtype in (np.float32, np.float64) else a.astype(np.float64)
+
+
+def _world_transform(T_world_camera) -> np.ndarray:
+    """``T_world_camera`` as a C-contiguous float64 4x4 (the identity for None)."""
+    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_world_camera must be a 4x4 transform; got shape {T.shape}")
+    return np.ascontiguousarray(T)
+
+
 def range_outlier_mask(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int = 5) -> np.ndarray:
     """(H, W) bool: True where a point has range and survives both sweeps.
 
@@ -207,16 +222,11 @@ def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera
     if depth.size == 0:
         raise ValueError("depth_m must be a non-empty (H, W) array")
     n_rows = _check_rule(jump_m, n_rows)
-    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=np.float64)
-    if T.shape != (4, 4):
-        raise ValueError(f"T_world_camera must be a 4x4 transform; got shape {T.shape}")
-    if depth.dtype not in (np.float32, np.float64):
-        depth = depth.astype(np.float64)
-    if rays.dtype not in (np.float32, np.float64):
-        rays = rays.astype(np.float64)
+    T = _world_transform(T_world_camera)
+    depth, rays = _float_array(depth), _float_array(rays)
     work = np.empty(depth.shape)
     out = np.empty(depth.shape + (3,))
-    _range_and_world_points(depth, rays, np.ascontiguousarray(T), work, out)
+    _range_and_world_points(depth, rays, T, work, out)
     _reject_in_place(work, float(jump_m), n_rows)
     _drop_rejected(work, out)
     return out
