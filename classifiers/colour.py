@@ -131,8 +131,10 @@ def intensity_features(image, window_px=15) -> np.ndarray:
     contrast are still informative (sand is brighter and smoother than bedrock on most NAVCAM
     frames). ``g`` is the intensity of :func:`classifiers.texture.gray_intensity` in [0, 1];
     ``window_px`` is one side length or a sequence of m of them; mean and standard deviation
-    are over that square centred on the pixel (``cv2.BORDER_REFLECT_101``).
+    are over that square centred on the pixel
+    (:func:`classifiers.patch_context.local_mean_std`, reflect-101 at the border).
     """
+    from classifiers.patch_context import local_mean_std
     from classifiers.texture import gray_intensity
 
     windows = (window_px,) if np.isscalar(window_px) else tuple(window_px)
@@ -142,10 +144,6 @@ def intensity_features(image, window_px=15) -> np.ndarray:
     if g.size == 0:
         raise ValueError(f"image must be non-empty; got shape {np.shape(image)}")
     channels = [g]
-    g2 = g * g
-    for w in windows:
-        n = (int(w), int(w))
-        mean = cv2.boxFilter(g, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
-        mean_sq = cv2.boxFilter(g2, cv2.CV_32F, n, borderType=cv2.BORDER_REFLECT_101)
-        channels += [mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))]
+    for mean, std in local_mean_std(g, [int(w) for w in windows]):
+        channels += [mean, std]
     return cv2.merge(channels).reshape(g.shape + (len(channels),))

@@ -30,9 +30,10 @@ from classifiers.patches import patch_means as _patch_means
 
 __all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "lbp_histograms", "lbp_patch_histograms",
            "context_means",
-           "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
+           "local_mean_std", "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
 
 LBP_POINTS_PER_RADIUS = 8
+_CV_MAX_CHANNELS = 512  # OpenCV's limit on an image's channels
 
 
 def _check_index(patch_index, shape, name="field"):
@@ -125,10 +126,30 @@ def _box_mean(field, window_px: int) -> np.ndarray:
         raise ValueError(f"context window must be a positive integer (px); got {window_px}")
     w = int(window_px)
     f = np.ascontiguousarray(field, dtype=np.float32)
+
+    def box(x):
+        return cv2.boxFilter(x, cv2.CV_32F, (w, w), borderType=cv2.BORDER_REFLECT_101).reshape(x.shape)
+
+    if f.ndim == 2 or f.shape[2] <= _CV_MAX_CHANNELS:
+        return box(f)
     out = np.empty_like(f)
-    for j0 in range(0, f.shape[2], 512):  # OpenCV's channel limit
-        out[..., j0:j0 + 512] = cv2.boxFilter(np.ascontiguousarray(f[..., j0:j0 + 512]), cv2.CV_32F, (w, w),
-                                              borderType=cv2.BORDER_REFLECT_101).reshape(f.shape[:2] + (-1,))
+    for j0 in range(0, f.shape[2], _CV_MAX_CHANNELS):
+        out[..., j0:j0 + _CV_MAX_CHANNELS] = box(np.ascontiguousarray(f[..., j0:j0 + _CV_MAX_CHANNELS]))
+    return out
+
+
+def local_mean_std(field, windows_px) -> list[tuple[np.ndarray, np.ndarray]]:
+    """For each window side in ``windows_px``: float32 mean and population standard deviation
+    of an (H, W, d) or (H, W) field over that square centred on every pixel (``cv2.boxFilter``,
+    reflect-101 at the image border), the std as ``sqrt(max(mean(f**2) - mean(f)**2, 0))``
+    (``f**2`` formed once for all windows)."""
+    f = np.asarray(field, dtype=np.float32)
+    f_sq = f * f
+    out = []
+    for w in windows_px:
+        mean = _box_mean(f, w)
+        mean_sq = _box_mean(f_sq, w)
+        out.append((mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))))
     return out
 
 
@@ -149,9 +170,7 @@ def context_statistics(features, patch_index, n_patches: int, context_px: int) -
     f = np.asarray(features, dtype=np.float32)
     if f.ndim != 3:
         raise ValueError(f"features must be (H, W, d); got shape {f.shape}")
-    mean = _box_mean(f, context_px)
-    mean_sq = _box_mean(f * f, context_px)
-    std = np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))
+    ((mean, std),) = local_mean_std(f, (context_px,))
     return patch_means(np.concatenate([mean, std], axis=2), patch_index, n_patches)
 
 
