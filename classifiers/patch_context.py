@@ -33,7 +33,7 @@ __all__ = ["LBP_POINTS_PER_RADIUS", "lbp_n_codes", "lbp_codes", "patch_means", "
            "local_mean_std", "context_statistics", "patch_adjacency", "smooth_log_likelihoods"]
 
 LBP_POINTS_PER_RADIUS = 8
-_CV_MAX_CHANNELS = 512  # OpenCV's limit on an image's channels
+_CV_MAX_CHANNELS = 128  # OpenCV 5's limit on an image's channels (CV_CN_MAX; 512 in OpenCV 4)
 
 
 def _check_index(patch_index, shape, name="field"):

@@ -138,3 +138,13 @@ def test_one_lbp_pass_gives_both_histograms_and_ignores_pixels_outside_patches()
     np.testing.assert_allclose(own[0, :10], np.bincount(codes[:8, 3:8].ravel(), minlength=10) / 40)
     assert np.isnan(own[-1]).all() and np.isnan(ctx[-1]).all()
     assert lbp_patch_histograms(gray, idx, n, (1,))[1] is None
+
+
+def test_context_means_of_more_channels_than_opencv_takes_at_once():
+    # LBP one-hot codes at radius >= 16 have more than 128 channels (OpenCV 5's limit per call)
+    rng = np.random.default_rng(4)
+    field = rng.random((9, 11, 300)).astype(np.float32)
+    idx, (rows, cols) = tile_patch_index(9, 11, 4)
+    n = rows * cols
+    expected = patch_means(brute_box_mean(field.astype(np.float64), 3), idx, n)
+    np.testing.assert_allclose(context_means(field, idx, n, 3), expected, atol=1e-6)
