@@ -13,7 +13,7 @@ For every patch (a 20 cm x 20 cm ground cell in the pipeline) the points that fa
 * ``height_range_m``: highest minus lowest z.
 
 Points are in a frame with z up (the world frame). Everything is computed for all patches at
-once: per-patch moments in one compiled pass over the points (sums and products of the offsets
+once: per-patch moments in compiled passes over the points (sums and products of the offsets
 from each patch's first point, which keeps full precision far from the origin, and the z
 extremes) and a compiled Jacobi eigen-decomposition of every 3x3 covariance. A patch with fewer
 than ``min_points`` points gets NaN features (its plane is undefined).
@@ -52,38 +52,16 @@ _REF, _S1, _S2, _ZMIN, _ZMAX, _ACC = 0, 3, 6, 12, 13, 14  # ref (3), sum d (3), 
 
 @jit
 def _patch_moments(pts, idx, n_patches):
-    """Per patch: point count and the accumulators above (``acc`` (n_patches, 14)). Points with
-    a negative index or a non-finite coordinate are skipped."""
+    """Per patch: point count and the accumulators above (``acc`` (n_patches, 14)), folded in
+    point order by :func:`_row_moments` (the per-frame path's accumulation). Points with a
+    negative index or a non-finite coordinate are skipped."""
+    keys = np.empty(pts.shape[0], dtype=np.int64)
+    for n in range(pts.shape[0]):
+        ok = idx[n] >= 0 and np.isfinite(pts[n, 0]) and np.isfinite(pts[n, 1]) and np.isfinite(pts[n, 2])
+        keys[n] = idx[n] if ok else -1
     counts = np.zeros(n_patches, dtype=np.int64)
     acc = np.zeros((n_patches, _ACC))
-    for n in range(pts.shape[0]):
-        p = idx[n]
-        x = pts[n, 0]
-        y = pts[n, 1]
-        z = pts[n, 2]
-        if not (p >= 0 and np.isfinite(x) and np.isfinite(y) and np.isfinite(z)):
-            continue
-        if counts[p] == 0:
-            acc[p, _REF] = x
-            acc[p, _REF + 1] = y
-            acc[p, _REF + 2] = z
-            acc[p, _ZMIN] = z
-            acc[p, _ZMAX] = z
-        counts[p] += 1
-        dx = x - acc[p, _REF]
-        dy = y - acc[p, _REF + 1]
-        dz = z - acc[p, _REF + 2]
-        acc[p, _S1] += dx
-        acc[p, _S1 + 1] += dy
-        acc[p, _S1 + 2] += dz
-        acc[p, _S2] += dx * dx
-        acc[p, _S2 + 1] += dx * dy
-        acc[p, _S2 + 2] += dx * dz
-        acc[p, _S2 + 3] += dy * dy
-        acc[p, _S2 + 4] += dy * dz
-        acc[p, _S2 + 5] += dz * dz
-        acc[p, _ZMIN] = min(acc[p, _ZMIN], z)
-        acc[p, _ZMAX] = max(acc[p, _ZMAX], z)
+    _row_moments(pts[:, 0], pts[:, 1], pts[:, 2], keys, counts, acc)
     return counts, acc
 
 
