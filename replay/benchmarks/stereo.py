@@ -13,7 +13,6 @@ ground (:func:`ground_plane_pair`), scored by relative depth error per range bin
 
 from __future__ import annotations
 
-
 import cv2
 import numpy as np
 

@@ -16,7 +16,6 @@ shared with other work.
 
 from __future__ import annotations
 
-
 import numpy as np
 import scipy.signal
 
