@@ -45,6 +45,8 @@ from classifiers.vibration_features import feature_names as psd_feature_names
 __all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "gate", "grouped_folds", "class_index"]
 
 UNKNOWN = "unknown"
+_KIND = "VibrationClassifier"
+_STATE_VERSION = 1
 
 
 def gate(classes, proba, threshold: float) -> np.ndarray:
@@ -54,8 +56,6 @@ def gate(classes, proba, threshold: float) -> np.ndarray:
     names = np.asarray([str(c) for c in classes], dtype=object)[np.argmax(proba, axis=1)]
     names[proba.max(axis=1) < float(threshold)] = UNKNOWN
     return names
-_KIND = "VibrationClassifier"
-_STATE_VERSION = 1
 
 
 class UnknownClassError(ValueError):
