@@ -56,20 +56,29 @@ def lbp_codes(gray, radius_px: int) -> np.ndarray:
     extended by ``R`` px by reflection (``BORDER_REFLECT_101``, as the texture features), so
     pixels at the border see mirrored neighbours rather than zeros.
     """
-    from skimage.feature import local_binary_pattern
+    return _lbp_codes_of_levels(_gray_levels(gray), radius_px)
 
+
+def _gray_levels(gray) -> np.ndarray:
+    """(H, W) uint8 ``rint(255 g)`` of a non-empty gray image in [0, 1] (clipped)."""
     g = np.asarray(gray)
     if g.ndim != 2 or g.size == 0:
         raise ValueError(f"gray must be a non-empty (H, W) image; got shape {g.shape}")
+    return np.rint(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+
+def _lbp_codes_of_levels(g8, radius_px) -> np.ndarray:
+    """:func:`lbp_codes` of 8-bit gray levels (:func:`_gray_levels`)."""
+    from skimage.feature import local_binary_pattern
+
     if int(radius_px) != radius_px or radius_px < 1:
         raise ValueError(f"LBP radius must be a positive integer (px); got {radius_px}")
     r = int(radius_px)
-    if r > min(g.shape) - 1:
-        raise ValueError(f"LBP radius {r} px is too large for a {g.shape[0]}x{g.shape[1]} image")
-    g8 = np.rint(np.clip(g, 0.0, 1.0) * 255.0).astype(np.uint8)
+    if r > min(g8.shape) - 1:
+        raise ValueError(f"LBP radius {r} px is too large for a {g8.shape[0]}x{g8.shape[1]} image")
     padded = cv2.copyMakeBorder(g8, r, r, r, r, cv2.BORDER_REFLECT_101)
     codes = local_binary_pattern(padded, LBP_POINTS_PER_RADIUS * r, r, "uniform")
-    return codes[r:r + g.shape[0], r:r + g.shape[1]].astype(np.int64)
+    return codes[r:r + g8.shape[0], r:r + g8.shape[1]].astype(np.int64)
 
 
 def patch_means(field, patch_index, n_patches: int) -> np.ndarray:
@@ -103,13 +112,13 @@ def lbp_patch_histograms(gray, patch_index, n_patches: int, radii_px, context_px
     radii = tuple(radii_px)
     if not radii:
         raise ValueError("radii_px must name at least one LBP radius")
-    g = np.asarray(gray)
-    idx = _check_index(patch_index, g.shape, "gray")
+    g8 = _gray_levels(gray)  # once for all radii
+    idx = _check_index(patch_index, g8.shape, "gray")
     use = idx >= 0
     size = np.bincount(idx[use], minlength=n_patches).astype(np.float64)
     own, context = [], []
     for r in radii:
-        codes = lbp_codes(g, r)
+        codes = _lbp_codes_of_levels(g8, r)
         nb = lbp_n_codes(r)
         counts = np.bincount(idx[use] * nb + codes.reshape(-1)[use], minlength=n_patches * nb)
         with np.errstate(invalid="ignore", divide="ignore"):
