@@ -33,8 +33,8 @@ import numpy as np
 
 from classifiers.jit import jit
 from classifiers.patches import cell_patch_index
-from classifiers.range_outliers import (_check_rule, _float_array, _sweep_down_row, _sweep_up_row, _world_transform,
-                                        accepted_points)
+from classifiers.range_outliers import (_check_rule, _drop_row, _float_array, _range_row, _sweep_down_row, _sweep_up_row,
+                                        _world_row, _world_transform, accepted_points)
 
 __all__ = ["GEOMETRY_FEATURE_NAMES", "patch_geometry_features", "frame_patch_geometry", "FrameGeometry", "ray_planes",
            "RayPlanes", "coordinate_major"]
@@ -247,15 +247,6 @@ def _ray_row(r, i, buf):
     return r[i if r.shape[0] > 1 else 0]
 
 
-@jit
-def _world_row(d, x, y, z, T, a, out):
-    """``out`` (W,) = world coordinate ``a`` of a row's points from its depths ``d`` and rays
-    (the expression of :func:`accepted_points`)."""
-    ta0, ta1, ta2, ta3 = T[a, 0], T[a, 1], T[a, 2], T[a, 3]
-    for c in range(d.shape[0]):
-        out[c] = ta0 * (x[c] * d[c]) + ta1 * (y[c] * d[c]) + ta2 * (z[c] * d[c]) + ta3
-
-
 # The loops below each write one array and read at most four: LLVM vectorises a loop only when
 # it can check at run time that the arrays it writes do not overlap the others, and gives up
 # beyond a few pairs (one more array made loops here 2-3x slower).
@@ -314,16 +305,7 @@ def _frame_ranges(depth, rx, ry, rz, T, jump_m, n_rows, work, pts, write_points,
         ray_y = _ray_row(ry, i, buf_y)
         ray_z = _ray_row(rz, i, buf_z)
         dr = depth[i]
-        for c in range(width):
-            x = ray_x[c] * dr[c]
-            y = ray_y[c] * dr[c]
-            z = ray_z[c] * dr[c]
-            work[i, c] = np.sqrt(x * x + y * y + z * z)
-        for c in range(width):
-            r = work[i, c]
-            ok = (r > 0.0) & (r < np.inf)
-            work[i, c] = r if ok else np.nan
-            n_range += 1 if ok else 0
+        n_range += _range_row(dr, ray_x, ray_y, ray_z, work[i])
         if write_points:
             bx, by = px[i], py[i]
         else:
@@ -386,11 +368,7 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
                     kr[c] = ((np.int64(np.floor((bx[c] - ox) / cell_m)) - i0) * span_j
                              + (np.int64(np.floor((by[c] - oy) / cell_m)) - j0))
         if have_points:
-            for c in range(width):
-                if w[c] != w[c]:  # no range or rejected: rare, so a branch costs less than selects
-                    bx[c] = np.nan
-                    by[c] = np.nan
-                    bz[c] = np.nan
+            _drop_row(w, bx, by, bz)
         _row_moments(bx, by, bz, kr, counts, acc)
 
 

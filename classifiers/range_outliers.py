@@ -175,33 +175,72 @@ def reject_range_outliers(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int 
     return out
 
 
+# Row steps of the path depth -> range -> rule -> points, shared with the per-frame passes of
+# classifiers.geometry (which must give the same points bit for bit): each loop writes one
+# array and reads at most four, so that LLVM vectorises it (the cache caveat above applies).
+
+
+@jit
+def _range_row(d, x, y, z, out):
+    """``out`` (W,) = the range ``|ray * depth|`` of a row's points from its depths ``d`` and
+    rays ``x``, ``y``, ``z``, NaN where it is not finite and positive; returns how many have
+    range."""
+    for c in range(d.shape[0]):
+        px = x[c] * d[c]
+        py = y[c] * d[c]
+        pz = z[c] * d[c]
+        out[c] = np.sqrt(px * px + py * py + pz * pz)
+    n_range = 0
+    for c in range(d.shape[0]):
+        r = out[c]
+        ok = (r > 0.0) & (r < np.inf)
+        out[c] = r if ok else np.nan
+        n_range += 1 if ok else 0
+    return n_range
+
+
+@jit
+def _world_row(d, x, y, z, T, a, out):
+    """``out`` (W,) = world coordinate ``a`` of a row's points, ``R (ray * depth) + t``."""
+    ta0, ta1, ta2, ta3 = T[a, 0], T[a, 1], T[a, 2], T[a, 3]
+    for c in range(d.shape[0]):
+        out[c] = ta0 * (x[c] * d[c]) + ta1 * (y[c] * d[c]) + ta2 * (z[c] * d[c]) + ta3
+
+
+@jit
+def _drop_row(w, x, y, z):
+    """A row's points ``x``, ``y``, ``z`` = NaN wherever its range ``w`` is NaN (no range, or
+    rejected by the rule)."""
+    for c in range(w.shape[0]):
+        if w[c] != w[c]:  # rare, so a branch costs less than selects
+            x[c] = np.nan
+            y[c] = np.nan
+            z[c] = np.nan
+
+
 @jit
 def _range_and_world_points(depth, rays, T, work, out):
-    """One pass: ``work`` = the range ``|ray * depth|`` where it is finite and positive (NaN
-    elsewhere) and ``out`` (H, W, 3) = ``R (ray * depth) + t``."""
-    height, width = depth.shape
-    for i in range(height):
-        for c in range(width):
-            d = depth[i, c]
-            x = rays[i, c, 0] * d
-            y = rays[i, c, 1] * d
-            z = rays[i, c, 2] * d
-            r = np.sqrt(x * x + y * y + z * z)
-            work[i, c] = r if (np.isfinite(r) and r > 0.0) else np.nan
+    """``work`` (H, W) = the range image (NaN = no range) and ``out`` (H, W, 3) = the world
+    points of every pixel, row by row (the points as :func:`_world_row`, written interleaved in
+    one loop: three strided :func:`_world_row` loops took 15 % longer)."""
+    for i in range(depth.shape[0]):
+        d = depth[i]
+        x, y, z = rays[i, :, 0], rays[i, :, 1], rays[i, :, 2]
+        _range_row(d, x, y, z, work[i])
+        o = out[i]
+        for c in range(d.shape[0]):
+            px = x[c] * d[c]
+            py = y[c] * d[c]
+            pz = z[c] * d[c]
             for a in range(3):
-                out[i, c, a] = T[a, 0] * x + T[a, 1] * y + T[a, 2] * z + T[a, 3]
+                o[c, a] = T[a, 0] * px + T[a, 1] * py + T[a, 2] * pz + T[a, 3]
 
 
 @jit
 def _drop_rejected(work, out):
-    """``out`` = NaN wherever ``work`` is NaN (no range, or rejected by the rule)."""
-    height, width = work.shape
-    for i in range(height):
-        for c in range(width):
-            if np.isnan(work[i, c]):
-                out[i, c, 0] = np.nan
-                out[i, c, 1] = np.nan
-                out[i, c, 2] = np.nan
+    """``out`` (H, W, 3) = NaN wherever ``work`` is NaN (no range, or rejected by the rule)."""
+    for i in range(work.shape[0]):
+        _drop_row(work[i], out[i, :, 0], out[i, :, 1], out[i, :, 2])
 
 
 def accepted_points(depth_m: np.ndarray, rays_camera: np.ndarray, T_world_camera=None, jump_m: float = 0.5,
