@@ -190,7 +190,8 @@ def _metrics(model_classes, y, proba, threshold):
     y_idx = class_index(model_classes, y)
     classes = [str(c) for c in model_classes]
     out = classification_metrics(y_idx, proba, classes)
-    top, right = proba.max(axis=1), proba.argmax(axis=1) == y_idx
+    top, pred = proba.max(axis=1), proba.argmax(axis=1)
+    right = pred == y_idx
 
     def confident_figures(t):
         confident = top >= t
@@ -198,7 +199,7 @@ def _metrics(model_classes, y, proba, threshold):
                 "accuracy_of_confident": float(right[confident].mean()) if confident.any() else None}
 
     gated = classification_metrics(y_idx, proba, classes,
-                                   predicted_idx=np.where(top >= threshold, proba.argmax(axis=1), -1))
+                                   predicted_idx=np.where(top >= threshold, pred, -1))
     out["threshold"] = float(threshold)
     out["gated"] = dict(confident_figures(threshold), confusion=gated["confusion"],
                         unknown_per_class=gated["unknown_per_class"])
