@@ -49,7 +49,6 @@ def test_small_and_empty_patches_are_nan():
     assert counts.tolist() == [8, 2, 0]
 
 
-
 def test_no_patch_with_enough_points_reads_no_memory_out_of_bounds(tmp_path):
     """Every patch under ``min_points``: NaN features. Run with numba's bounds checks in a
     child process (own cache), where reading a cell index not yet set raises instead of
@@ -71,6 +70,7 @@ def test_no_patch_with_enough_points_reads_no_memory_out_of_bounds(tmp_path):
     repo = Path(__file__).resolve().parents[2]
     done = subprocess.run([sys.executable, "-c", code], cwd=repo, env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
+
 
 def test_bad_input():
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
