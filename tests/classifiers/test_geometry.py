@@ -298,3 +298,23 @@ def test_coordinate_major_is_the_same_array_each_coordinate_contiguous():
     b = coordinate_major(a)
     np.testing.assert_array_equal(a, b)
     assert np.moveaxis(b, -1, 0).flags.c_contiguous and coordinate_major(b) is b
+
+
+def test_patch_means_and_statistics_equal_a_per_patch_reference():
+    from classifiers.patches import patch_feature_statistics, patch_means
+
+    rng = np.random.default_rng(3)
+    features = (rng.normal(size=(20, 30, 5)) * 40 + 100).astype(np.float32)
+    idx = rng.integers(-1, 6, (20, 30))  # -1: in no patch; patch 6 and 7 empty
+    stats = patch_feature_statistics(features, idx, 8)
+    means = patch_means(features, idx, 8)
+    assert stats.shape == (8, 10) and means.shape == (8, 5)
+    np.testing.assert_array_equal(stats[:, :5], means)
+    for p in range(8):
+        q = features[idx == p].astype(np.float64)
+        if len(q) == 0:
+            assert np.isnan(stats[p]).all()
+            continue
+        np.testing.assert_allclose(stats[p], np.concatenate([q.mean(axis=0), q.std(axis=0)]), rtol=1e-9)
+    with pytest.raises(ValueError, match="patch_index"):
+        patch_means(features, idx[:, :-1], 8)
