@@ -63,8 +63,7 @@ def gray_intensity(image: np.ndarray) -> np.ndarray:
     if image.ndim == 3 and image.shape[2] == 3:
         if image.dtype == np.uint8:  # 8-bit gray levels first (OpenCV's rounding), then scaled
             return _to_unit_float32(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
-        rgb = _to_unit_float32(image) if image.dtype == np.uint16 else image.astype(np.float32)
-        return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+        return cv2.cvtColor(_to_unit_float32(image), cv2.COLOR_RGB2GRAY)  # uint16 or float; other dtypes raise
     if image.ndim == 2 and (image.dtype in (np.uint8, np.uint16) or np.issubdtype(image.dtype, np.floating)):
         return _to_unit_float32(image)
     raise ValueError(
