@@ -338,8 +338,8 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
     else they are computed again, row by row: reading the rays again costs less than writing
     and reading the points); each accepted point's cell key
     ``(i - i0) * span_j + (j - j0)`` into ``keys`` (-1 for no point; see :func:`_cell_row`);
-    the per-cell moment accumulators of :func:`_patch_moments`, in the same point order and
-    arithmetic."""
+    the per-cell moment accumulators (:func:`_row_moments`, in point order, as
+    :func:`patch_geometry_features`)."""
     height, width = work.shape
     state = np.empty((n_rows + 1, width))
     row_x = np.empty(width)
@@ -374,9 +374,10 @@ def _frame_cells(depth, rx, ry, rz, T, work, pts, have_points, jump_m, n_rows, c
 
 @jit
 def _row_moments(bx, by, bz, key_row, counts, acc):
-    """Fold a row's points into the per-cell accumulators of :func:`_patch_moments` (the same
-    arithmetic, in point order): ``key_row`` (W,) each point's cell key, -1 for none; runs of
-    one cell along the row are summed in registers and written back once."""
+    """Fold points, in order, into the per-cell accumulators (``acc`` layout above; a cell's
+    first point is its reference): ``key_row`` (N,) each point's cell key, -1 for none (the
+    first other negative key ends the fold); runs of one cell are summed in registers and
+    written back once. Both :func:`patch_geometry_features` and the per-frame path use it."""
     width = key_row.shape[0]
     cur = -1
     n = 0
