@@ -175,9 +175,12 @@ def reject_range_outliers(range_m: np.ndarray, jump_m: float = 0.5, n_rows: int 
     return out
 
 
-# Row steps of the path depth -> range -> rule -> points, shared with the per-frame passes of
-# classifiers.geometry (which must give the same points bit for bit): each loop writes one
-# array and reads at most four, so that LLVM vectorises it (the cache caveat above applies).
+# Row steps of the path depth -> range -> rule -> points, for the per-frame passes of
+# classifiers.geometry, which must give the points of accepted_points bit for bit: each loop
+# writes one array and reads at most four, so that LLVM vectorises it (the cache caveat above
+# applies). accepted_points reads interleaved (H, W, 3) rays and keeps the range and the world
+# points in one loop of its own (_range_and_world_points, the same expressions): through
+# _range_row and _world_row it took 8-15 % longer; its rejected points go through _drop_row.
 
 
 @jit
@@ -220,20 +223,20 @@ def _drop_row(w, x, y, z):
 
 @jit
 def _range_and_world_points(depth, rays, T, work, out):
-    """``work`` (H, W) = the range image (NaN = no range) and ``out`` (H, W, 3) = the world
-    points of every pixel, row by row (the points as :func:`_world_row`, written interleaved in
-    one loop: three strided :func:`_world_row` loops took 15 % longer)."""
-    for i in range(depth.shape[0]):
-        d = depth[i]
-        x, y, z = rays[i, :, 0], rays[i, :, 1], rays[i, :, 2]
-        _range_row(d, x, y, z, work[i])
-        o = out[i]
-        for c in range(d.shape[0]):
-            px = x[c] * d[c]
-            py = y[c] * d[c]
-            pz = z[c] * d[c]
+    """One pass: ``work`` = the range ``|ray * depth|`` where it is finite and positive (NaN
+    elsewhere) and ``out`` (H, W, 3) = ``R (ray * depth) + t`` (the expressions of
+    :func:`_range_row` and :func:`_world_row`, fused for interleaved rays)."""
+    height, width = depth.shape
+    for i in range(height):
+        for c in range(width):
+            d = depth[i, c]
+            x = rays[i, c, 0] * d
+            y = rays[i, c, 1] * d
+            z = rays[i, c, 2] * d
+            r = np.sqrt(x * x + y * y + z * z)
+            work[i, c] = r if (np.isfinite(r) and r > 0.0) else np.nan
             for a in range(3):
-                o[c, a] = T[a, 0] * px + T[a, 1] * py + T[a, 2] * pz + T[a, 3]
+                out[i, c, a] = T[a, 0] * x + T[a, 1] * y + T[a, 2] * z + T[a, 3]
 
 
 @jit
