@@ -541,8 +541,8 @@ def frame_patch_geometry(depth_m, rays_camera, T_world_camera=None, cell_m: floa
 
     ``rays_camera``: (H, W, 3) rays in any layout, or, read fastest, their :func:`ray_planes`
     (computed once per camera: for a pinhole camera a row, a column and a 1 instead of 7 MB
-    read twice per frame; in the benchmark's frame 4.6 ms instead of 7.0 ms with (H, W, 3)
-    rays, which are copied plane by plane unless :func:`coordinate_major`). ``points_m`` is a
+    read twice per frame; measured in the Speed section of docs/visual.md). (H, W, 3) rays are
+    copied plane by plane unless :func:`coordinate_major`. ``points_m`` is a
     view of a (3, H, W) array (each coordinate contiguous; ``np.ascontiguousarray`` makes the
     (H, W, 3) layout), or None without ``return_points``.
     """
