@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from replay.benchmarks import median_time
-from replay.stereo import DEFAULT_SGBM_PARAMS, disparity_from_rectified_pair, sgbm_params
+from agent.stereo import DEFAULT_SGBM_PARAMS, disparity_from_rectified_pair, sgbm_params
 
 NAME = "stereo"
 DESCRIPTION = "SGBM stereo: Middlebury motorcycle pair vs ground truth, and a ground plane at the rover camera geometry"
@@ -141,7 +141,7 @@ def run(quick: bool = False, seed: int = 0) -> dict:
 
     # rover geometry, ideal ground plane: depth error by range, and time at 640 x 480
     gl, gr, z_true = ground_plane_pair(seed=seed)
-    from replay.stereo import depth_from_rectified_pair
+    from agent.stereo import depth_from_rectified_pair
 
     timing = median_time(lambda: depth_from_rectified_pair(gl, gr, 500.0, 0.12), repeats)
     t_g, z = timing.wall_s, timing.result

@@ -75,7 +75,7 @@ def _frames_spec(indices) -> str:
 
 
 def run(args) -> int:
-    from replay.log_reader import TraverseLog
+    from replay.log.reader import TraverseLog
 
     if not 0.0 < args.manual_fraction < 1.0:
         raise ValueError(f"--manual-fraction must be between 0 and 1; got {args.manual_fraction}")

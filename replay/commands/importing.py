@@ -2,7 +2,7 @@
 
 ``tortoise import rosbag BAG --list`` shows a bag's topics (types, counts, first message,
 rates) as a starting point for a topic map; ``tortoise import rosbag BAG --topics MAP.yaml --out
-LOG`` writes the log. The work is done by :mod:`replay.rosbag_import`; see ``docs/rosbag.md``.
+LOG`` writes the log. The work is done by :mod:`replay.importers.rosbag`; see ``docs/rosbag.md``.
 """
 
 from __future__ import annotations
@@ -79,8 +79,8 @@ def _print_summary(s: dict) -> None:
 
 
 def run(args) -> int:
-    from replay.rosbag_import import bag_info, import_rosbag
-    from replay.topic_map import load_topic_map
+    from replay.importers.rosbag import bag_info, import_rosbag
+    from replay.importers.topic_map import load_topic_map
 
     if args.source != "rosbag":  # pragma: no cover - argparse restricts choices
         raise ValueError(f"unknown import source {args.source!r}")

@@ -9,7 +9,7 @@ from collections import Counter
 import numpy as np
 from tqdm import tqdm
 
-from replay.log_reader import TraverseLog
+from replay.log.reader import TraverseLog
 
 NAME = "log"
 HELP = "inspect (info) or fully validate (check) a traverse log"

@@ -50,7 +50,7 @@ def add_arguments(parser):
 
 
 def _summary(path: Path) -> dict:
-    from replay.log_manifest import read_manifest
+    from replay.log.manifest import read_manifest
 
     manifest, _, _ = read_manifest(path)
     prov = manifest["provenance"]

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from classifiers.persistence import atomic_path
 from classifiers.vibration import UNKNOWN, VibrationClassifier, class_index, gate, grouped_folds
 from classifiers.vibration_features import PAPER_BAND_HZ
-from replay.vibration_data import STRADDLE_POLICIES
+from replay.datasets.vibration import STRADDLE_POLICIES
 
 NAME = "vibration"
 HELP = "train, evaluate, cross-validate and apply the vibration terrain classifier"
@@ -145,13 +145,13 @@ def default_window(fs_hz, window_s=None, hop_s=None) -> tuple[float, float | Non
 
 
 def _sources(args):
-    from replay.vibration_data import sources_from_paths
+    from replay.datasets.vibration import sources_from_paths
 
     return sources_from_paths(args.data, args.labels)
 
 
 def _classifier_from_args(args, sources) -> VibrationClassifier:
-    from replay.vibration_data import companion_names
+    from replay.datasets.vibration import companion_names
 
     first = sources[0]
     channels = tuple(first.channels) if not args.channels else tuple(c.strip() for c in args.channels.split(",") if c.strip())
@@ -170,7 +170,7 @@ def _classifier_from_args(args, sources) -> VibrationClassifier:
 
 
 def _table(clf, sources, args, use_companions):
-    from replay.vibration_data import window_table
+    from replay.datasets.vibration import window_table
 
     with tqdm(total=len(sources), desc="features", unit=" sources", disable=None, file=sys.stderr) as bar:
         table = window_table(clf, sources, straddle=args.straddle, use_companions=use_companions, progress=bar)
@@ -185,7 +185,7 @@ def _labelled(table, what):
 
 
 def _metrics(model_classes, y, proba, threshold):
-    from replay.evaluation import classification_metrics
+    from replay.evaluation.metrics import classification_metrics
 
     y_idx = class_index(model_classes, y)
     classes = [str(c) for c in model_classes]
@@ -209,7 +209,7 @@ def _metrics(model_classes, y, proba, threshold):
 
 
 def _plots(dirpath, y_idx, proba, metrics, title):
-    from replay.evaluation import save_confusion_png, save_roc_png
+    from replay.evaluation.metrics import save_confusion_png, save_roc_png
 
     d = Path(dirpath)
     d.mkdir(parents=True, exist_ok=True)

@@ -188,8 +188,8 @@ def _baseline(args) -> int:
     from sklearn.svm import SVC
 
     from classifiers.texture import gray_intensity
-    from replay import visual_data as vd
-    from replay.evaluation import classification_metrics
+    from replay.datasets import visual as vd
+    from replay.evaluation.metrics import classification_metrics
 
     classes = [c.strip() for c in args.classes.split(",") if c.strip()]
     all_items = vd.find_images(args.images, args.labels)
@@ -283,13 +283,13 @@ def _parse_frames(text, available):
 def _train(args) -> int:
     from classifiers.geometry import ray_planes
     from classifiers.visual import VisualClassifier
-    from replay import visual_data as vd
+    from replay.datasets import visual as vd
 
     if (args.log is None) == (args.images is None):
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:
         _refuse_split_with_log(args)
-        from replay.log_reader import TraverseLog
+        from replay.log.reader import TraverseLog
 
         log = TraverseLog.open(args.log)
         classes = [c.strip() for c in args.classes.split(",")] if args.classes else list(log.terrain_names)
@@ -384,9 +384,9 @@ def _ints(text, option):
 
 def _evaluate(args) -> int:
     from classifiers.geometry import ray_planes
-    from replay import visual_data as vd
+    from replay.datasets import visual as vd
     from classifiers.visual import VisualClassifier
-    from replay.evaluation import classification_metrics, save_confusion_png, save_roc_png
+    from replay.evaluation.metrics import classification_metrics, save_confusion_png, save_roc_png
 
     model = VisualClassifier.load(args.model)
     info = model.training_info_
@@ -398,7 +398,7 @@ def _evaluate(args) -> int:
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:
         _refuse_split_with_log(args)
-        from replay.log_reader import TraverseLog
+        from replay.log.reader import TraverseLog
 
         log = TraverseLog.open(args.log)
         if list(log.terrain_names) != classes:
@@ -476,7 +476,7 @@ def _predict(args) -> int:
 
     from classifiers.persistence import atomic_path
     from classifiers.visual import VisualClassifier
-    from replay import visual_data as vd
+    from replay.datasets import visual as vd
 
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")

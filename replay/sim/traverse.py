@@ -1,7 +1,7 @@
 """One simulated traverse, end to end: world -> motion -> sensors -> a log on disk.
 
 ``simulate_traverse`` builds the world for the path, drives the rover along it, and streams the
-log through ``replay.log_writer.LogWriter`` in time order, block by block (vibration in
+log through ``replay.log.writer.LogWriter`` in time order, block by block (vibration in
 ``block_s`` spans, the stereo frames that fall in each span), so memory stays bounded however
 long the traverse. Every random draw comes from one of a fixed list of child streams of
 ``np.random.SeedSequence(seed)``, so the same arguments give byte-identical files, and the
@@ -86,7 +86,7 @@ def simulate_traverse(
     preset name ("overcast", "hazy", "sun") or a ``Lighting``. ``timings``, if given, is filled
     with seconds spent in world building, rendering, vibration synthesis and writing.
     """
-    from replay.log_writer import LogWriter, check_destination
+    from replay.log.writer import LogWriter, check_destination
 
     terrains, (width, height) = _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz)
     light = lighting_preset(lighting) if isinstance(lighting, str) else lighting

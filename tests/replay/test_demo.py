@@ -41,7 +41,7 @@ def test_demo_does_not_reuse_logs_made_with_other_settings(tmp_path, capsys):
     assert main(["simulate", "--length-m", "1", "--terrains", "sand,rock", "--image-size", "64x48",
                  "--out", str(out / "logs" / "day1_a_sun")]) == 0
     from replay.commands.demo import _made_as
-    from replay.log_reader import TraverseLog
+    from replay.log.reader import TraverseLog
 
     log = TraverseLog.open(out / "logs" / "day1_a_sun")
     wanted = {"seed": 0, "length_m": 1.0, "terrains": ["sand", "rock"], "lighting": "sun", "image_size": [64, 48]}

@@ -155,7 +155,7 @@ def test_overlapping_label_intervals_and_bad_thresholds_are_refused(tmp_path, ca
     import pytest
 
     from replay.cli import main
-    from replay.vibration_data import read_labels_csv
+    from replay.datasets.vibration import read_labels_csv
 
     labels = tmp_path / "labels.csv"
     labels.write_text("t_start_s,t_end_s,terrain\n0,10,sand\n5,20,rock\n")

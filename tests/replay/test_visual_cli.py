@@ -99,7 +99,7 @@ def test_grayscale_images_default_to_texture_and_intensity(tmp_path, capsys):
 
 def _tiny_log(path):
     from agent.rover import TORTOISE, CameraModel
-    from replay.log_writer import LogWriter
+    from replay.log.writer import LogWriter
 
     theta = np.radians(35.0)
     c, s = np.cos(theta), np.sin(theta)

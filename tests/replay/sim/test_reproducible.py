@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from replay.log_reader import TraverseLog
+from replay.log.reader import TraverseLog
 
 
 def _files(root: Path) -> dict:

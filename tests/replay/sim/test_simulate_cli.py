@@ -7,7 +7,7 @@ import json
 import pytest
 
 from replay.cli import main
-from replay.log_reader import TraverseLog
+from replay.log.reader import TraverseLog
 
 FAST = ["--image-size", "64x48", "--frame-period-s", "6", "--vibration-hz", "8000"]
 

@@ -1,8 +1,8 @@
 """Labelled vibration windows from traverse logs and recording folders.
 
 A DATA path is either a traverse log (a folder with ``manifest.json``, read with
-:class:`replay.log_reader.TraverseLog`) or a folder of labelled recordings
-(:mod:`replay.recordings`). Both become :class:`Source` objects — one continuous, uniformly
+:class:`replay.log.reader.TraverseLog`) or a folder of labelled recordings
+(:mod:`replay.datasets.recordings`). Both become :class:`Source` objects — one continuous, uniformly
 sampled signal with its label intervals — and :func:`window_table` turns sources into the
 feature rows of a :class:`classifiers.vibration.VibrationClassifier`, with one label, run id,
 source name and time span per window.
@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from replay.recordings import load_recording_folder
+from replay.datasets.recordings import load_recording_folder
 
 __all__ = [
     "Source",
@@ -134,7 +134,7 @@ def _merge_intervals(t_s, labels) -> list[tuple[float, float, str]]:
 
 def sources_from_log(path, labels_csv=None) -> list[Source]:
     """The vibration of a traverse log as one :class:`Source`, labelled from ground truth or CSV."""
-    from replay.log_reader import TraverseLog
+    from replay.log.reader import TraverseLog
 
     log = TraverseLog.open(path)
     names = list(log.terrain_names)

@@ -22,7 +22,7 @@ import soundfile as sf
 
 from agent.rover import CameraModel, RoverGeometry
 from classifiers.persistence import current_umask
-from replay.log_manifest import MANIFEST_NAME, manifest_dict
+from replay.log.manifest import MANIFEST_NAME, manifest_dict
 
 __all__ = ["LogWriter", "check_destination", "TELEMETRY_BASE_COLUMNS", "FIX_COLUMNS", "GROUND_TRUTH_COLUMNS"]
 
@@ -117,7 +117,7 @@ class LogWriter:
         if not names or len(set(names)) != len(names) or not all(isinstance(n, str) and n for n in names) or len(names) > 255:
             raise ValueError(f"terrain_names must be 1-255 distinct non-empty names; got {names}")
         if self.stereo is not None:  # the reader applies them to every frame: refuse bad ones now
-            from replay.stereo import sgbm_params
+            from agent.stereo import sgbm_params
 
             sgbm_params(self.stereo)
         self.out_dir.parent.mkdir(parents=True, exist_ok=True)

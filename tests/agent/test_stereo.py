@@ -1,9 +1,9 @@
-"""Depth from rectified stereo pairs (replay.stereo) and the Middlebury check."""
+"""Depth from rectified stereo pairs (agent.stereo) and the Middlebury check."""
 
 import numpy as np
 import pytest
 
-from replay.stereo import (
+from agent.stereo import (
     DEFAULT_SGBM_PARAMS,
     depth_from_disparity,
     depth_from_rectified_pair,

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from sklearn.metrics import balanced_accuracy_score, confusion_matrix, roc_auc_score
 
-from replay.evaluation import classification_metrics, roc_curves, save_confusion_png, save_roc_png
+from replay.evaluation.metrics import classification_metrics, roc_curves, save_confusion_png, save_roc_png
 
 CLASSES = ["sand", "rock", "grass"]
 

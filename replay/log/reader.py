@@ -19,8 +19,8 @@ import numpy as np
 import soundfile as sf
 
 from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Tilt, VibrationChunk, WheelEncoders
-from replay.log_manifest import LogFormatError, read_manifest
-from replay.log_writer import (
+from replay.log.manifest import LogFormatError, read_manifest
+from replay.log.writer import (
     DEPTH_FRAME_COLUMNS, FIX_COLUMNS, GROUND_TRUTH_COLUMNS, STEREO_FRAME_COLUMNS, telemetry_columns,
 )
 
@@ -295,7 +295,7 @@ class TraverseLog:
         rec = self._record(index)
         colour = self._colour(rec.colour, "colour image")
         if self.is_stereo:
-            from replay.stereo import depth_from_rectified_pair
+            from agent.stereo import depth_from_rectified_pair
 
             right = self._colour(rec.right, "right image")
             depth = depth_from_rectified_pair(

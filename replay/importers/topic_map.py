@@ -376,7 +376,7 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
     if d.get("stereo") is not None:
         if not kw.get("right"):
             raise TopicMapError(f"{src}: key 'stereo' (matcher parameters) needs key 'right'")
-        from replay.stereo import sgbm_params
+        from agent.stereo import sgbm_params
 
         try:
             sgbm_params(d["stereo"] if isinstance(d["stereo"], dict) else {"?": d["stereo"]})

@@ -1,4 +1,4 @@
-"""Topic map parsing and validation (replay.topic_map)."""
+"""Topic map parsing and validation (replay.importers.topic_map)."""
 
 from pathlib import Path
 
@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import yaml
 
-from replay.topic_map import TopicMapError, load_topic_map, parse_topic_map
+from replay.importers.topic_map import TopicMapError, load_topic_map, parse_topic_map
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "topic_map.yaml"
+EXAMPLE = Path(__file__).resolve().parents[3] / "examples" / "topic_map.yaml"
 
 BASE = {
     "terrain_names": ["sand", "rock", "grass"],

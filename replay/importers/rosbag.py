@@ -2,11 +2,11 @@
 
 Bags are read with ``rosbags.highlevel.AnyReader``: ROS 1 ``.bag`` files and ROS 2 bags in
 sqlite3 or MCAP storage (a bag folder with ``metadata.yaml``, or a bare ``.db3`` / ``.mcap``
-file). A topic map (:mod:`replay.topic_map`) says which topic is which sensor. The import is
+file). A topic map (:mod:`replay.importers.topic_map`) says which topic is which sensor. The import is
 one streaming pass over the mapped topics: images are decoded and written as they arrive (a
 long bag is never held in memory) and audio is appended to the FLAC file chunk by chunk;
 telemetry and position fixes (a few numbers per message) are collected and written at the end.
-Everything goes through :class:`replay.log_writer.LogWriter`, so a bag that turns out to be
+Everything goes through :class:`replay.log.writer.LogWriter`, so a bag that turns out to be
 corrupt or truncated half-way leaves no partial log behind.
 
 Conventions (``docs/rosbag.md`` has the full list):
@@ -41,8 +41,8 @@ import cv2
 import numpy as np
 
 from agent.rover import CameraModel
-from replay.topic_map import AUDIO_SAMPLE_FORMATS, TopicMap
-from replay.log_writer import check_destination
+from replay.importers.topic_map import AUDIO_SAMPLE_FORMATS, TopicMap
+from replay.log.writer import check_destination
 
 __all__ = [
     "BagImportError",
@@ -734,7 +734,7 @@ class _Importer:
             "topics": tmap.topics(),
             "stamps": tmap.stamps,
             "time_origin_unix_ns": int(self.origin_ns),
-            "importer": "replay.rosbag_import",
+            "importer": "replay.importers.rosbag",
         }
         if tmap.provenance:
             provenance["user"] = tmap.provenance
@@ -753,7 +753,7 @@ class _Importer:
     def run(self, out_dir: Path, *, overwrite: bool, progress: bool | None) -> dict:
         from tqdm import tqdm
 
-        from replay.log_writer import LogWriter
+        from replay.log.writer import LogWriter
 
         tmap = self.tmap
         self.last_ns: dict[str, int] = {}

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
-from replay.log_reader import TraverseLog
-from replay.rosbag_import import BagImportError, bag_info, import_rosbag, quaternion_to_roll_pitch, typestore_for
-from replay.topic_map import parse_topic_map
+from replay.log.reader import TraverseLog
+from replay.importers.rosbag import BagImportError, bag_info, import_rosbag, quaternion_to_roll_pitch, typestore_for
+from replay.importers.topic_map import parse_topic_map
 
 BASE_NS = 1_700_000_000 * 1_000_000_000
 W, H = 32, 24
@@ -405,7 +405,7 @@ def test_vibration_from_high_rate_imu(tmp_path):
 
 
 def test_resampler_handles_jittered_stamps():
-    from replay.rosbag_import import _Resampler
+    from replay.importers.rosbag import _Resampler
 
     rng = np.random.default_rng(0)
     fs = 200.0
@@ -507,7 +507,7 @@ def test_stereo_pair_bag_gives_depth_through_the_reader(tmp_path):
 def test_decode_image_encodings_and_compressed():
     import cv2
 
-    from replay.rosbag_import import decode_colour, decode_depth
+    from replay.importers.rosbag import decode_colour, decode_depth
 
     store = store_for("sqlite3")
     rgb = colour_image(7)
@@ -876,7 +876,7 @@ def test_split_ros1_recording_imports_as_one(tmp_path):
 
 
 def test_pairing_picks_the_nearest_partner_and_holds_little():
-    from replay.rosbag_import import _Pairing
+    from replay.importers.rosbag import _Pairing
 
     ms = 1_000_000
     p = _Pairing(tolerance_ns=17 * ms, max_pending=8)

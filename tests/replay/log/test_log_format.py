@@ -13,8 +13,8 @@ import soundfile as sf
 
 from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
 from agent.rover import TORTOISE, CameraModel
-from replay.log_reader import LogFormatError, TraverseLog, is_log
-from replay.log_writer import LogWriter
+from replay.log.reader import LogFormatError, TraverseLog, is_log
+from replay.log.writer import LogWriter
 
 CAM = CameraModel(width_px=32, height_px=24, fx_px=30.0, fy_px=30.0, cx_px=16.0, cy_px=12.0)
 FS = 2000.0

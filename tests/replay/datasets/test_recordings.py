@@ -8,8 +8,8 @@ import pytest
 import soundfile as sf
 
 from classifiers.vibration import VibrationClassifier
-from replay.recordings import RecordingFormatError, load_recording_folder
-from replay.vibration_data import (
+from replay.datasets.recordings import RecordingFormatError, load_recording_folder
+from replay.datasets.vibration import (
     companion_window_means,
     read_labels_csv,
     sources_from_path,
@@ -116,7 +116,7 @@ def test_labels_csv(tmp_path):
 
 def test_log_source_from_ground_truth(tmp_path):
     from agent.rover import TORTOISE, CameraModel
-    from replay.log_writer import LogWriter
+    from replay.log.writer import LogWriter
 
     cam = CameraModel(width_px=16, height_px=12, fx_px=15.0, fy_px=15.0, cx_px=8.0, cy_px=6.0)
     fs = 2000.0
@@ -147,7 +147,7 @@ def test_log_source_from_ground_truth(tmp_path):
 
 def _borealtc():
     env = os.environ.get("TORTOISE_SHARED_DATA")
-    base = Path(env) if env else Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
+    base = Path(env) if env else Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
     return base / "borealtc"
 
 

@@ -1,0 +1,1 @@
+"""Training and evaluation data from logs, recording folders and labelled image folders."""

@@ -1,0 +1,1 @@
+"""Evaluation: classification metrics, ROC curves and the figures that show them."""

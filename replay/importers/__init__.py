@@ -1,0 +1,1 @@
+"""Importers that turn other recordings (ROS bags) into traverse logs."""
