@@ -1,6 +1,6 @@
 """LibsvmClassifier: probabilities equal LIBSVM's own, seeded determinism, persistence, errors."""
 
-import pickle
+import copy
 
 import numpy as np
 import pytest
@@ -81,7 +81,7 @@ def test_save_load_gives_identical_predictions(tmp_path):
     # the rebuilt LIBSVM model agrees with the trained one exactly
     assert np.array_equal(loaded.predict_proba_libsvm(X), model.predict_proba_libsvm(X))
     assert list(loaded.classes_) == list(model.classes_)
-    again = pickle.loads(pickle.dumps(model))
+    again = copy.deepcopy(model)  # the LIBSVM ctypes model is dropped and rebuilt
     assert np.array_equal(again.predict_proba(X), model.predict_proba(X))
 
 
