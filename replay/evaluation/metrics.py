@@ -14,7 +14,7 @@ from sklearn.metrics import confusion_matrix, roc_auc_score, roc_curve
 
 from classifiers.persistence import atomic_path
 
-__all__ = ["classification_metrics", "roc_curves", "save_roc_png", "save_confusion_png"]
+__all__ = ["classification_metrics", "roc_curves", "save_roc_png", "save_confusion_png", "save_figure_png"]
 
 
 def _check(y_true_idx, proba, classes):
@@ -92,9 +92,11 @@ def _figure():
     return plt
 
 
-def _save_png(plt, fig, path) -> Path:
-    """Write a figure as PNG atomically (no software stamp, so equal plots give equal files)."""
-    fig.tight_layout()
+def save_figure_png(plt, fig, path, tight: bool = True) -> Path:
+    """Write a matplotlib figure as PNG atomically and close it (no software stamp, so equal plots
+    give equal files)."""
+    if tight:
+        fig.tight_layout()
     path = Path(path)
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, format="png", metadata={"Software": None})
@@ -118,7 +120,7 @@ def save_roc_png(y_true_idx, proba, classes, path, title="ROC (one class vs the 
     ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
-    return _save_png(plt, fig, path)
+    return save_figure_png(plt, fig, path)
 
 
 def save_confusion_png(confusion, classes, path, title="Confusion (rows: true, columns: predicted)") -> Path:
@@ -139,4 +141,4 @@ def save_confusion_png(confusion, classes, path, title="Confusion (rows: true, c
     ax.set_xlabel("predicted")
     ax.set_ylabel("true")
     ax.set_title(title, fontsize=10)
-    return _save_png(plt, fig, path)
+    return save_figure_png(plt, fig, path)
