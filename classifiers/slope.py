@@ -1,0 +1,125 @@
+"""Slope of the ground from a point cloud: a RANSAC plane, refined by least squares (slip paper Sec. 3.1).
+
+The paper's procedure: draw minimal samples of the cloud at random, fit a plane to each, count
+the points that agree with it, keep the best, and fit the least-squares plane to its inliers;
+the slope angle is the plane's inclination along the rover's heading (eq. 2). Here:
+
+- Points are (n, 3) in a *level* rover frame: x forward along the heading, y left, z up along
+  gravity (the caller removes the body's pitch and roll; ``agent/slip.py`` does this).
+- All ``n_iter`` candidate planes are drawn at once (three distinct points each, from
+  ``np.random.default_rng(seed)``) and scored against all points in one array operation; a
+  candidate's score is its number of points within ``threshold_m`` of the plane (orthogonal
+  distance). The winner's inliers get a least-squares plane ``z = a x + b y + c``; its inliers
+  are re-selected and the plane refitted once more.
+- Slope along the heading (eq. 2, in this frame's axes) ``theta = atan(dz/dx) = atan(a)``, in
+  degrees, positive uphill, the same sign convention as the body pitch (nose up). The cross slope
+  ``atan(b)`` and the plane's full inclination ``atan(sqrt(a^2 + b^2))`` are returned too.
+
+Pure numpy; nothing here knows about rovers or cameras.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PlaneFit", "fit_plane_ransac", "slope_deg_from_coef", "least_squares_plane"]
+
+
+@dataclass(frozen=True)
+class PlaneFit:
+    """A plane ``z = a x + b y + c`` fitted to a cloud and its slopes in degrees.
+
+    ``inliers`` is a boolean mask over the input points; ``rms_m`` the RMS orthogonal distance
+    of the inliers to the plane.
+    """
+
+    coef: tuple[float, float, float]
+    inliers: np.ndarray
+    rms_m: float
+    slope_deg: float
+    cross_slope_deg: float
+    inclination_deg: float
+
+    @property
+    def n_inliers(self) -> int:
+        return int(self.inliers.sum())
+
+
+def slope_deg_from_coef(a: float, b: float) -> tuple[float, float, float]:
+    """(slope along x, slope along y, full inclination) in degrees of the plane z = a x + b y + c."""
+    return (math.degrees(math.atan(a)), math.degrees(math.atan(b)), math.degrees(math.atan(math.hypot(a, b))))
+
+
+def least_squares_plane(points) -> np.ndarray:
+    """Coefficients (a, b, c) of the least-squares plane z = a x + b y + c through (n >= 3, 3) points."""
+    p = np.asarray(points, dtype=np.float64)
+    A = np.column_stack([p[:, 0], p[:, 1], np.ones(p.shape[0])])
+    coef, *_ = np.linalg.lstsq(A, p[:, 2], rcond=None)
+    return coef
+
+
+def _orthogonal_distance(points, coef) -> np.ndarray:
+    a, b, c = coef
+    return np.abs(a * points[:, 0] + b * points[:, 1] - points[:, 2] + c) / math.sqrt(a * a + b * b + 1.0)
+
+
+def fit_plane_ransac(points, threshold_m: float = 0.03, n_iter: int = 200, seed: int = 0, min_inliers: int = 20,
+                     max_points: int = 20000) -> PlaneFit | None:
+    """RANSAC plane of an (n, 3) cloud in a level frame; None if fewer than ``min_inliers`` agree.
+
+    ``threshold_m``: largest orthogonal distance of an inlier (about 2-3 range-noise standard
+    deviations). ``max_points``: larger clouds are scored on a seeded random subset of this many
+    points (the final inliers and least-squares fit use all points). Non-finite rows are ignored.
+    The same points and seed give the same plane.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points must be an (n, 3) array; got shape {p.shape}")
+    if not (threshold_m > 0 and n_iter >= 1 and min_inliers >= 3):
+        raise ValueError(f"threshold_m must be > 0, n_iter >= 1 and min_inliers >= 3; got {threshold_m}, {n_iter}, {min_inliers}")
+    finite = np.all(np.isfinite(p), axis=1)
+    idx_finite = np.flatnonzero(finite)
+    pf = p[finite]
+    n = pf.shape[0]
+    if n < max(3, min_inliers):
+        return None
+    rng = np.random.default_rng(seed)
+    score_pts = pf if n <= max_points else pf[rng.choice(n, max_points, replace=False)]
+    # n_iter triples of distinct indices: sort 3 uniform draws from a shrinking range
+    i0 = rng.integers(0, n, n_iter)
+    i1 = rng.integers(0, n - 1, n_iter)
+    i1 += i1 >= i0
+    i2 = rng.integers(0, n - 2, n_iter)
+    lo, hi = np.minimum(i0, i1), np.maximum(i0, i1)
+    i2 += i2 >= lo
+    i2 += i2 >= hi
+    A, B, C = pf[i0], pf[i1], pf[i2]
+    normal = np.cross(B - A, C - A)  # (n_iter, 3)
+    norm = np.linalg.norm(normal, axis=1)
+    ok = norm > 1e-12
+    unit = np.zeros_like(normal)
+    unit[ok] = normal[ok] / norm[ok, None]
+    offset = np.einsum("ij,ij->i", unit, A)
+    dist = np.abs(score_pts @ unit.T - offset)  # (n_score, n_iter)
+    counts = np.where(ok, (dist <= threshold_m).sum(axis=0), -1)
+    best = int(np.argmax(counts))
+    if counts[best] < 3:
+        return None
+    inl = np.abs(pf @ unit[best] - offset[best]) <= threshold_m
+    coef = None
+    for _ in range(2):
+        if inl.sum() < max(3, min_inliers):
+            return None
+        coef = least_squares_plane(pf[inl])
+        inl = _orthogonal_distance(pf, coef) <= threshold_m
+    if inl.sum() < min_inliers:
+        return None
+    mask = np.zeros(p.shape[0], dtype=bool)
+    mask[idx_finite[inl]] = True
+    rms = float(np.sqrt(np.mean(_orthogonal_distance(pf[inl], coef) ** 2)))
+    s, cs, inc = slope_deg_from_coef(coef[0], coef[1])
+    return PlaneFit(coef=(float(coef[0]), float(coef[1]), float(coef[2])), inliers=mask, rms_m=rms, slope_deg=s,
+                    cross_slope_deg=cs, inclination_deg=inc)
