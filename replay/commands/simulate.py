@@ -17,7 +17,7 @@ from pathlib import Path
 NAME = "simulate"
 HELP = "simulate Wingaersheek-style rover traverses and write them as logs"
 DESCRIPTION = (
-    "Simulate straight rover traverses over sand, rock outcrops and beach grass (44.1 kHz vibration, "
+    "Simulate rover traverses (straight, gently wandering or curved paths) over sand, rock outcrops and beach grass (44.1 kHz vibration, "
     "stereo colour + depth with labels, tilt, wheel encoders, position fixes, slip) and write them in "
     "the traverse log format. Either --preset (a series of logs) or --length-m/--terrains (one log)."
 )
@@ -38,6 +38,10 @@ def add_arguments(parser):
     parser.add_argument("--terrains", default="sand,rock,grass",
                         help="comma-separated terrains in the order the path crosses them (one log)")
     parser.add_argument("--lighting", choices=["overcast", "hazy", "sun"], default="sun", help="sky (one log)")
+    parser.add_argument("--path", choices=["straight", "gentle", "curved"], default=None,
+                        help="path shape: straight along +x, gentle (a real rover's small heading changes) or curved "
+                             "(seeded arcs turning 11-18 deg over 8 m, alternating); default straight for one log, "
+                             "gentle for --preset")
     parser.add_argument("--seed", type=int, default=0, help="random seed; the same seed gives identical files")
     parser.add_argument("--length-scale", type=float, default=1.0,
                         help="shorten every path of --preset by this factor (for quick trials)")
@@ -59,6 +63,7 @@ def _summary(path: Path) -> dict:
         "path": str(path),
         "length_m": prov["parameters"]["length_m"],
         "terrains": prov["parameters"]["terrains"],
+        "path_kind": prov["parameters"].get("path", {}).get("kind", "straight"),
         "lighting": prov["parameters"]["lighting"]["name"],
         "seed": prov["seed"],
         "duration_s": round(s["duration_s"], 2),
@@ -76,10 +81,12 @@ def run(args) -> int:
                   vibration_fs_hz=args.vibration_hz, overwrite=args.overwrite, progress=not args.json)
     out = Path(args.out)
     if args.preset:
+        if args.path:
+            common["path"] = args.path
         paths = simulate_preset(args.preset, out, seed=args.seed, length_scale=args.length_scale, **common)
     else:
         paths = [simulate_traverse(out, length_m=args.length_m, terrains=args.terrains, lighting=args.lighting,
-                                   seed=args.seed, **common)]
+                                   seed=args.seed, path=args.path or "straight", **common)]
     rows = [_summary(p) for p in paths]
     if args.json:
         print(json.dumps({"logs": rows}, indent=2))
@@ -87,6 +94,6 @@ def run(args) -> int:
     print(f"wrote {len(rows)} log{'s' if len(rows) != 1 else ''}:")
     for r in rows:
         fr = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["terrain_fraction"].items() if v > 0)
-        print(f"  {r['path']}: {r['length_m']:.1f} m, {r['lighting']}, {r['duration_s']:.0f} s, "
+        print(f"  {r['path']}: {r['length_m']:.1f} m {r['path_kind']}, {r['lighting']}, {r['duration_s']:.0f} s, "
               f"{r['frames']} frames, {r['vibration_samples']} vibration samples; under the wheel: {fr}")
     return 0

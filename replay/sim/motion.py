@@ -1,8 +1,13 @@
 """The rover's true motion along the path, and the proprioceptive sensors that observe it.
 
-The rover drives straight along world +x at y = 0. Its body follows the ground: each wheel
-rests on the highest point of the heightmap under its contact patch, the body origin is the mean
-of the four contact heights, pitch comes from front vs rear and roll from left vs right contacts.
+The rover drives along the world's planned path (``replay.sim.path``; straight along world +x
+by default), its body origin on the centre line and its heading along the tangent. Its body
+follows the ground: each wheel rests on the highest point of the heightmap under its contact
+patch, the body origin is the mean of the four contact heights, pitch comes from front vs rear
+and roll from left vs right contacts. On a curve the yaw rate is the path's curvature times the
+speed along it, and each wheel turns at the rate of its own arc (outer wheels faster, as the
+differential of a skid-steered or Ackermann rover makes them), so heading rate, encoders and
+pose agree.
 
 Slip follows the per-terrain slip-vs-slope laws (``slip``), averaged over the four wheels'
 terrains, plus spatially correlated noise. A speed controller holds the commanded 3 cm/s: it
@@ -41,13 +46,16 @@ class Trajectory:
     pitch_rad: np.ndarray
     yaw_rad: np.ndarray
     speed_m_s: np.ndarray
-    omega_rad_s: np.ndarray  # wheel rate (all wheels turn alike on a straight path)
+    omega_rad_s: np.ndarray  # wheel rate at the body's centre line (each wheel: times wheel_rate_factor)
     wheel_angle_rad: np.ndarray  # integrated wheel rotation (for grouser impacts)
     slip: np.ndarray
     slope_deg: np.ndarray
     terrain: np.ndarray  # class id under the vibration wheel (majority of its contact patch)
     contact_fractions: np.ndarray  # (n, n_classes) fraction of the vibration wheel's patch per class
-    vib_wheel_x_m: np.ndarray  # world x of the vibration wheel's contact
+    vib_wheel_x_m: np.ndarray  # along-track position (arc length) of the vibration wheel's contact
+    s_m: np.ndarray | None = None  # arc length of the body origin along the path
+    yaw_rate_rad_s: np.ndarray | None = None  # true heading rate (curvature x speed along the path)
+    wheel_rate_factor: np.ndarray | None = None  # (n, n_wheels): each wheel's rate / omega_rad_s
 
     @property
     def duration_s(self) -> float:
@@ -60,22 +68,33 @@ class Trajectory:
         return T_world_body_from_pose(i(self.x_m), i(self.y_m), i(self.z_m), i(self.roll_rad), i(self.pitch_rad), i(self.yaw_rad))
 
 
-def _contact_heights(world: World, xs, wheel_y, half_len=0.03, half_wid=0.04):
-    """Highest ground under a wheel contact patch centred at (xs, wheel_y)."""
+def _contact_heights(world: World, xs, ys, heading, px, py, half_len=0.03, half_wid=0.04):
+    """Highest ground under the contact patch of a wheel at body (px, py) of bodies at (xs, ys, heading)."""
+    c, s = np.cos(heading), np.sin(heading)
     best = np.full(xs.shape, -np.inf)
     for dx in (-half_len, 0.0, half_len):
         for dy in (-half_wid, half_wid):
-            best = np.maximum(best, world.height_at(xs + dx, np.full(xs.shape, wheel_y + dy)))
+            bx, by = px + dx, py + dy
+            best = np.maximum(best, world.height_at(xs + c * bx - s * by, ys + s * bx + c * by))
     return best
+
+
+def _wheel_xy(xs, ys, heading, px, py):
+    c, s = np.cos(heading), np.sin(heading)
+    return xs + c * px - s * py, ys + s * px + c * py
 
 
 def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m_s: float,
                     rng: np.random.Generator, telemetry_hz: float = 25.0) -> Trajectory:
-    """Drive from x = 0 to x = ``length_m``; return the true state at ``telemetry_hz``."""
+    """Drive the world's path from s = 0 to s = ``length_m``; return the true state at ``telemetry_hz``."""
+    from replay.sim.path import make_path
+
     n_cls = len(TERRAIN_NAMES)
-    xs = np.arange(0.0, length_m + 0.2, PROFILE_STEP_M)
+    path = world.path if world.path is not None else make_path("straight", length_m, None)
+    ss = np.arange(0.0, length_m + 0.2, PROFILE_STEP_M)  # arc length of the body origin
+    bx, by, bh, bk = path.at(ss)
     pos = {name: rover.wheel_position(name) for name in rover.wheel_names}
-    zc = {name: _contact_heights(world, xs + p[0], p[1]) for name, p in pos.items()}
+    zc = {name: _contact_heights(world, bx, by, bh, p[0], p[1]) for name, p in pos.items()}
     front = [n for n, p in pos.items() if p[0] > 0]
     rear = [n for n, p in pos.items() if p[0] <= 0]
     left = [n for n, p in pos.items() if p[1] > 0]
@@ -89,32 +108,32 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     slope_prof = np.degrees(pitch_prof)
 
     # terrain per wheel and slip law averaged over the wheels
-    s_prof = np.zeros_like(xs)
-    sd_prof = np.zeros_like(xs)
+    s_prof = np.zeros_like(ss)
+    sd_prof = np.zeros_like(ss)
     sds = np.array([SLIP_NOISE_SD[n] for n in TERRAIN_NAMES])
     for name, p in pos.items():
-        cls = world.class_at(xs + p[0], np.full(xs.shape, p[1]))
+        cls = world.class_at(*_wheel_xy(bx, by, bh, p[0], p[1]))
         s_prof += slip_mean(cls, slope_prof) / len(pos)
         sd_prof += sds[cls] / len(pos)
     # spatially correlated noise (~0.3 m)
     k = int(0.3 / PROFILE_STEP_M)
-    raw = rng.standard_normal(xs.size + 2 * k)
+    raw = rng.standard_normal(ss.size + 2 * k)
     kern = np.hanning(2 * k + 1)
     noise = np.convolve(raw, kern / np.sqrt((kern**2).sum()), mode="same")[k:-k]
     s_prof = np.clip(s_prof + sd_prof * noise, 0.0, MAX_SLIP)
 
     # vibration wheel contact patch: class fractions
     vw = pos[rover.vibration_wheel]
-    frac = np.zeros((xs.size, n_cls))
+    frac = np.zeros((ss.size, n_cls))
     n_samp = 0
     for dx in np.linspace(-0.03, 0.03, 5):
         for dy in (-0.04, 0.0, 0.04):
-            c = world.class_at(xs + vw[0] + dx, np.full(xs.shape, vw[1] + dy))
-            frac[np.arange(xs.size), c] += 1
+            c = world.class_at(*_wheel_xy(bx, by, bh, vw[0] + dx, vw[1] + dy))
+            frac[np.arange(ss.size), c] += 1
             n_samp += 1
     frac /= n_samp
 
-    # speed controller and kinematics at the telemetry rate
+    # speed controller and kinematics at the telemetry rate (x: arc length along the path)
     r = rover.wheel_radius_m
     dt = 1.0 / telemetry_hz
     omega0 = speed_m_s / r
@@ -129,7 +148,7 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     n = 0
     s_l = s_prof.tolist()
     cosp = np.cos(pitch_prof).tolist()
-    last = xs.size - 1
+    last = ss.size - 1
     while True:
         i = min(int(x * inv_step + 0.5), last)
         s = s_l[i]
@@ -144,12 +163,17 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     X, OM, V, S = X[:n], OM[:n], V[:n], S[:n]
     t = np.arange(n) * dt
     idx = np.minimum((X * inv_step + 0.5).astype(int), last)
-    angle = np.concatenate([[0.0], np.cumsum(OM[:-1] * dt)])
+    px, py, heading, kappa = path.at(X)
+    # each wheel rolls along its own arc: rate factor 1 - kappa * (lateral offset of the wheel)
+    factor = np.column_stack([1.0 - kappa * pos[name][1] for name in rover.wheel_names])
+    yaw_rate = kappa * V * np.cos(pitch_prof[idx])
+    vib_factor = 1.0 - kappa * vw[1]
+    angle = np.concatenate([[0.0], np.cumsum(OM[:-1] * vib_factor[:-1] * dt)])
     return Trajectory(
-        t_s=t, x_m=X, y_m=np.zeros(n), z_m=z_prof[idx], roll_rad=roll_prof[idx], pitch_rad=pitch_prof[idx],
-        yaw_rad=np.zeros(n), speed_m_s=V, omega_rad_s=OM, wheel_angle_rad=angle, slip=S,
+        t_s=t, x_m=px, y_m=py, z_m=z_prof[idx], roll_rad=roll_prof[idx], pitch_rad=pitch_prof[idx],
+        yaw_rad=heading, speed_m_s=V, omega_rad_s=OM, wheel_angle_rad=angle, slip=S,
         slope_deg=slope_prof[idx], terrain=np.argmax(frac[idx], axis=1), contact_fractions=frac[idx],
-        vib_wheel_x_m=X + vw[0],
+        vib_wheel_x_m=X + vw[0], s_m=X, yaw_rate_rad_s=yaw_rate, wheel_rate_factor=factor,
     )
 
 
@@ -160,10 +184,14 @@ def telemetry(traj: Trajectory, n_wheels: int, rng: np.random.Generator) -> dict
     gyro_bias = rng.normal(0.0, 0.0005)
     pitch = traj.pitch_rad + tilt_bias[0] + rng.normal(0.0, 0.002, n)
     roll = traj.roll_rad + tilt_bias[1] + rng.normal(0.0, 0.002, n)
-    yaw_true = np.gradient(traj.yaw_rad, traj.t_s) if n > 1 else np.zeros(n)
+    if traj.yaw_rate_rad_s is not None:
+        yaw_true = traj.yaw_rate_rad_s
+    else:
+        yaw_true = np.gradient(traj.yaw_rad, traj.t_s) if n > 1 else np.zeros(n)
     yaw_rate = yaw_true + gyro_bias + rng.normal(0.0, 0.001, n)
     q = 2 * np.pi / 4096 * 25.0  # encoder quantisation: 4096 ticks/rev counted over one 25 Hz period
-    omega = traj.omega_rad_s[:, None] + rng.normal(0.0, 0.002, (n, n_wheels))
+    factor = traj.wheel_rate_factor if traj.wheel_rate_factor is not None else np.ones((n, n_wheels))
+    omega = traj.omega_rad_s[:, None] * factor + rng.normal(0.0, 0.002, (n, n_wheels))
     omega = np.round(omega / q) * q
     return {"t_s": traj.t_s, "pitch_rad": pitch, "roll_rad": roll, "yaw_rate_rad_s": yaw_rate, "omega_rad_s": omega}
 

@@ -1,6 +1,7 @@
 """Named series of traverses; ``wingaersheek`` is the self-supervised paper's experiment.
 
-Six data sets over three days, two per day (Sec. III.B-C): straight paths of 10-35 m, each over
+Six data sets over three days, two per day (Sec. III.B-C): nearly straight paths of 10-35 m (with
+the small heading changes of a real rover, ``path="gentle"``), each over
 two or three terrains in its own order, no two alike; the sky is overcast on day 1, in direct sun
 on day 2 and hazy on day 3, and it shifts a little between the two runs of a day. Each log's seed
 is derived from the series seed, so the series is reproducible as a whole.
@@ -45,6 +46,7 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
     out_dir = Path(out_dir)
     if out_dir.exists() and not overwrite:
         raise FileExistsError(f"{out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
+    kwargs.setdefault("path", "gentle")  # a real rover driving "straight" wanders by a few degrees
     series = PRESETS[name]
     children = np.random.SeedSequence(int(seed)).spawn(len(series) + 3)
     day_rng = {d: np.random.default_rng(children[len(series) + d - 1]) for d in (1, 2, 3)}

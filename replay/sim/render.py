@@ -118,7 +118,10 @@ class Renderer:
         rows, cols = w.height_m.shape
         res = w.resolution_m
         col0 = int(np.clip((origin[0] - w.origin_xy_m[0]) / res - 5, 0, cols - 1))
-        zmax = float(self._colmax_cum[col0]) + 0.01
+        if n and float(dirs[:, 0].min()) >= 0:  # every ray heads toward +x: only ground ahead can be hit
+            zmax = float(self._colmax_cum[col0]) + 0.01
+        else:
+            zmax = float(self._colmax_cum[0]) + 0.01
         dz = dirs[:, 2]
         t0 = np.full(n, 0.3)
         if origin[2] > zmax:

@@ -21,6 +21,7 @@ import numpy as np
 from agent.rover import TORTOISE, RoverGeometry
 from replay.sim.lighting import Lighting, lighting_preset, shade_world
 from replay.sim.motion import position_fixes, simulate_motion, telemetry
+from replay.sim.path import make_path
 from replay.sim.rangenoise import RangeNoise, corrupt_depth
 from replay.sim.render import Renderer, make_camera
 from replay.sim.textures import albedo_grid, material_library
@@ -30,12 +31,17 @@ from replay.sim.world import TERRAIN_NAMES, make_world
 __all__ = ["SIM_VERSION", "simulate_traverse", "STREAMS"]
 
 SIM_VERSION = "1.0.0"
-STREAMS = ("world", "albedo", "textures", "motion", "telemetry", "fixes", "vibration", "render", "range", "spare")
+STREAMS = ("world", "albedo", "textures", "motion", "telemetry", "fixes", "vibration", "render", "range", "path")
 """Child streams of ``SeedSequence(seed)``, in spawn order. Never reorder (that would change every
-log); "textures" and "spare" are reserved (the detail textures are a fixed material library)."""
+log); "textures" is reserved (the detail textures are a fixed material library); "path" draws the
+heading of gentle and curved paths (a straight path draws nothing)."""
 
 
-def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz):
+def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz, path="straight"):
+    from replay.sim.path import PATH_KINDS
+
+    if path not in PATH_KINDS:
+        raise ValueError(f"path (--path) must be one of {', '.join(PATH_KINDS)}; got {path!r}")
     if not (math.isfinite(float(length_m)) and 0.5 <= float(length_m) <= 100.0):
         raise ValueError(f"length_m must be between 0.5 and 100 m; got {length_m}")
     terrains = [t.strip() for t in (terrains.split(",") if isinstance(terrains, str) else terrains)]
@@ -67,6 +73,7 @@ def simulate_traverse(
     terrains,
     lighting: str | Lighting = "sun",
     seed: int = 0,
+    path: str = "straight",
     image_size=(640, 480),
     frame_period_s: float = 2.0,
     speed_m_s: float = 0.03,
@@ -80,15 +87,18 @@ def simulate_traverse(
     extra_provenance: dict | None = None,
     timings: dict | None = None,
 ) -> Path:
-    """Simulate one straight traverse and write it as a log folder at ``out_dir``; return the path.
+    """Simulate one traverse and write it as a log folder at ``out_dir``; return the path.
 
-    ``terrains``: names (or "sand,rock") in the order the path crosses them. ``lighting``: a
+    ``terrains``: names (or "sand,rock") in the order the path crosses them. ``path``: "straight",
+    "gentle" (a real rover's small heading changes) or "curved" (arcs turning 11-18 deg over
+    8 m; see ``replay.sim.path``). ``lighting``: a
     preset name ("overcast", "hazy", "sun") or a ``Lighting``. ``timings``, if given, is filled
     with seconds spent in world building, rendering, vibration synthesis and writing.
     """
     from replay.log.writer import LogWriter, check_destination
 
-    terrains, (width, height) = _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz)
+    terrains, (width, height) = _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibration_fs_hz,
+                                            path)
     light = lighting_preset(lighting) if isinstance(lighting, str) else lighting
     out_dir = Path(out_dir)
     check_destination(out_dir, overwrite)
@@ -98,7 +108,8 @@ def simulate_traverse(
     stride = int(cast_stride) if cast_stride else (2 if width >= 320 else 1)
 
     t0 = time.perf_counter()
-    world = make_world(float(length_m), terrains, rngs["world"])
+    planned = make_path(path, float(length_m), rngs["path"])
+    world = make_world(float(length_m), terrains, rngs["world"], path=planned)
     albedo = albedo_grid(world.class_map, world.resolution_m, rngs["albedo"])
     textures = material_library()
     irradiance = shade_world(world.height_m, world.normals(), world.resolution_m, light)
@@ -123,7 +134,8 @@ def simulate_traverse(
         "simulator_version": SIM_VERSION,
         "seed": seed,
         "parameters": {
-            "length_m": float(length_m), "terrains": list(terrains), "lighting": light.to_dict(),
+            "length_m": float(length_m), "terrains": list(terrains), "path": planned.to_dict(),
+            "lighting": light.to_dict(),
             "image_size": [width, height], "frame_period_s": float(frame_period_s), "speed_m_s": float(speed_m_s),
             "vibration_fs_hz": float(vibration_fs_hz), "telemetry_hz": float(telemetry_hz), "cast_stride": stride,
             "block_s": float(block_s), "range_noise": range_params.to_dict(),

@@ -1,4 +1,4 @@
-"""The simulated beach: a heightmap and a terrain-class map, built around a straight path.
+"""The simulated beach: a heightmap and a terrain-class map, built around the rover's path.
 
 Wingaersheek-style ground (self-supervised paper, Sec. III.B): sand flats with gentle dunes and
 ripples, rock outcrops with steep faces (ramps of at most ~25 deg where the path climbs them),
@@ -42,7 +42,8 @@ class World:
     class_map: np.ndarray  # (rows, cols) uint8, index into TERRAIN_NAMES
     origin_xy_m: tuple[float, float]
     resolution_m: float
-    segments: list = field(default_factory=list)  # [(x_start_m, x_end_m, class_id)] along the wheel track
+    segments: list = field(default_factory=list)  # [(s_start_m, s_end_m, class_id)] along the wheel track (arc length)
+    path: object = None  # the replay.sim.path.PlannedPath the world was laid out around
 
     @property
     def shape(self):
@@ -94,6 +95,20 @@ def _segments(length_m, class_ids, rng, x0_m):
     return [(float(edges[i]), float(edges[i + 1]), int(class_ids[i])) for i in range(n)]
 
 
+def _grid_around(path, length_m, behind_m, ahead_m, half_width_m, res):
+    """Origin and shape of the grid bounding the strip of ``half_width_m`` around a curved path."""
+    strip = (path.s_m >= -behind_m - 1e-9) & (path.s_m <= length_m + ahead_m + 1e-9)
+    ex, ey = [], []
+    for d in (-half_width_m, half_width_m):
+        px, py = path.to_world(path.s_m[strip], np.full(int(strip.sum()), d))
+        ex += [px.min(), px.max()]
+        ey += [py.min(), py.max()]
+    x0, y0 = float(np.floor(min(ex) / res) * res), float(np.floor(min(ey) / res) * res)
+    cols = int(np.ceil((max(ex) - x0) / res)) + 1
+    rows = int(np.ceil((max(ey) - y0) / res)) + 1
+    return x0, y0, rows, cols
+
+
 def make_world(
     length_m: float,
     terrains,
@@ -107,34 +122,48 @@ def make_world(
     track_y_m: float = -0.25,
     max_path_slope_deg: float = 15.0,
     rock_ramp_slope_deg: float = 22.0,
+    path=None,
 ) -> World:
-    """Build a world for a straight path from x=0 to x=``length_m`` along world +x at y=0.
+    """Build a world around a path of ``length_m`` starting at the world origin heading +x.
 
+    ``path``: a ``replay.sim.path.PlannedPath`` (default: straight along world +x at y = 0).
+    The world is laid out in path coordinates (arc length, lateral offset), so terrain
+    segments, the climbable ramps and the grid's extent (``behind_m`` behind the start,
+    ``ahead_m`` past the end, ``half_width_m`` to each side) follow the path however it curves.
     ``terrains``: terrain names in the order the path crosses them (2-3 of TERRAIN_NAMES).
     The vibration wheel (at body x=``wheel_x_m``, y=``track_y_m``) crosses each in turn.
     """
+    from replay.sim.path import make_path
+
     bad = [t for t in terrains if t not in TERRAIN_NAMES]
     if bad or not terrains:
         raise ValueError(f"make_world: terrains must be names from {TERRAIN_NAMES}; got {list(terrains)}")
     class_ids = [TERRAIN_NAMES.index(t) for t in terrains]
     present = sorted(set(class_ids))
     res = resolution_m
-    x0, y0 = -behind_m, -half_width_m
-    cols = int(np.ceil((length_m + behind_m + ahead_m) / res)) + 1
-    rows = int(np.ceil(2 * half_width_m / res)) + 1
+    if path is None:
+        path = make_path("straight", length_m, None, behind_m=behind_m, ahead_m=ahead_m)
+    if path.is_straight:  # (the original layout, cell for cell)
+        x0, y0 = -behind_m, -half_width_m
+        cols = int(np.ceil((length_m + behind_m + ahead_m) / res)) + 1
+        rows = int(np.ceil(2 * half_width_m / res)) + 1
+    else:
+        x0, y0, rows, cols = _grid_around(path, length_m, behind_m, ahead_m, half_width_m, res)
     xs = (x0 + res * np.arange(cols)).astype(np.float32)
     ys = (y0 + res * np.arange(rows)).astype(np.float32)
     X = xs[None, :]
     Y = ys[:, None]
+    # path coordinates of every cell: S along the path, D to its left (= X and Y on a straight path)
+    S, D = path.path_coordinates(xs, ys)
 
     segments = _segments(length_m, class_ids, rng, wheel_x_m)
 
     # --- terrain classes: arg-max of smooth potentials, with a bonus along the path
     # the path bonus is domain-warped (by up to ~1 m) so that boundaries wander naturally
-    warp_x = 0.7 * smooth_field((rows, cols), res, 2.5, rng) * smoothstep((np.abs(Y - track_y_m) - 0.3) / 1.5)
+    warp_x = 0.7 * smooth_field((rows, cols), res, 2.5, rng) * smoothstep((np.abs(D - track_y_m) - 0.3) / 1.5)
     warp_y = 0.8 * smooth_field((rows, cols), res, 3.0, rng)
-    near_path = np.exp(-((Y - track_y_m + warp_y) / 2.0) ** 2).astype(np.float32)
-    XW = X + warp_x  # wheel track itself (|y - track| < 0.3 m) is not warped along x
+    near_path = np.exp(-((D - track_y_m + warp_y) / 2.0) ** 2).astype(np.float32)
+    XW = S + warp_x  # wheel track itself (|d - track| < 0.3 m) is not warped along the path
     potentials = np.full((len(TERRAIN_NAMES), rows, cols), -np.inf, dtype=np.float32)
     for c in present:
         pot = fractal_field((rows, cols), res, (0.6, 1.5, 4.0, 9.0), (0.25, 0.45, 0.7, 1.0), rng)
@@ -163,7 +192,8 @@ def make_world(
     height += ripple.astype(np.float32) * (class_map == SAND)
     del ripple, phase
 
-    dist_path = np.abs(Y - track_y_m)  # off-path faces are steep, on-path ramps climbable
+    dist_path = np.abs(D - track_y_m)  # off-path faces are steep, on-path ramps climbable
+    del S, D
     if ROCK in present:
         mask = class_map == ROCK
         d_in = ndimage.distance_transform_edt(mask).astype(np.float32) * res
@@ -185,4 +215,5 @@ def make_world(
     height = ndimage.gaussian_filter(height, 0.7).astype(np.float32)
     # put the start of the path at z = 0
     height -= np.float32(height[int(round(-y0 / res)), int(round(-x0 / res))])
-    return World(height_m=height, class_map=class_map, origin_xy_m=(float(x0), float(y0)), resolution_m=res, segments=segments)
+    return World(height_m=height, class_map=class_map, origin_xy_m=(float(x0), float(y0)), resolution_m=res,
+                 segments=segments, path=path)

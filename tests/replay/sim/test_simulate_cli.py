@@ -15,7 +15,7 @@ FAST = ["--image-size", "64x48", "--frame-period-s", "6", "--vibration-hz", "800
 def test_one_log_and_summary(tmp_path, capsys):
     out = tmp_path / "log"
     rc = main(["simulate", "--length-m", "0.6", "--terrains", "rock,grass", "--lighting", "overcast", "--seed", "4",
-               "--out", str(out), *FAST])
+               "--path", "curved", "--out", str(out), *FAST])
     assert rc == 0
     text = capsys.readouterr().out
     assert str(out) in text and "frames" in text and "overcast" in text
@@ -23,6 +23,7 @@ def test_one_log_and_summary(tmp_path, capsys):
     assert log.manifest["vibration"]["fs_hz"] == 8000
     assert log.camera.width_px == 64 and log.camera.height_px == 48
     assert log.manifest["provenance"]["parameters"]["terrains"] == ["rock", "grass"]
+    assert log.manifest["provenance"]["parameters"]["path"]["kind"] == "curved" and "curved" in text
 
 
 def test_refuses_to_overwrite_unless_asked(tmp_path, capsys):
