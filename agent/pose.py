@@ -1,0 +1,523 @@
+"""Pose tracking: an extended Kalman filter (filterpy) over the rover's proprioceptive sensors.
+
+``PoseTracker`` fuses tilt (pitch, roll), wheel encoders, the heading-rate gyro and noisy
+position fixes (visual odometry) into the body pose in the world frame, the true speed, the
+wheel slip and their covariance. The ``predict`` -> ``update`` cycle is filterpy's; ``observe``
+does both for one sensor event.
+
+State (``x``, indices in ``STATE_NAMES``)::
+
+    x_m, y_m, z_m       body origin in the world frame
+    yaw_rad             heading (world z), pitch_rad (nose up) and roll_rad
+    wheel_speed_m_s     u = r * omega, the speed the wheels' rims turn at (what encoders see)
+    slip                s; the true speed along the body x axis is v = u (1 - s)
+    yaw_rate_rad_s      true yaw rate
+    gyro_bias_rad_s     heading-rate sensor bias
+
+Why the wheel speed and the slip are separate states: if the encoders measured the speed
+directly, the filter would pull the tracked speed towards r * omega and measured slip
+(s = 1 - v / (r omega), eq. 11 of the slip paper) would collapse to about 0. Here the encoders
+observe u only, the position fixes observe where the body went (so v = u (1 - s)), and the slip
+is what reconciles the two. Without fixes the slip is unobservable: it stays at its prior
+(``PoseConfig.initial_slip``) and its variance grows, as it should.
+
+Motion model (body x along the slope): x' = v cos(pitch) cos(yaw), y' = v cos(pitch) sin(yaw),
+z' = v sin(pitch), yaw' = yaw_rate; pitch, roll, u, s, yaw rate and gyro bias are random walks.
+Everything is deterministic (no random draws); see ``docs/pose.md`` for the noise settings,
+the choice of an EKF and the measured error.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+
+from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
+from agent.rover import RoverGeometry, T_world_body_from_pose
+
+__all__ = ["PoseConfig", "PoseTracker", "Pose", "STATE_NAMES", "POSE_STATE_VERSION"]
+
+STATE_NAMES = (
+    "x_m", "y_m", "z_m", "yaw_rad", "pitch_rad", "roll_rad",
+    "wheel_speed_m_s", "slip", "yaw_rate_rad_s", "gyro_bias_rad_s",
+)
+"""Names of the entries of ``PoseTracker.x`` (and of the rows/columns of ``P``), in order."""
+
+POSE_STATE_VERSION = 1
+"""Version of the dict ``PoseTracker.get_state`` returns; ``from_state`` refuses other versions."""
+
+_IX, _IY, _IZ, _IYAW, _IPITCH, _IROLL, _IU, _IS, _IWZ, _IBG = range(len(STATE_NAMES))
+_N = len(STATE_NAMES)
+_SENSORS = ("tilt", "wheel_encoders", "heading_rate", "position_fix")
+_SIGNED = ("initial_yaw_rad", "initial_slip")
+_NON_NEGATIVE = ("position_noise_m", "yaw_noise_rad", "tilt_noise_rad", "wheel_speed_noise_m_s", "slip_noise",
+                 "yaw_rate_noise_rad_s", "gyro_bias_noise_rad_s", "fix_gate_chi2")
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    """Every noise setting of the pose filter (SI units; ``to_dict``/``from_dict`` for config files).
+
+    Process noise is given as random-walk densities: a state with density q gains variance
+    q^2 * dt over dt seconds. Measurement noise is one standard deviation per reading.
+    The defaults fit the simulator's sensors (``replay/sim/motion.py``) and a slow rover
+    (cm/s); ``docs/pose.md`` gives the reasoning and the measured error they give.
+    """
+
+    # -- process noise (per sqrt(second)) ---------------------------------------------------
+    position_noise_m: float = 0.001
+    """Model error of the position integration (m/sqrt(s)), e.g. sideways skid."""
+    yaw_noise_rad: float = 0.0005
+    """Model error of the heading integration (rad/sqrt(s))."""
+    tilt_noise_rad: float = 0.05
+    """How fast pitch and roll may change (rad/sqrt(s)); crossing a rock changes them in seconds."""
+    wheel_speed_noise_m_s: float = 0.002
+    """How fast the wheel rim speed u = r omega may change (m/s/sqrt(s)); the speed controller."""
+    slip_noise: float = 0.02
+    """How fast the slip ratio may change (1/sqrt(s)); slip varies over tens of cm of ground."""
+    yaw_rate_noise_rad_s: float = 0.002
+    """How fast the true yaw rate may change (rad/s/sqrt(s)); steering."""
+    gyro_bias_noise_rad_s: float = 1e-5
+    """Drift of the heading-rate gyro's bias (rad/s/sqrt(s))."""
+    # -- measurement noise (one standard deviation) -----------------------------------------
+    tilt_sigma_rad: float = 0.003
+    """Tilt sensor pitch and roll noise (rad)."""
+    heading_rate_sigma_rad_s: float = 0.001
+    """Heading-rate gyro noise (rad/s)."""
+    wheel_rate_sigma_rad_s: float = 0.012
+    """Noise of the mean wheel angular rate (rad/s); the simulator's encoders are quantised
+    to 2 pi / 4096 * 25 = 0.038 rad/s, whose uniform error has std 0.011 rad/s."""
+    fix_sigma_scale: float = 1.0
+    """Position fixes are trusted with std ``fix_sigma_scale * PositionFix.sigma_m`` per axis."""
+    fix_gate_chi2: float = 0.0
+    """Reject a fix whose squared Mahalanobis distance exceeds this (3 degrees of freedom; 0 = keep all)."""
+    use_position_fixes: bool = True
+    """False: ignore position fixes (dead reckoning from wheels, gyro and tilt only)."""
+    # -- initial state ----------------------------------------------------------------------
+    initial_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Start position; the world frame is the rover's start pose (``agent/rover.py``)."""
+    initial_yaw_rad: float = 0.0
+    initial_slip: float = 0.0
+    """Slip assumed until fixes say otherwise (dead reckoning keeps it)."""
+    initial_position_std_m: float = 0.05
+    initial_yaw_std_rad: float = 0.005
+    initial_tilt_std_rad: float = 0.1
+    initial_wheel_speed_std_m_s: float = 0.1
+    initial_slip_std: float = 0.1
+    initial_yaw_rate_std_rad_s: float = 0.01
+    initial_gyro_bias_std_rad_s: float = 0.001
+    # -- integration ------------------------------------------------------------------------
+    max_predict_step_s: float = 0.25
+    """A longer prediction is integrated in steps of at most this many seconds."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "use_position_fixes":
+                if not isinstance(v, bool):
+                    raise ValueError(f"PoseConfig.use_position_fixes must be true or false; got {v!r}")
+                continue
+            if f.name == "initial_position_m":
+                try:
+                    p = tuple(float(c) for c in v)
+                except (TypeError, ValueError):
+                    p = ()
+                if len(p) != 3 or not all(math.isfinite(c) for c in p):
+                    raise ValueError(f"PoseConfig.initial_position_m must be 3 finite numbers; got {v!r}")
+                object.__setattr__(self, f.name, p)
+                continue
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                fv = math.nan
+            if isinstance(v, bool) or not math.isfinite(fv):
+                raise ValueError(f"PoseConfig.{f.name} must be a finite number; got {v!r}")
+            if f.name in _NON_NEGATIVE and fv < 0.0:
+                raise ValueError(f"PoseConfig.{f.name} must be >= 0; got {v!r}")
+            if f.name not in _NON_NEGATIVE and f.name not in _SIGNED and fv <= 0.0:
+                raise ValueError(f"PoseConfig.{f.name} must be positive; got {v!r}")
+            object.__setattr__(self, f.name, fv)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["initial_position_m"] = list(self.initial_position_m)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "PoseConfig":
+        """Settings from a dict (e.g. a config file's ``pose`` section); unknown keys are an error."""
+        if not isinstance(d, dict):
+            raise ValueError(f"pose config must be a mapping of setting names to values; got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"pose config: unknown setting(s) {', '.join(unknown)}; expected some of {', '.join(sorted(known))}")
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """The tracked pose at ``t_s``: position, attitude, speeds, slip and their standard deviations."""
+
+    t_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+    speed_m_s: float
+    """True speed along the body x axis, v = u (1 - s)."""
+    yaw_rate_rad_s: float
+    wheel_speed_m_s: float
+    """Wheel rim speed u = r omega (from the encoders)."""
+    slip: float
+    x_std_m: float
+    y_std_m: float
+    z_std_m: float
+    roll_std_rad: float
+    pitch_std_rad: float
+    yaw_std_rad: float
+    speed_std_m_s: float
+    slip_std: float
+
+    def T_world_body(self) -> np.ndarray:
+        """(4, 4) body-to-world transform of this pose."""
+        return T_world_body_from_pose(self.x_m, self.y_m, self.z_m, self.roll_rad, self.pitch_rad, self.yaw_rad)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class _RoverEKF(ExtendedKalmanFilter):
+    """filterpy's EKF with the rover's motion as ``predict_x`` and a fast update for sparse rows.
+
+    ``predict`` is filterpy's (``F`` and ``Q`` set by the caller). Every measurement here is
+    linear with independent noise, so ``update_scalar`` fuses it one row at a time: a row of H
+    with one or two non-zero entries costs a few vector operations instead of filterpy's general
+    ``update`` (matrix inverse, Joseph form, deep copies: about 5x the time per reading at 25 Hz x 3
+    sensors). Both give the same posterior (tested against ``ExtendedKalmanFilter.update``).
+    """
+
+    dt_s = 0.0
+
+    def predict_x(self, u=0):
+        self.x = _propagate(self.x, self.dt_s)
+
+    def update_scalar(self, z: float, idx, h: tuple[float, ...], r: float) -> None:
+        """Fuse z = sum_k h[k] x[idx[k]] + noise of variance r (filterpy names: y, S, K)."""
+        P, x = self.P, self.x
+        if len(idx) == 1:
+            i, hi = idx[0], h[0]
+            PHT = P[:, i] * hi
+            y = z - hi * float(x[i])
+            S = hi * float(PHT[i]) + r
+        else:
+            hv = np.asarray(h)
+            PHT = P[:, idx] @ hv
+            y = z - float(x[idx] @ hv)
+            S = float(PHT[idx] @ hv) + r
+        K = PHT * (1.0 / S)
+        self.x = x + K * y
+        # P - K S K^T written as P - g g^T with g = PHT / sqrt(S): exactly symmetric (a * b == b * a)
+        g = PHT * (1.0 / math.sqrt(S))
+        self.P = P - g[:, None] * g[None, :]
+        self.y, self.S, self.K = y, S, K
+        self.x_post, self.P_post = self.x, self.P
+
+
+def _propagate(x: np.ndarray, dt: float) -> np.ndarray:
+    yaw, pitch, u, s = float(x[_IYAW]), float(x[_IPITCH]), float(x[_IU]), float(x[_IS])
+    v_dt = u * (1.0 - s) * dt
+    cp = math.cos(pitch)
+    out = x.copy()
+    out[_IX] += v_dt * cp * math.cos(yaw)
+    out[_IY] += v_dt * cp * math.sin(yaw)
+    out[_IZ] += v_dt * math.sin(pitch)
+    out[_IYAW] += float(x[_IWZ]) * dt
+    return out
+
+
+def _jacobian(x: np.ndarray, dt: float) -> np.ndarray:
+    """d(_propagate)/dx at x."""
+    yaw, pitch, u, s = float(x[_IYAW]), float(x[_IPITCH]), float(x[_IU]), float(x[_IS])
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    k = 1.0 - s
+    v_dt = u * k * dt
+    F = np.eye(_N)
+    F[_IX, _IYAW] = -v_dt * cp * sy
+    F[_IX, _IPITCH] = -v_dt * sp * cy
+    F[_IX, _IU] = k * dt * cp * cy
+    F[_IX, _IS] = -u * dt * cp * cy
+    F[_IY, _IYAW] = v_dt * cp * cy
+    F[_IY, _IPITCH] = -v_dt * sp * sy
+    F[_IY, _IU] = k * dt * cp * sy
+    F[_IY, _IS] = -u * dt * cp * sy
+    F[_IZ, _IPITCH] = v_dt * cp
+    F[_IZ, _IU] = k * dt * sp
+    F[_IZ, _IS] = -u * dt * sp
+    F[_IYAW, _IWZ] = dt
+    return F
+
+
+def _finite(name: str, value, t=None) -> float:
+    v = float(value)
+    if not math.isfinite(v):
+        at = "" if t is None else f" at t={t}"
+        raise ValueError(f"PoseTracker: {name}{at} must be finite; got {value}")
+    return v
+
+
+class PoseTracker:
+    """Tracks the rover's pose from tilt, wheel encoders, heading rate and position fixes (EKF).
+
+    ``observe(event)`` = ``predict(event.t)`` then ``update(event)``; events that carry no pose
+    information (vibration, stereo frames) are ignored. Events must come in time order: a time
+    that goes backwards, or the same sensor twice at one time, raises ``ValueError``. ``t_s`` is
+    None until the first event (the filter starts at that time from the initial state).
+    """
+
+    def __init__(self, rover: RoverGeometry, config: PoseConfig | None = None):
+        if not isinstance(rover, RoverGeometry):
+            raise TypeError(f"PoseTracker: rover must be a RoverGeometry; got {type(rover).__name__}")
+        self.rover = rover
+        self.config = PoseConfig() if config is None else config
+        if not isinstance(self.config, PoseConfig):
+            raise TypeError(f"PoseTracker: config must be a PoseConfig; got {type(self.config).__name__}")
+        c = self.config
+        self._r = float(rover.wheel_radius_m)
+        self._n_wheels = len(rover.wheel_names)
+        mean_y = float(np.mean([p[1] for p in rover.wheel_positions_m]))
+        # measurement rows (all linear in the state): (state indices, coefficients, variance)
+        self._tilt_var = c.tilt_sigma_rad**2
+        self._gyro_row = ([_IWZ, _IBG], (1.0, 1.0), c.heading_rate_sigma_rad_s**2)
+        if mean_y == 0.0:  # mean wheel rate = (u - yaw_rate * mean wheel y) / r (skid steer)
+            self._wheel_row = ((_IU,), (1.0 / self._r,), c.wheel_rate_sigma_rad_s**2)
+        else:
+            self._wheel_row = ([_IU, _IWZ], (1.0 / self._r, -mean_y / self._r), c.wheel_rate_sigma_rad_s**2)
+        q = np.zeros(_N)
+        q[[_IX, _IY, _IZ]] = c.position_noise_m**2
+        q[_IYAW] = c.yaw_noise_rad**2
+        q[[_IPITCH, _IROLL]] = c.tilt_noise_rad**2
+        q[_IU] = c.wheel_speed_noise_m_s**2
+        q[_IS] = c.slip_noise**2
+        q[_IWZ] = c.yaw_rate_noise_rad_s**2
+        q[_IBG] = c.gyro_bias_noise_rad_s**2
+        self._q_density = q
+        self._q_dt, self._Q = None, None
+
+        self.ekf = _RoverEKF(dim_x=_N, dim_z=1)
+        x0 = np.zeros(_N)
+        x0[[_IX, _IY, _IZ]] = c.initial_position_m
+        x0[_IYAW] = c.initial_yaw_rad
+        x0[_IS] = c.initial_slip
+        sd = np.zeros(_N)
+        sd[[_IX, _IY, _IZ]] = c.initial_position_std_m
+        sd[_IYAW] = c.initial_yaw_std_rad
+        sd[[_IPITCH, _IROLL]] = c.initial_tilt_std_rad
+        sd[_IU] = c.initial_wheel_speed_std_m_s
+        sd[_IS] = c.initial_slip_std
+        sd[_IWZ] = c.initial_yaw_rate_std_rad_s
+        sd[_IBG] = c.initial_gyro_bias_std_rad_s
+        self.ekf.x = x0
+        self.ekf.P = np.diag(sd**2)
+        self.t_s: float | None = None
+        self._last_t = {k: -math.inf for k in _SENSORS}
+        self.n_updates = {k: 0 for k in _SENSORS}
+        self.n_fixes_rejected = 0
+
+    # -- filterpy names --------------------------------------------------------------------
+    @property
+    def x(self) -> np.ndarray:
+        """State vector (``STATE_NAMES`` order)."""
+        return self.ekf.x
+
+    @property
+    def P(self) -> np.ndarray:
+        """State covariance."""
+        return self.ekf.P
+
+    # -- the cycle -------------------------------------------------------------------------
+    def predict(self, t_s: float) -> None:
+        """Propagate the state and covariance to time ``t_s`` (seconds; never backwards)."""
+        t = _finite("predict time t_s", t_s)
+        if self.t_s is None:
+            self.t_s = t
+            return
+        if t < self.t_s:
+            raise ValueError(f"PoseTracker: time goes backwards: t_s={t!r} is before the filter time {self.t_s!r}")
+        total = t - self.t_s
+        if total == 0.0:
+            return
+        n = max(1, int(math.ceil(total / self.config.max_predict_step_s - 1e-9)))
+        dt = total / n
+        ekf = self.ekf
+        ekf.dt_s = dt
+        dt_q = round(dt, 9)  # Q from dt rounded to 1 ns: cached across steps, a pure function of dt
+        if dt_q != self._q_dt:
+            self._q_dt, self._Q = dt_q, np.diag(self._q_density * dt_q)
+        ekf.Q = self._Q
+        for _ in range(n):
+            ekf.F = _jacobian(ekf.x, dt)
+            ekf.predict()
+        self.t_s = t
+
+    def update(self, event) -> None:
+        """Fuse one measurement taken at the filter's current time (call ``predict(event.t)`` first)."""
+        kind = _kind(event)
+        if kind is None:
+            raise TypeError(
+                f"PoseTracker.update: expected a Tilt, WheelEncoders, HeadingRate or PositionFix event; got {type(event).__name__}"
+            )
+        t = _finite(f"{type(event).__name__}.t", event.t)
+        if self.t_s is None:
+            self.t_s = t
+        if t != self.t_s:
+            raise ValueError(
+                f"PoseTracker: {type(event).__name__} at t={t!r} but the filter is at t={self.t_s!r}; "
+                "call predict(event.t) first (observe does both)"
+            )
+        if t <= self._last_t[kind]:
+            raise ValueError(
+                f"PoseTracker: {type(event).__name__} at t={t!r} repeats or precedes the previous one at t={self._last_t[kind]!r}"
+            )
+        ekf = self.ekf
+        if kind == "tilt":
+            pitch = _finite("Tilt.pitch_rad", event.pitch_rad, t)
+            roll = _finite("Tilt.roll_rad", event.roll_rad, t)
+            ekf.update_scalar(pitch, (_IPITCH,), (1.0,), self._tilt_var)
+            ekf.update_scalar(roll, (_IROLL,), (1.0,), self._tilt_var)
+        elif kind == "heading_rate":
+            ekf.update_scalar(_finite("HeadingRate.yaw_rate_rad_s", event.yaw_rate_rad_s, t), *self._gyro_row)
+        elif kind == "wheel_encoders":
+            omega = event.omega_rad_s
+            if len(omega) != self._n_wheels:
+                raise ValueError(
+                    f"PoseTracker: WheelEncoders at t={t!r} must hold {self._n_wheels} rates "
+                    f"({', '.join(self.rover.wheel_names)}); got {len(omega)}"
+                )
+            mean = sum(_finite("WheelEncoders.omega_rad_s", w, t) for w in omega) / self._n_wheels
+            ekf.update_scalar(mean, *self._wheel_row)
+        else:
+            xyz = [_finite(f"PositionFix.{n}", getattr(event, n), t) for n in ("x_m", "y_m", "z_m")]
+            sigma = _finite("PositionFix.sigma_m", event.sigma_m, t)
+            if sigma <= 0:
+                raise ValueError(f"PoseTracker: PositionFix.sigma_m at t={t!r} must be positive; got {event.sigma_m}")
+            self._last_t[kind] = t
+            if not self.config.use_position_fixes:
+                return
+            var = (self.config.fix_sigma_scale * sigma) ** 2
+            gate = self.config.fix_gate_chi2
+            if gate > 0:
+                y = np.array(xyz) - ekf.x[:3]
+                S = ekf.P[:3, :3] + np.eye(3) * var
+                if float(y @ np.linalg.solve(S, y)) > gate:
+                    self.n_fixes_rejected += 1
+                    return
+            for i, zi in enumerate(xyz):  # independent axes: three scalar updates = one 3-D update
+                ekf.update_scalar(zi, (i,), (1.0,), var)
+        self._last_t[kind] = t
+        self.n_updates[kind] += 1
+
+    def observe(self, event) -> None:
+        """``predict(event.t)`` then ``update(event)``; vibration chunks and stereo frames are ignored."""
+        if isinstance(event, (VibrationChunk, StereoFrame)):
+            return
+        if _kind(event) is None:
+            raise TypeError(f"PoseTracker.observe: not a sensor event: {type(event).__name__}")
+        self.predict(event.t)
+        self.update(event)
+
+
+    # -- results ---------------------------------------------------------------------------
+    def pose(self) -> Pose:
+        """The current estimate with standard deviations."""
+        x, P = self.ekf.x, self.ekf.P
+        u, s = float(x[_IU]), float(x[_IS])
+        g = np.array([1.0 - s, -u])  # d v / d (u, s)
+        idx = [_IU, _IS]
+        var_v = float(g @ P[np.ix_(idx, idx)] @ g)
+        sd = np.sqrt(np.maximum(np.diag(P), 0.0))
+        return Pose(
+            t_s=math.nan if self.t_s is None else float(self.t_s),
+            x_m=float(x[_IX]), y_m=float(x[_IY]), z_m=float(x[_IZ]),
+            roll_rad=float(x[_IROLL]), pitch_rad=float(x[_IPITCH]), yaw_rad=float(x[_IYAW]),
+            speed_m_s=u * (1.0 - s), yaw_rate_rad_s=float(x[_IWZ]), wheel_speed_m_s=u, slip=s,
+            x_std_m=float(sd[_IX]), y_std_m=float(sd[_IY]), z_std_m=float(sd[_IZ]),
+            roll_std_rad=float(sd[_IROLL]), pitch_std_rad=float(sd[_IPITCH]), yaw_std_rad=float(sd[_IYAW]),
+            speed_std_m_s=math.sqrt(max(var_v, 0.0)), slip_std=float(sd[_IS]),
+        )
+
+    def T_world_body(self) -> np.ndarray:
+        """(4, 4) body-to-world transform of the current estimate."""
+        x = self.ekf.x
+        return T_world_body_from_pose(float(x[_IX]), float(x[_IY]), float(x[_IZ]), float(x[_IROLL]),
+                                      float(x[_IPITCH]), float(x[_IYAW]))
+
+    def wheel_contact_world(self, wheel: str | None = None) -> np.ndarray:
+        """World (x, y, z) of a wheel's contact point (default: the vibration wheel's)."""
+        name = self.rover.vibration_wheel if wheel is None else wheel
+        if name not in self.rover.wheel_names:
+            raise ValueError(f"PoseTracker: wheel must be one of {', '.join(self.rover.wheel_names)}; got {name!r}")
+        p = self.rover.wheel_position(name)
+        T = self.T_world_body()
+        return T[:3, :3] @ p + T[:3, 3]
+
+    # -- checkpoints -----------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything needed to continue exactly: JSON-able values plus the arrays ``x`` and ``P``."""
+        return {
+            "kind": "tortoise.pose_tracker",
+            "version": POSE_STATE_VERSION,
+            "rover": self.rover.to_dict(),
+            "config": self.config.to_dict(),
+            "t_s": self.t_s,
+            "x": self.ekf.x.copy(),
+            "P": self.ekf.P.copy(),
+            "last_event_t_s": {k: (None if v == -math.inf else v) for k, v in self._last_t.items()},
+            "n_updates": dict(self.n_updates),
+            "n_fixes_rejected": self.n_fixes_rejected,
+        }
+
+    @classmethod
+    def from_state(cls, state: dict) -> "PoseTracker":
+        """A tracker that continues exactly where the one that wrote ``state`` stopped."""
+        if not isinstance(state, dict) or state.get("kind") != "tortoise.pose_tracker":
+            raise ValueError("pose tracker state: field 'kind' must be 'tortoise.pose_tracker'")
+        if state.get("version") != POSE_STATE_VERSION:
+            raise ValueError(f"pose tracker state: field 'version' must be {POSE_STATE_VERSION}; got {state.get('version')!r}")
+        try:
+            tracker = cls(RoverGeometry.from_dict(state["rover"]), PoseConfig.from_dict(dict(state["config"])))
+            x = np.array(state["x"], dtype=np.float64).reshape(-1)
+            P = np.array(state["P"], dtype=np.float64)
+            last = {k: state["last_event_t_s"][k] for k in _SENSORS}
+            n_updates = {k: int(state["n_updates"][k]) for k in _SENSORS}
+            n_rejected = int(state["n_fixes_rejected"])
+            t_s = state["t_s"]
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"pose tracker state: missing or malformed field {exc}") from None
+        if x.shape != (_N,) or P.shape != (_N, _N) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
+            raise ValueError(f"pose tracker state: fields 'x' and 'P' must be finite, shapes ({_N},) and ({_N}, {_N}); "
+                             f"got {x.shape} and {P.shape}")
+        tracker.ekf.x = x
+        tracker.ekf.P = P
+        tracker.t_s = None if t_s is None else float(t_s)
+        tracker._last_t = {k: (-math.inf if v is None else float(v)) for k, v in last.items()}
+        tracker.n_updates = n_updates
+        tracker.n_fixes_rejected = n_rejected
+        return tracker
+
+
+def _kind(event) -> str | None:
+    if isinstance(event, Tilt):
+        return "tilt"
+    if isinstance(event, WheelEncoders):
+        return "wheel_encoders"
+    if isinstance(event, HeadingRate):
+        return "heading_rate"
+    if isinstance(event, PositionFix):
+        return "position_fix"
+    return None
