@@ -15,7 +15,7 @@ import threading
 
 from replay.allocator import retain_freed_memory
 
-COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench"]
+COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench", "slip"]
 
 
 def build_parser() -> argparse.ArgumentParser:

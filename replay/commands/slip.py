@@ -1,0 +1,158 @@
+"""``tortoise slip``: fit per-terrain slip-vs-slope curves and their risk thresholds; extract samples.
+
+``slip fit CSV`` fits one curve per terrain (Gaussian basis, slip paper eqs. 4-7) and prints the
+Table III thresholds shifted by each terrain's slope MAE (eqs. 8-10); ``slip extract LOG`` writes
+the (terrain, slope, slip) samples the rover measured on a traverse log, for ``slip fit``.
+See ``docs/slip.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import numpy as np
+
+NAME = "slip"
+HELP = "fit slip-vs-slope curves and terrain-dependent slip-risk thresholds; extract measured slip from a log"
+DESCRIPTION = (
+    "Terrain-dependent slip risk (the slip paper): per-terrain slip-vs-slope curves on Gaussian basis "
+    "functions with M and sigma chosen by cross-validation, the common thresholds s = 0.3 / 0.6 moved "
+    "down each curve by the slope-estimation MAE (Table III), and the samples a rover measured on a log."
+)
+
+
+def _mae(text: str):
+    """'terrain=deg' or a bare 'deg' (every terrain)."""
+    name, sep, value = text.rpartition("=")
+    try:
+        v = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected terrain=degrees or degrees; got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"MAE must be a finite number of degrees >= 0; got {text!r}")
+    if sep and not name.strip():
+        raise argparse.ArgumentTypeError(f"expected terrain=degrees; got {text!r}")
+    return (name.strip() if sep else None, v)
+
+
+def _positive(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number; got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number; got {text!r}")
+    return v
+
+
+def add_arguments(parser):
+    from agent.slip import DEFAULT_MAE_DEG
+
+    sub = parser.add_subparsers(dest="slip_command", metavar="ACTION", required=True)
+    fmt = {"formatter_class": argparse.ArgumentDefaultsHelpFormatter}
+
+    p = sub.add_parser("fit", **fmt, help="fit per-terrain curves to a slip CSV and print Table III",
+                       description="Fit one slip-vs-slope curve per terrain of CSV (columns terrain, slope_deg, slip; "
+                       "others ignored) and print each terrain's risk thresholds shifted by its slope MAE.")
+    p.add_argument("csv", metavar="CSV", help="samples: columns terrain, slope_deg (degrees, uphill positive), slip (ratio in [-1, 1])")
+    p.add_argument("--mae", type=_mae, action="append", default=[], metavar="TERRAIN=DEG",
+                   help=f"slope-estimation MAE of a terrain in degrees (repeatable), or a bare DEG for every terrain; "
+                   f"terrains not named get {DEFAULT_MAE_DEG:g}")
+    p.add_argument("--min-samples", type=int, default=10, help="fewest samples a terrain needs for a curve (fewer: skipped, with a note)")
+    p.add_argument("--folds", type=int, default=5, help="cross-validation folds of the M x sigma grid search")
+    p.add_argument("--seed", type=int, default=0, help="seed of the cross-validation folds")
+    p.add_argument("--json", action="store_true", help="print one JSON object (thresholds and curve parameters per terrain)")
+    p.add_argument("--plot", metavar="FILE.png", help="also draw the curves, uncertainty bands and risk bands (Fig. 13)")
+
+    p = sub.add_parser("extract", **fmt, help="write the (terrain, slope, slip) samples measured on a log",
+                       description="Replay a log's sensors through the pose tracker and the slip meter (eq. 11 over "
+                       "windows; slope from the tilt sensor) and write one CSV row per window.")
+    p.add_argument("log", metavar="LOG", help="traverse log folder")
+    p.add_argument("--out", required=True, metavar="CSV", help="CSV to write (t_start_s,t_end_s,terrain,slope_deg,slip,distance_m)")
+    p.add_argument("--vibration-model", metavar="MODEL",
+                   help="label the terrain with this vibration supervisor (tortoise vibration train); default: the log's ground truth")
+    p.add_argument("--threshold", type=float, default=None, help="supervisor confidence gate; None: the model's")
+    p.add_argument("--window-s", type=_positive, default=20.0, help="seconds of driving per slip sample")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+
+def _fit(args) -> int:
+    from agent.slip import SlipPredictor
+    from replay.datasets.slip import read_slip_csv
+    from replay.evaluation.slip import plot_slip_risk, terrain_report, threshold_table
+
+    if args.min_samples < 3 or args.folds < 2:
+        raise ValueError(f"--min-samples must be >= 3 and --folds >= 2; got {args.min_samples}, {args.folds}")
+    samples = read_slip_csv(args.csv)
+    terrains = samples.terrains
+    mae = {}
+    default = None
+    for name, value in args.mae:
+        if name is None:
+            default = value
+        elif name not in terrains:
+            raise ValueError(f"--mae {name}={value:g}: terrain {name!r} is not in {args.csv} (terrains: {', '.join(terrains)})")
+        else:
+            mae[name] = value
+    if default is not None:
+        mae = {t: mae.get(t, default) for t in terrains}
+    counts = {t: int(samples.of(t)[0].size) for t in terrains}
+    skipped = {t: n for t, n in counts.items() if n < args.min_samples}
+    keep = [t for t in terrains if t not in skipped]
+    if not keep:
+        raise ValueError(f"{args.csv}: no terrain has --min-samples {args.min_samples} samples ({counts})")
+    for t, n in skipped.items():
+        print(f"note: terrain {t!r} has {n} sample(s) (< --min-samples {args.min_samples}); no curve", file=sys.stderr)
+    m = ~np.isin(samples.terrain, list(skipped))
+    predictor = SlipPredictor(mae_deg=mae, curve_params={"window": None, "min_samples": args.min_samples,
+                                                         "cv_folds": args.folds, "random_state": args.seed})
+    predictor.fit(samples.terrain[m], samples.slope_deg[m], samples.slip[m])
+    reports = [terrain_report(predictor, samples, t) for t in predictor.terrains_]
+    if args.plot:
+        plot_slip_risk(predictor, samples, args.plot)
+    if args.json:
+        print(json.dumps({"csv": str(args.csv), "terrains": reports, "skipped": skipped,
+                          **({"plot": str(args.plot)} if args.plot else {})}))
+        return 0
+    print(threshold_table(predictor, samples))
+    for r in reports:
+        c = r["curve"]
+        print(f"{r['terrain']}: M = {c['n_basis']}, sigma = {c['sigma_deg']:g} deg, noise std {c['noise_std']:.3f}, "
+              f"slopes {c['slope_range_deg'][0]:.1f} to {c['slope_range_deg'][1]:.1f} deg")
+    if args.plot:
+        print(f"plot: {args.plot}")
+    return 0
+
+
+def _extract(args) -> int:
+    from classifiers.vibration import VibrationClassifier
+    from replay.datasets.slip import measure_log_slip, write_slip_csv
+
+    model = VibrationClassifier.load(args.vibration_model) if args.vibration_model else None
+    samples, info = measure_log_slip(args.log, vibration_model=model, window_s=args.window_s, threshold=args.threshold,
+                                     progress=sys.stderr.isatty())
+    if not samples:
+        raise ValueError(f"{args.log}: no usable slip sample (windows dropped: {info['n_dropped']}); "
+                         "try a shorter --window-s or a lower --threshold")
+    n = write_slip_csv(args.out, samples)
+    info["out"] = str(args.out)
+    by_terrain = {}
+    for s in samples:
+        by_terrain[s.terrain] = by_terrain.get(s.terrain, 0) + 1
+    info["per_terrain"] = dict(sorted(by_terrain.items()))
+    if args.json:
+        print(json.dumps(info))
+        return 0
+    print(f"{n} slip samples from {args.log} ({args.window_s:g} s windows; terrain from the {info['terrain_source']}) -> {args.out}")
+    print("  per terrain: " + ", ".join(f"{k} {v}" for k, v in info["per_terrain"].items()))
+    dropped = info["n_dropped"]
+    print(f"  windows dropped: {dropped['label']} without one confident terrain, {dropped['stopped']} stopped, "
+          f"{dropped['range']} slip outside [-1, 1]")
+    return 0
+
+
+def run(args) -> int:
+    return {"fit": _fit, "extract": _extract}[args.slip_command](args)

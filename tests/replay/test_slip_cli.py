@@ -1,0 +1,83 @@
+"""``tortoise slip fit`` / ``slip extract``: Table III from a CSV, JSON, plot, bad rows; samples from a log."""
+
+import json
+
+import numpy as np
+import pytest
+
+from replay.cli import main
+from replay.sim.slip import SLIP_NOISE_SD, slip_mean
+
+
+def write_csv(path, rows, header="terrain,slope_deg,slip"):
+    path.write_text(header + "\n" + "".join(",".join(str(v) for v in r) + "\n" for r in rows))
+    return path
+
+
+@pytest.fixture(scope="module")
+def sim_csv(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    rows = []
+    for name in ("sand", "rock"):
+        x = rng.uniform(0, 22, 200)
+        s = np.clip(slip_mean(name, x) + rng.normal(0, SLIP_NOISE_SD[name], x.size), -1, 1)
+        rows += [(name, float(a), float(b)) for a, b in zip(x, s)]
+    return write_csv(tmp_path_factory.mktemp("slip") / "samples.csv", rows)
+
+
+def test_fit_prints_table_iii_and_json_matches_truth(sim_csv, capsys, tmp_path):
+    assert main(["slip", "fit", str(sim_csv), "--mae", "sand=0.75", "--mae", "rock=1.15"]) == 0
+    out = capsys.readouterr().out
+    assert "terrain" in out and "medium" in out and "sand" in out and "0.75" in out
+    plot = tmp_path / "fig13.png"
+    assert main(["slip", "fit", str(sim_csv), "--mae", "sand=0.75", "--mae", "rock=1.15", "--json", "--plot", str(plot)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    by = {r["terrain"]: r for r in res["terrains"]}
+    assert set(by) == {"sand", "rock"}
+    # the sand law is linear below its clip: phi = (s - 0.03) / 0.052, shifted by the MAE
+    for key, s in (("low_medium", 0.3), ("medium_high", 0.6)):
+        assert by["sand"][key]["slope_deg"] == pytest.approx((s - 0.03) / 0.052 - 0.75, abs=0.5)
+        assert by["sand"][key]["common_slip"] == s
+    assert by["rock"]["mae_deg"] == 1.15 and by["rock"]["medium_high"]["slip"] < 0.55
+    assert by["sand"]["curve"]["n_basis"] >= 1 and len(by["sand"]["curve"]["weights"]) == by["sand"]["curve"]["n_basis"] + 1
+
+
+def test_fit_is_reproducible(sim_csv, capsys):
+    main(["slip", "fit", str(sim_csv), "--json", "--seed", "3"])
+    a = capsys.readouterr().out
+    main(["slip", "fit", str(sim_csv), "--json", "--seed", "3"])
+    assert capsys.readouterr().out == a
+
+
+@pytest.mark.parametrize("rows, message", [
+    ([("sand", "steep", 0.1)], "line 2: field 'slope_deg' must be a number; got 'steep'"),
+    ([("sand", 1.0, 0.1), ("sand", 2.0, "nan")], "line 3: field 'slip' must be a finite number"),
+    ([("sand", 1.0, 1.5)], "line 2: field 'slip' must be a slip ratio in [-1, 1]; got 1.5"),
+    ([("", 1.0, 0.1)], "line 2: field 'terrain' must be a terrain name"),
+    ([("sand", 1.0)], "line 2: expected 3 fields"),
+])
+def test_bad_rows_give_one_line_naming_the_row(tmp_path, capsys, rows, message):
+    path = write_csv(tmp_path / "bad.csv", rows)
+    assert main(["slip", "fit", str(path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and err.startswith("tortoise: error: ") and message in err and "bad.csv" in err
+
+
+def test_unknown_terrain_in_mae_and_missing_columns(sim_csv, tmp_path, capsys):
+    assert main(["slip", "fit", str(sim_csv), "--mae", "gravel=1.0"]) == 1
+    err = capsys.readouterr().err
+    assert "--mae gravel=1: terrain 'gravel' is not in" in err and "rock, sand" in err
+    path = write_csv(tmp_path / "cols.csv", [("sand", 1.0)], header="terrain,slope_deg")
+    assert main(["slip", "fit", str(path)]) == 1
+    assert "header must have columns terrain,slope_deg,slip; missing slip" in capsys.readouterr().err
+
+
+def test_sparse_terrain_is_skipped_with_a_note(sim_csv, tmp_path, capsys):
+    rows = [r.split(",") for r in sim_csv.read_text().splitlines()[1:]] + [["grass", "1.0", "0.1"]] * 3
+    path = write_csv(tmp_path / "sparse.csv", rows)
+    assert main(["slip", "fit", str(path), "--json", "--mae", "0.5"]) == 0
+    captured = capsys.readouterr()
+    assert "terrain 'grass' has 3 sample(s)" in captured.err
+    res = json.loads(captured.out)
+    assert res["skipped"] == {"grass": 3} and all(r["mae_deg"] == 0.5 for r in res["terrains"])
