@@ -65,11 +65,8 @@ class CameraModel:
     baseline_m: float | None = None  # stereo baseline, when the log carries raw pairs
 
     def __post_init__(self):
-        T = np.array(self.T_body_camera, dtype=float)
-        if T.shape != (4, 4):
-            raise ValueError(f"CameraModel.T_body_camera must be 4x4; got shape {T.shape}")
-        T.setflags(write=False)
-        object.__setattr__(self, "T_body_camera", T)
+        for name, value in _camera_values(vars(self), "CameraModel.").items():
+            object.__setattr__(self, name, value)
 
     @property
     def K(self) -> np.ndarray:
@@ -108,17 +105,15 @@ class CameraModel:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "CameraModel":
-        return cls(
-            width_px=int(d["width_px"]),
-            height_px=int(d["height_px"]),
-            fx_px=float(d["fx_px"]),
-            fy_px=float(d["fy_px"]),
-            cx_px=float(d["cx_px"]),
-            cy_px=float(d["cy_px"]),
-            T_body_camera=np.array(d["T_body_camera"], dtype=float),
-            baseline_m=None if d.get("baseline_m") is None else float(d["baseline_m"]),
-        )
+    def from_dict(cls, d: dict, where: str = "camera.") -> "CameraModel":
+        """From a manifest's ``camera`` object; errors name the field as ``where`` + key."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where.rstrip('.')} must be an object; got {d!r:.60}")
+        for key in ("width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "T_body_camera"):
+            if key not in d:
+                raise ValueError(f"{where}{key} is missing")
+        keys = ("width_px", "height_px", "fx_px", "fy_px", "cx_px", "cy_px", "T_body_camera", "baseline_m")
+        return cls(**_camera_values({k: d.get(k) for k in keys}, where))
 
 
 @dataclass(frozen=True)
@@ -134,12 +129,8 @@ class RoverGeometry:
     height_m: float = 0.90
 
     def __post_init__(self):
-        if len(self.wheel_names) != len(self.wheel_positions_m):
-            raise ValueError("RoverGeometry: one position per wheel name is required")
-        if self.vibration_wheel not in self.wheel_names:
-            raise ValueError(
-                f"RoverGeometry.vibration_wheel {self.vibration_wheel!r} is not one of {self.wheel_names}"
-            )
+        for name, value in _rover_values(vars(self), "RoverGeometry.").items():
+            object.__setattr__(self, name, value)
 
     def wheel_position(self, name: str) -> np.ndarray:
         return np.array(self.wheel_positions_m[self.wheel_names.index(name)], dtype=float)
@@ -156,16 +147,116 @@ class RoverGeometry:
         }
 
     @classmethod
-    def from_dict(cls, d: dict) -> "RoverGeometry":
-        return cls(
-            wheel_radius_m=float(d["wheel_radius_m"]),
-            wheel_names=tuple(d["wheel_names"]),
-            wheel_positions_m=tuple(tuple(float(v) for v in p) for p in d["wheel_positions_m"]),
-            vibration_wheel=str(d["vibration_wheel"]),
-            length_m=float(d.get("length_m", 0.8)),
-            width_m=float(d.get("width_m", 0.5)),
-            height_m=float(d.get("height_m", 0.9)),
-        )
+    def from_dict(cls, d: dict, where: str = "rover.") -> "RoverGeometry":
+        """From a manifest's ``rover`` object; errors name the field as ``where`` + key."""
+        if not isinstance(d, dict):
+            raise ValueError(f"{where.rstrip('.')} must be an object; got {d!r:.60}")
+        for key in ("wheel_radius_m", "wheel_names", "wheel_positions_m", "vibration_wheel"):
+            if key not in d:
+                raise ValueError(f"{where}{key} is missing")
+        values = {k: d[k] for k in ("wheel_radius_m", "wheel_names", "wheel_positions_m", "vibration_wheel")}
+        for key, default in (("length_m", 0.80), ("width_m", 0.50), ("height_m", 0.90)):
+            values[key] = d.get(key, default)
+        return cls(**_rover_values(values, where))
+
+
+# -- validation: one place for both constructors and from_dict ---------------------------------
+_MAX_IMAGE_SIDE_PX = 65535  # what a PNG of the log format can hold in practice (and 16-bit sizes)
+
+
+def _shown(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _real(value, name: str, positive: bool = False) -> float:
+    """A finite real number (not a bool, not a string), as float."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    if ok:
+        try:
+            number = float(value)
+        except OverflowError:
+            ok = False
+        else:
+            ok = np.isfinite(number) and (number > 0 or not positive)
+    if not ok:
+        raise ValueError(f"{name} must be a {'positive ' if positive else ''}finite number; got {_shown(value)}")
+    return number
+
+
+def _camera_values(d: dict, where: str) -> dict:
+    out = {}
+    for key in ("width_px", "height_px"):
+        v = d[key]
+        if (isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer))
+                or not 1 <= v <= _MAX_IMAGE_SIDE_PX):
+            raise ValueError(f"{where}{key} must be an integer from 1 to {_MAX_IMAGE_SIDE_PX}; got {_shown(v)}")
+        out[key] = int(v)
+    out["fx_px"] = _real(d["fx_px"], f"{where}fx_px", positive=True)
+    out["fy_px"] = _real(d["fy_px"], f"{where}fy_px", positive=True)
+    for key, side in (("cx_px", "width_px"), ("cy_px", "height_px")):
+        v = _real(d[key], f"{where}{key}")
+        if not 0 < v < out[side]:
+            raise ValueError(f"{where}{key} must lie inside the image (0 < {key} < {side} = {out[side]}); got {v:g}")
+        out[key] = v
+    out["T_body_camera"] = _rigid_transform(d["T_body_camera"], f"{where}T_body_camera")
+    b = d.get("baseline_m")
+    out["baseline_m"] = None if b is None else _real(b, f"{where}baseline_m", positive=True)
+    return out
+
+
+def _rigid_transform(value, name: str) -> np.ndarray:
+    """A 4x4 rigid transform: finite, rotation part orthonormal with det +1, last row 0 0 0 1."""
+    if isinstance(value, (list, tuple)) and any(
+            isinstance(x, (str, bool)) or not isinstance(x, (int, float, np.number))
+            for row in value for x in (row if isinstance(row, (list, tuple)) else [row])):
+        raise ValueError(f"{name} must be a 4x4 list of numbers; got {_shown(value)}")
+    try:
+        T = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be a 4x4 list of numbers; got {_shown(value)}") from None
+    if T.shape != (4, 4):
+        raise ValueError(f"{name} must be 4x4; got shape {T.shape}")
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f"{name} must hold finite numbers")
+    if not np.allclose(T[3], [0.0, 0.0, 0.0, 1.0], rtol=0.0, atol=1e-9):
+        raise ValueError(f"{name} must have the last row 0 0 0 1 (a rigid transform); got {T[3].tolist()}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), rtol=0.0, atol=1e-6) or np.linalg.det(R) <= 0:
+        raise ValueError(f"{name} must be a rigid transform (its 3x3 part a rotation: orthonormal, "
+                         f"determinant +1); got singular values {np.round(np.linalg.svd(R, compute_uv=False), 6).tolist()} "
+                         f"and determinant {np.linalg.det(R):.6g}")
+    T.setflags(write=False)
+    return T
+
+
+def _rover_values(d: dict, where: str) -> dict:
+    out = {"wheel_radius_m": _real(d["wheel_radius_m"], f"{where}wheel_radius_m", positive=True)}
+    names = d["wheel_names"]
+    if (isinstance(names, (str, bytes)) or not isinstance(names, (list, tuple)) or not names
+            or not all(isinstance(n, str) and n for n in names)):
+        raise ValueError(f"{where}wheel_names must be a non-empty list of non-empty names; got {_shown(names)}")
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if list(names).count(n) > 1})
+        raise ValueError(f"{where}wheel_names must be distinct; {dup} appear more than once")
+    out["wheel_names"] = tuple(names)
+    positions = d["wheel_positions_m"]
+    if not isinstance(positions, (list, tuple)) or len(positions) != len(names):
+        raise ValueError(f"{where}wheel_positions_m must hold one [x, y, z] per wheel name ({len(names)}); "
+                         f"got {_shown(positions)}")
+    rows = []
+    for i, p in enumerate(positions):
+        if not isinstance(p, (list, tuple, np.ndarray)) or len(p) != 3:
+            raise ValueError(f"{where}wheel_positions_m[{i}] must be [x, y, z] in metres; got {_shown(p)}")
+        rows.append(tuple(_real(v, f"{where}wheel_positions_m[{i}]") for v in p))
+    out["wheel_positions_m"] = tuple(rows)
+    wheel = d["vibration_wheel"]
+    if not isinstance(wheel, str) or wheel not in out["wheel_names"]:
+        raise ValueError(f"{where}vibration_wheel must be one of {list(out['wheel_names'])}; got {_shown(wheel)}")
+    out["vibration_wheel"] = wheel
+    for key in ("length_m", "width_m", "height_m"):
+        out[key] = _real(d[key], f"{where}{key}", positive=True)
+    return out
 
 
 TORTOISE = RoverGeometry(

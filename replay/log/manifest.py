@@ -12,7 +12,7 @@ from pathlib import Path
 
 from agent.rover import CameraModel, RoverGeometry
 
-__all__ = ["FORMAT_VERSION", "LogFormatError", "MANIFEST_NAME", "read_manifest", "manifest_dict"]
+__all__ = ["FORMAT_VERSION", "LogFormatError", "MANIFEST_NAME", "read_manifest", "manifest_dict", "path_inside_log"]
 
 FORMAT_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -71,45 +71,86 @@ def _require(d: dict, key: str, kind, where: str, path: Path):
     else:
         ok = isinstance(value, kind)
     if not ok:
-        name = getattr(kind, "__name__", str(kind))
-        raise LogFormatError(f"{path}: field '{where}{key}' must be a {name}; got {value!r}")
+        name = {float: "finite number", int: "integer", str: "string", list: "list", dict: "JSON object"}.get(
+            kind, getattr(kind, "__name__", str(kind)))
+        shown = repr(value)
+        shown = shown if len(shown) <= 60 else shown[:57] + "..."
+        raise LogFormatError(f"{path}: field '{where}{key}' must be a {name}; got {shown}")
     return value
+
+
+def _no_constant(name: str):
+    raise ValueError(f"{name} is not a JSON value (write numbers as numbers; NaN and infinity are not allowed)")
+
+
+def _load_json(path: Path):
+    """Parse ``path`` as JSON: UTF-8 (a byte-order mark is allowed), no NaN/Infinity; too deep is an error."""
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"{path}: byte {exc.start} is not UTF-8 text") from None
+    try:
+        return json.loads(text, parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise LogFormatError(f"{path}: line {exc.lineno}: not valid JSON ({exc.msg})") from None
+    except RecursionError:
+        raise LogFormatError(f"{path}: JSON nested too deep to be a manifest") from None
+    except ValueError as exc:
+        raise LogFormatError(f"{path}: not valid JSON ({exc})") from None
+
+
+def path_inside_log(log_dir: Path, rel, what: str, path: Path) -> Path:
+    """``log_dir / rel`` if ``rel`` is a relative path that stays inside the log (symlinks followed)."""
+    if not isinstance(rel, str) or not rel or "\x00" in rel or "\\" in rel:
+        raise LogFormatError(f"{path}: field '{what}' must be a path relative to the log folder; got {rel!r}")
+    if Path(rel).is_absolute():
+        raise LogFormatError(f"{path}: field '{what}' is the absolute path {rel}; paths must be relative to the log folder")
+    target = log_dir / rel
+    root = log_dir.resolve()
+    resolved = target.resolve()
+    if resolved != root and root not in resolved.parents:
+        raise LogFormatError(
+            f"{path}: field '{what}' names {rel}, which lies outside the log folder (a log must be self-contained)"
+        )
+    return target
 
 
 def read_manifest(log_dir: Path) -> tuple[dict, RoverGeometry, CameraModel]:
     """Read and validate ``manifest.json``; return it with the parsed rover and camera."""
-    path = Path(log_dir) / MANIFEST_NAME
+    log_dir = Path(log_dir)
+    path = log_dir / MANIFEST_NAME
+    if path.exists() and not path.is_file():
+        raise LogFormatError(f"{path}: is not a file")
     if not path.is_file():
         raise LogFormatError(f"{path}: missing (a traverse log folder must hold {MANIFEST_NAME})")
-    try:
-        m = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise LogFormatError(f"{path}: line {exc.lineno}: not valid JSON ({exc.msg})") from exc
+    path_inside_log(log_dir, MANIFEST_NAME, MANIFEST_NAME, path)
+    m = _load_json(path)
     if not isinstance(m, dict):
         raise LogFormatError(f"{path}: must hold a JSON object")
     version = m.get("format_version")
-    if version != FORMAT_VERSION:
+    if version != FORMAT_VERSION or isinstance(version, bool) or not isinstance(version, int):
         raise LogFormatError(
             f"{path}: field 'format_version' is {version!r}; this reader supports {FORMAT_VERSION}"
         )
     rover_d = _require(m, "rover", dict, "", path)
     camera_d = _require(m, "camera", dict, "", path)
     try:
-        rover = RoverGeometry.from_dict(rover_d)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise LogFormatError(f"{path}: field 'rover' is invalid ({exc.__class__.__name__}: {exc})") from exc
+        rover = RoverGeometry.from_dict(rover_d, where="rover.")
+    except ValueError as exc:
+        raise LogFormatError(f"{path}: field {_quote_field(exc)}") from None
     try:
-        camera = CameraModel.from_dict(camera_d)
-    except (KeyError, TypeError, ValueError) as exc:
-        raise LogFormatError(f"{path}: field 'camera' is invalid ({exc.__class__.__name__}: {exc})") from exc
+        camera = CameraModel.from_dict(camera_d, where="camera.")
+    except ValueError as exc:
+        raise LogFormatError(f"{path}: field {_quote_field(exc)}") from None
     vib = _require(m, "vibration", dict, "", path)
     _require(vib, "file", str, "vibration.", path)
+    path_inside_log(log_dir, vib["file"], "vibration.file", path)
     fs = _require(vib, "fs_hz", float, "vibration.", path)
     if fs <= 0:
         raise LogFormatError(f"{path}: field 'vibration.fs_hz' must be positive; got {fs}")
     channels = _require(vib, "channels", list, "vibration.", path)
-    if not channels or not all(isinstance(c, str) for c in channels):
-        raise LogFormatError(f"{path}: field 'vibration.channels' must be a non-empty list of names")
+    if not channels or not all(isinstance(c, str) and c for c in channels) or len(set(channels)) != len(channels):
+        raise LogFormatError(f"{path}: field 'vibration.channels' must be a non-empty list of distinct names; got {channels!r:.60}")
     _require(vib, "t0_s", float, "vibration.", path)
     scale = _require(vib, "scale", float, "vibration.", path)
     if scale <= 0:
@@ -128,4 +169,16 @@ def read_manifest(log_dir: Path) -> tuple[dict, RoverGeometry, CameraModel]:
     _require(m, "provenance", dict, "", path)
     if "stereo" in m:
         _require(m, "stereo", dict, "", path)
+        from agent.stereo import sgbm_params
+
+        try:
+            sgbm_params(m["stereo"])
+        except (TypeError, ValueError) as exc:
+            raise LogFormatError(f"{path}: field 'stereo' is invalid ({exc})") from None
     return m, rover, camera
+
+
+def _quote_field(exc: Exception) -> str:
+    """``camera.fx_px must be ...`` -> ``'camera.fx_px' must be ...``."""
+    name, _, rest = str(exc).partition(" ")
+    return f"'{name}' {rest}"

@@ -10,6 +10,8 @@ from __future__ import annotations
 import csv
 import heapq
 import math
+import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
@@ -19,7 +21,8 @@ import numpy as np
 import soundfile as sf
 
 from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Tilt, VibrationChunk, WheelEncoders
-from replay.log.manifest import LogFormatError, read_manifest
+from replay.log.manifest import LogFormatError, path_inside_log, read_manifest
+from replay.log.png import png_info
 from replay.log.writer import (
     DEPTH_FRAME_COLUMNS, FIX_COLUMNS, GROUND_TRUTH_COLUMNS, STEREO_FRAME_COLUMNS, telemetry_columns,
 )
@@ -47,42 +50,106 @@ class FrameRecord:
     right: str = ""  # the right image of a stereo pair; "" for a depth log
 
 
-def _read_header(path: Path, expected: tuple[str, ...]) -> list[str]:
-    if not path.is_file():
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_INTEGER = re.compile(r"\d+")
+
+
+def _open_text(path: Path):
+    """Open a log's CSV: UTF-8 (a byte-order mark is allowed), any of LF, CRLF, CR line endings."""
+    return open(path, newline="", encoding="utf-8-sig")
+
+
+def _check_file(log_dir: Path, name: str) -> Path:
+    """``log_dir / name``, a regular file inside the log (symlinks followed), or LogFormatError."""
+    path = log_dir / name
+    if not path.exists():
         raise LogFormatError(f"{path}: missing")
-    with open(path, newline="") as f:
-        header = f.readline().strip().split(",")
+    if not path.is_file():
+        raise LogFormatError(f"{path}: is not a file")
+    path_inside_log(log_dir, name, name, path)
+    return path
+
+
+def _read_header(path: Path, expected: tuple[str, ...]) -> list[str]:
+    """Check a CSV's header line, and that the file ends with a line break (else its last row is cut)."""
+    if not path.exists():
+        raise LogFormatError(f"{path}: missing")
+    if not path.is_file():
+        raise LogFormatError(f"{path}: is not a file")
+    try:
+        with _open_text(path) as f:
+            header = f.readline().strip().split(",")
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"{path}: line 1: byte {exc.start} is not UTF-8 text") from None
     if header != list(expected):
-        raise LogFormatError(f"{path}: line 1: header must be {','.join(expected)}; got {','.join(header)}")
+        shown = ",".join(header)
+        shown = shown if len(shown) <= 200 else shown[:197] + "..."
+        raise LogFormatError(f"{path}: line 1: header must be {','.join(expected)}; got {shown}")
+    _check_complete(path)
     return header
+
+
+def _check_complete(path: Path) -> None:
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        size = f.tell()
+        if size:
+            f.seek(size - 1)
+            last = f.read(1)
+    if size and last not in (b"\n", b"\r"):
+        raise LogFormatError(f"{path}: the last line ends without a line break: the file is truncated "
+                             "(every row, the last one too, ends with a line break)")
+
+
+def _rows(path: Path) -> Iterator[tuple[int, list[str]]]:
+    """(line number, fields) of every non-blank row after the header, with one-line errors."""
+    lineno = 1
+    try:
+        with _open_text(path) as f:
+            reader = csv.reader(f, strict=True)
+            next(reader, None)
+            while True:
+                lineno = reader.line_num + 1
+                try:
+                    row = next(reader)
+                except StopIteration:
+                    return
+                if not row or row == [""]:
+                    continue
+                yield reader.line_num, row
+    except csv.Error as exc:
+        raise LogFormatError(f"{path}: line {lineno}: not valid CSV ({exc})") from None
+    except UnicodeDecodeError as exc:
+        raise LogFormatError(f"{path}: near line {lineno}: byte {exc.start} of the block is not UTF-8 text") from None
+
+
+def _number(path: Path, lineno: int, name: str, text: str) -> float:
+    """A decimal number (optional sign, fraction and exponent; spaces around allowed); finite."""
+    t = text.strip()
+    if t.lower().lstrip("+-") in ("nan", "inf", "infinity"):
+        raise LogFormatError(f"{path}: line {lineno}: field '{name}' is {t} (values must be finite numbers)")
+    if not _NUMBER.fullmatch(t):
+        shown = text if len(text) <= 40 else text[:37] + "..."
+        raise LogFormatError(f"{path}: line {lineno}: field '{name}' must be a number; got {shown!r}")
+    v = float(t)
+    if not math.isfinite(v):
+        raise LogFormatError(f"{path}: line {lineno}: field '{name}' is {t} (values must be finite)")
+    return v
 
 
 def _stream_csv(path: Path, columns: tuple[str, ...], int_columns=()) -> Iterator[tuple[int, list[float]]]:
     """Yield (line number, values) from a numeric CSV, checking width, numbers, NaN and time order."""
     last_t = -math.inf
-    with open(path, newline="") as f:
-        reader = csv.reader(f)
-        next(reader, None)
-        for lineno, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            if len(row) != len(columns):
-                raise LogFormatError(f"{path}: line {lineno}: expected {len(columns)} fields ({','.join(columns)}); got {len(row)}")
-            values = []
-            for name, text in zip(columns, row):
-                try:
-                    v = float(text)
-                except ValueError:
-                    raise LogFormatError(f"{path}: line {lineno}: field '{name}' must be a number; got {text!r}") from None
-                if not math.isfinite(v):
-                    raise LogFormatError(f"{path}: line {lineno}: field '{name}' is {text} (values must be finite)")
-                values.append(v)
-            if values[0] < last_t:
-                raise LogFormatError(
-                    f"{path}: line {lineno}: field 't_s' goes backwards ({values[0]} after {last_t})"
-                )
-            last_t = values[0]
-            yield lineno, values
+    for lineno, row in _rows(path):
+        if len(row) != len(columns):
+            raise LogFormatError(f"{path}: line {lineno}: expected {len(columns)} fields ({','.join(columns)}); got {len(row)}")
+        values = [_number(path, lineno, name, text) for name, text in zip(columns, row)]
+        if values[0] < last_t:
+            raise LogFormatError(
+                f"{path}: line {lineno}: field 't_s' goes backwards ({values[0]} after {last_t})"
+            )
+        last_t = values[0]
+        yield lineno, values
 
 
 class TraverseLog:
@@ -103,15 +170,18 @@ class TraverseLog:
         self.n_vibration_samples = int(vib["n_samples"])
         self._check_vibration()
         self._telemetry_columns = telemetry_columns(self.rover)
-        _read_header(self.path / "telemetry.csv", self._telemetry_columns)
-        _read_header(self.path / "fixes.csv", FIX_COLUMNS)
+        _read_header(_check_file(self.path, "telemetry.csv"), self._telemetry_columns)
+        _read_header(_check_file(self.path, "fixes.csv"), FIX_COLUMNS)
         self.frames = self._read_frames()
         self._frames_by_index = {r.index: r for r in self.frames}
         gt = self.path / "ground_truth.csv"
-        self.has_ground_truth = gt.is_file()
+        self.has_ground_truth = gt.exists() or gt.is_symlink()
         self._ground_truth = None
         if self.has_ground_truth:
-            _read_header(gt, GROUND_TRUTH_COLUMNS)
+            _read_header(_check_file(self.path, "ground_truth.csv"), GROUND_TRUTH_COLUMNS)
+        tm = self.path / "ground_truth" / "terrain_map.npz"
+        if tm.exists() or tm.is_symlink():
+            _check_file(self.path, "ground_truth/terrain_map.npz")
 
     @classmethod
     def open(cls, path) -> "TraverseLog":
@@ -126,12 +196,16 @@ class TraverseLog:
         p = self._vib_path
         if self.n_vibration_samples == 0 and not p.exists():
             return  # a log without vibration (vision-only import)
-        if not p.is_file():
+        if not p.exists():
             raise LogFormatError(f"{p}: missing (named by manifest.json field 'vibration.file')")
+        if not p.is_file():
+            raise LogFormatError(f"{p}: is not a file (named by manifest.json field 'vibration.file')")
         try:
             info = sf.info(str(p))
         except (sf.LibsndfileError, RuntimeError) as exc:
-            raise LogFormatError(f"{p}: not a readable FLAC file ({exc})") from exc
+            raise LogFormatError(f"{p}: not a readable FLAC file ({_sf_message(exc)})") from None
+        if info.format != "FLAC":
+            raise LogFormatError(f"{p}: is a {info.format} file; the log format stores vibration as FLAC")
         if info.samplerate != int(round(self.vibration_fs_hz)):
             raise LogFormatError(
                 f"{p}: sample rate is {info.samplerate} Hz; manifest.json field 'vibration.fs_hz' says {self.vibration_fs_hz:g}"
@@ -150,7 +224,7 @@ class TraverseLog:
                     f.seek(max(info.frames - 4096, 0))
                     tail = f.read(4096, dtype="float32", always_2d=True)
             except (sf.LibsndfileError, RuntimeError) as exc:
-                raise LogFormatError(f"{p}: cannot be read to its end ({exc}); the file is truncated or corrupt") from exc
+                raise LogFormatError(f"{p}: cannot be read to its end ({_sf_message(exc)}); the file is truncated or corrupt") from None
             if tail.shape[0] != min(4096, info.frames):
                 raise LogFormatError(f"{p}: ends early ({tail.shape[0]} of the last {min(4096, info.frames)} samples read); truncated")
 
@@ -173,9 +247,15 @@ class TraverseLog:
         i0, i1 = max(int(i0), 0), min(int(i1), self.n_vibration_samples)
         if i1 <= i0:
             return np.zeros((0, len(self.vibration_channels)), np.float32)
-        with sf.SoundFile(str(self._vib_path)) as f:
-            f.seek(i0)
-            x = f.read(i1 - i0, dtype="float32", always_2d=True)
+        try:
+            with sf.SoundFile(str(self._vib_path)) as f:
+                f.seek(i0)
+                x = f.read(i1 - i0, dtype="float32", always_2d=True)
+        except (sf.LibsndfileError, RuntimeError) as exc:
+            raise LogFormatError(f"{self._vib_path}: read failed between samples {i0} and {i1} ({_sf_message(exc)}); "
+                                 "the file is corrupt") from None
+        if x.shape[0] != i1 - i0:
+            raise LogFormatError(f"{self._vib_path}: ends at sample {i0 + x.shape[0]}; expected {i1} (truncated or corrupt)")
         return x * np.float32(self._vib_scale)
 
     def _vibration_events(self, chunk_s: float, start_s, end_s) -> Iterator[VibrationChunk]:
@@ -186,15 +266,19 @@ class TraverseLog:
         scale = np.float32(self._vib_scale)
         if i_end <= i0:
             return
-        with sf.SoundFile(str(self._vib_path)) as f:
+        try:
+            f = sf.SoundFile(str(self._vib_path))
             f.seek(i0)
+        except (sf.LibsndfileError, RuntimeError) as exc:
+            raise LogFormatError(f"{self._vib_path}: read failed at sample {i0} ({_sf_message(exc)})") from None
+        with f:
             i = i0
             while i < i_end:
                 n = min(n_chunk, i_end - i)
                 try:
                     x = f.read(n, dtype="float32", always_2d=True)
                 except (sf.LibsndfileError, RuntimeError) as exc:
-                    raise LogFormatError(f"{self._vib_path}: read failed at sample {i} ({exc})") from exc
+                    raise LogFormatError(f"{self._vib_path}: read failed at sample {i} ({_sf_message(exc)})") from None
                 if x.shape[0] == 0:
                     raise LogFormatError(f"{self._vib_path}: ends at sample {i}; expected {i_end}")
                 if not np.all(np.isfinite(x)):
@@ -220,11 +304,12 @@ class TraverseLog:
 
     # -- frames ----------------------------------------------------------------------------
     def _read_frames(self) -> list[FrameRecord]:
-        path = self.path / "frames.csv"
-        if not path.is_file():
-            raise LogFormatError(f"{path}: missing")
-        with open(path, newline="") as f:
-            header = f.readline().strip().split(",")
+        path = _check_file(self.path, "frames.csv")
+        try:
+            with _open_text(path) as f:
+                header = f.readline().strip().split(",")
+        except UnicodeDecodeError as exc:
+            raise LogFormatError(f"{path}: line 1: byte {exc.start} is not UTF-8 text") from None
         if header == list(DEPTH_FRAME_COLUMNS):
             self.is_stereo = False
         elif header == list(STEREO_FRAME_COLUMNS):
@@ -232,41 +317,77 @@ class TraverseLog:
             if self.camera.baseline_m is None:
                 raise LogFormatError(f"{self.path / 'manifest.json'}: field 'camera.baseline_m' is needed for stereo-pair frames")
         else:
+            shown = ",".join(header)
+            shown = shown if len(shown) <= 200 else shown[:197] + "..."
             raise LogFormatError(
                 f"{path}: line 1: header must be {','.join(DEPTH_FRAME_COLUMNS)} or {','.join(STEREO_FRAME_COLUMNS)}; "
-                f"got {','.join(header)}"
+                f"got {shown}"
             )
+        _check_complete(path)
         records, seen, last_t = [], set(), -math.inf
-        with open(path, newline="") as f:
-            reader = csv.reader(f)
-            next(reader)
-            for lineno, row in enumerate(reader, start=2):
-                if not row:
-                    continue
-                if len(row) != 5:
-                    raise LogFormatError(f"{path}: line {lineno}: expected 5 fields ({','.join(header)}); got {len(row)}")
-                try:
-                    index, t = int(row[0]), float(row[1])
-                except ValueError:
-                    raise LogFormatError(f"{path}: line {lineno}: fields 'index' and 't_s' must be numbers; got {row[:2]}") from None
-                if not math.isfinite(t):
-                    raise LogFormatError(f"{path}: line {lineno}: field 't_s' is {row[1]} (must be finite)")
-                if t < last_t:
-                    raise LogFormatError(f"{path}: line {lineno}: field 't_s' goes backwards ({t} after {last_t})")
-                if index in seen:
-                    raise LogFormatError(f"{path}: line {lineno}: frame index {index} appears twice")
-                for name, rel in zip(header[2:], row[2:]):
-                    if rel and not (self.path / rel).is_file():
-                        raise LogFormatError(f"{path}: line {lineno}: field '{name}' names {rel}, which is missing")
-                    if not rel and name != "labels":
+        for lineno, row in _rows(path):
+            if len(row) != 5:
+                raise LogFormatError(f"{path}: line {lineno}: expected 5 fields ({','.join(header)}); got {len(row)}")
+            if not _INTEGER.fullmatch(row[0].strip()):
+                raise LogFormatError(f"{path}: line {lineno}: field 'index' must be a non-negative integer; got {row[0][:40]!r}")
+            index = int(row[0])
+            t = _number(path, lineno, "t_s", row[1])
+            if t < last_t:
+                raise LogFormatError(f"{path}: line {lineno}: field 't_s' goes backwards ({t} after {last_t})")
+            if index in seen:
+                raise LogFormatError(f"{path}: line {lineno}: frame index {index} appears twice")
+            rels = []
+            for name, rel in zip(header[2:], row[2:]):
+                rel = rel.strip()
+                if not rel:
+                    if name != "labels":
                         raise LogFormatError(f"{path}: line {lineno}: field '{name}' is empty")
-                seen.add(index)
-                last_t = t
-                if self.is_stereo:
-                    records.append(FrameRecord(index, t, row[2], "", row[4], right=row[3]))
-                else:
-                    records.append(FrameRecord(index, t, row[2], row[3], row[4]))
+                    rels.append("")
+                    continue
+                self._check_frame_file(path, lineno, name, rel)
+                rels.append(rel)
+            seen.add(index)
+            last_t = t
+            if self.is_stereo:
+                records.append(FrameRecord(index, t, rels[0], "", rels[2], right=rels[1]))
+            else:
+                records.append(FrameRecord(index, t, rels[0], rels[1], rels[2]))
         return records
+
+    # what each column's PNG must hold: (bit depth, allowed colour types, description)
+    _PNG_KINDS = {
+        "colour": (8, (2, 6), "an 8-bit RGB(A) colour image"),
+        "left": (8, (2, 6), "an 8-bit RGB(A) colour image"),
+        "right": (8, (2, 6), "an 8-bit RGB(A) colour image"),
+        "depth": (16, (0,), "a single-channel 16-bit depth image in millimetres"),
+        "labels": (8, (0,), "a single-channel 8-bit class-index image"),
+    }
+
+    def _check_frame_file(self, table: Path, lineno: int, name: str, rel: str) -> None:
+        """A frame file must be a relative path inside the log, a file, and a PNG of its column's kind and size."""
+        where = f"{table}: line {lineno}: field '{name}'"
+        if "\\" in rel or "\x00" in rel:
+            raise LogFormatError(f"{where} must be a path relative to the log folder with '/' separators; got {rel!r}")
+        if Path(rel).is_absolute():
+            raise LogFormatError(f"{where} is the absolute path {rel}; frame paths must be relative to the log folder")
+        target = self.path / rel
+        resolved, root = target.resolve(), self.path.resolve()
+        if root not in resolved.parents:
+            raise LogFormatError(f"{where} names {rel}, which lies outside the log folder (a log must be self-contained)")
+        if not target.exists():
+            raise LogFormatError(f"{where} names {rel}, which is missing")
+        if not target.is_file():
+            raise LogFormatError(f"{where} names {rel}, which is not a file")
+        try:
+            info = png_info(target)
+        except ValueError as exc:
+            raise LogFormatError(f"{exc} (named by {table.name} line {lineno}, field '{name}')") from None
+        depth, types, what = self._PNG_KINDS[name]
+        if info.bit_depth != depth or info.colour_type not in types:
+            raise LogFormatError(f"{target}: is a {info.describe()} PNG; the '{name}' field must name {what}")
+        if (info.width_px, info.height_px) != (self.camera.width_px, self.camera.height_px):
+            raise LogFormatError(f"{target}: is {info.width_px}x{info.height_px}; the manifest camera is "
+                                 f"{self.camera.width_px}x{self.camera.height_px}")
 
     def _record(self, index: int) -> FrameRecord:
         try:
@@ -276,9 +397,12 @@ class TraverseLog:
 
     def _read_png(self, rel: str, flags, what: str) -> np.ndarray:
         path = self.path / rel
-        image = cv2.imread(str(path), flags)
+        try:
+            image = cv2.imread(str(path), flags)
+        except cv2.error as exc:
+            raise LogFormatError(f"{path}: not a readable PNG ({what}: {str(exc).strip().splitlines()[-1]})") from None
         if image is None:
-            raise LogFormatError(f"{path}: not a readable PNG ({what})")
+            raise LogFormatError(f"{path}: not a readable PNG ({what}; truncated or corrupt)")
         want = (self.camera.height_px, self.camera.width_px)
         if image.shape[:2] != want:
             raise LogFormatError(
@@ -388,12 +512,44 @@ class TraverseLog:
     def terrain_map(self) -> dict | None:
         """The ground-truth terrain class map and heightmap, or None when the log has none."""
         path = self.path / "ground_truth" / "terrain_map.npz"
-        if not path.is_file():
+        if not (path.exists() or path.is_symlink()):
             return None
+        path = _check_file(self.path, "ground_truth/terrain_map.npz")
+        if not zipfile.is_zipfile(path):
+            raise LogFormatError(f"{path}: not an npz archive (empty, truncated, or another kind of file)")
+        keys = ("class_map", "height_m", "origin_xy_m", "resolution_m")
         try:
             with np.load(path, allow_pickle=False) as z:
-                out = {k: z[k] for k in ("class_map", "height_m", "origin_xy_m", "resolution_m")}
-        except (KeyError, ValueError, OSError) as exc:
-            raise LogFormatError(f"{path}: not a valid terrain map ({exc})") from exc
-        out["resolution_m"] = float(out["resolution_m"])
+                missing = [k for k in keys if k not in z.files]
+                if missing:
+                    raise LogFormatError(f"{path}: array(s) {missing} missing; a terrain map holds {list(keys)}")
+                out = {k: z[k] for k in keys}
+        except LogFormatError:
+            raise
+        except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+            raise LogFormatError(f"{path}: not a valid terrain map ({exc.__class__.__name__}: {exc})") from None
+        cm, hm = out["class_map"], out["height_m"]
+        if cm.dtype != np.uint8 or cm.ndim != 2 or cm.size == 0:
+            raise LogFormatError(f"{path}: 'class_map' must be a non-empty 2-D uint8 array; got {cm.dtype} {cm.shape}")
+        if hm.shape != cm.shape or hm.dtype.kind != "f":
+            raise LogFormatError(f"{path}: 'height_m' must be a float array of the class map's shape {cm.shape}; "
+                                 f"got {hm.dtype} {hm.shape}")
+        if not np.all(np.isfinite(hm)):
+            raise LogFormatError(f"{path}: 'height_m' must be finite everywhere")
+        k = len(self.terrain_names)
+        bad = (cm != 255) & (cm >= k)
+        if bad.any():
+            raise LogFormatError(f"{path}: 'class_map' holds class {int(cm[bad][0])}; manifest terrain_names has {k} "
+                                 "classes (255 = unknown)")
+        origin, res = out["origin_xy_m"], out["resolution_m"]
+        if origin.shape != (2,) or origin.dtype.kind not in "fiu" or not np.all(np.isfinite(origin)):
+            raise LogFormatError(f"{path}: 'origin_xy_m' must be 2 finite numbers; got {origin.dtype} {origin.shape}")
+        if res.shape != () or res.dtype.kind not in "fiu" or not (np.isfinite(res) and res > 0):
+            raise LogFormatError(f"{path}: 'resolution_m' must be one positive number; got {res!r}")
+        out["resolution_m"] = float(res)
         return out
+
+
+def _sf_message(exc: Exception) -> str:
+    """libsndfile's message without the Python wrapper's repetition."""
+    return str(getattr(exc, "error_string", None) or exc).strip()
