@@ -23,7 +23,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from classifiers.images import UNIT_SCALE, gray_intensity, to_unit_float32
 from classifiers.jit import jit
+from classifiers.patch_context import local_mean_std
 
 __all__ = ["COLOUR_FEATURE_NAMES", "INTENSITY_FEATURE_NAMES", "hsv_features", "intensity_features", "is_grayscale"]
 
@@ -37,21 +39,6 @@ def _check_rgb(image_rgb: np.ndarray, name: str = "image_rgb") -> np.ndarray:
     return image_rgb
 
 
-_UNIT_SCALE = {np.dtype(np.uint8): np.float32(1.0 / 255.0), np.dtype(np.uint16): np.float32(1.0 / 65535.0)}
-"""The float32 factor that takes each integer dtype's full scale to 1."""
-
-
-def _to_unit_float32(image: np.ndarray) -> np.ndarray:
-    scale = _UNIT_SCALE.get(image.dtype)
-    if scale is not None:
-        out = image.astype(np.float32)
-        out *= scale  # in place: one array
-        return out
-    if np.issubdtype(image.dtype, np.floating):
-        return np.ascontiguousarray(image, dtype=np.float32)
-    raise ValueError(f"image dtype must be uint8, uint16 or float in [0, 1]; got {image.dtype}")
-
-
 _FLT_EPSILON = np.float32(np.finfo(np.float32).eps)
 _DEG_TO_RAD = np.float32(np.pi / 180.0)
 _OPENCV_VECTOR_MIN_WIDTH = 16  # narrower rows take OpenCV's scalar formula (see module docstring)
@@ -60,7 +47,7 @@ _OPENCV_VECTOR_MIN_WIDTH = 16  # narrower rows take OpenCV's scalar formula (see
 @jit
 def _hue_saturation_value(rgb, scale, out):
     """out[1] = hue in radians, out[2] = s, out[3] = v from ``rgb`` (H, 3 W) interleaved rows of
-    integers or float32 times ``scale`` (float32, the same product as ``_to_unit_float32``); the
+    integers or float32 times ``scale`` (float32, the same product as ``to_unit_float32``); the
     float32 operations of OpenCV's RGB2HSV vector code (module docstring)."""
     height, width = out.shape[1], out.shape[2]
     eps = _FLT_EPSILON
@@ -99,16 +86,16 @@ def hsv_features(image_rgb: np.ndarray) -> np.ndarray:
     height, width = image_rgb.shape[:2]
     out = np.empty((4, height, width), dtype=np.float32)  # feature-major, see below
     if width < _OPENCV_VECTOR_MIN_WIDTH:
-        hsv = cv2.cvtColor(_to_unit_float32(image_rgb), cv2.COLOR_RGB2HSV)  # h in degrees
+        hsv = cv2.cvtColor(to_unit_float32(image_rgb), cv2.COLOR_RGB2HSV)  # h in degrees
         np.multiply(hsv[..., 0], _DEG_TO_RAD, out=out[1])
         out[2] = hsv[..., 1]
         out[3] = hsv[..., 2]
     else:
-        scale = _UNIT_SCALE.get(image_rgb.dtype)
+        scale = UNIT_SCALE.get(image_rgb.dtype)
         if scale is not None:
             rgb = np.ascontiguousarray(image_rgb)
         else:
-            rgb, scale = _to_unit_float32(image_rgb), np.float32(1.0)  # raises for other dtypes
+            rgb, scale = to_unit_float32(image_rgb), np.float32(1.0)  # raises for other dtypes
         _hue_saturation_value(rgb.reshape(height, 3 * width), scale, out)
     np.sin(out[1], out=out[0])  # hue in the cos slot, overwritten last
     np.cos(out[1], out=out[1])
@@ -129,14 +116,11 @@ def intensity_features(image, window_px=15) -> np.ndarray:
 
     For grayscale images, where the colour mode is unavailable, brightness and its local
     contrast are still informative (sand is brighter and smoother than bedrock on most NAVCAM
-    frames). ``g`` is the intensity of :func:`classifiers.texture.gray_intensity` in [0, 1];
+    frames). ``g`` is the intensity of :func:`classifiers.images.gray_intensity` in [0, 1];
     ``window_px`` is one side length or a sequence of m of them; mean and standard deviation
     are over that square centred on the pixel
     (:func:`classifiers.patch_context.local_mean_std`, reflect-101 at the border).
     """
-    from classifiers.patch_context import local_mean_std
-    from classifiers.texture import gray_intensity
-
     windows = (window_px,) if np.isscalar(window_px) else tuple(window_px)
     if not windows or any(int(w) != w or w < 1 for w in windows):
         raise ValueError(f"window_px must be positive integers; got {window_px}")

@@ -23,7 +23,7 @@ vertical and diagonal coefficient magnitudes averaged over windows of 7, 9 and 1
 Feature order: ``[H2, V2, D2, H4, V4, D4, H8, V8, D8]``.
 
 How it is computed: ``g / 2`` extended by reflection once for all scales (8-bit images: from a
-256-entry table of the same float32 products as :func:`gray_intensity`), then one compiled pass
+256-entry table of the same float32 products as :func:`classifiers.images.gray_intensity`), then one compiled pass
 per scale, row by row, keeping only a few rows in cache (no per-scale padded copies, no
 full-size block-mean or magnitude images): block sums of ``g / 2`` by
 running sums down the columns and pair sums along the rows, the block means rounded to float32
@@ -44,10 +44,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from classifiers.colour import _to_unit_float32
+from classifiers.images import gray_intensity, to_unit_float32
 from classifiers.jit import jit
 
-__all__ = ["DEFAULT_SCALES_PX", "DEFAULT_WINDOWS_PX", "texture_feature_names", "gray_intensity", "haar_features"]
+__all__ = ["DEFAULT_SCALES_PX", "DEFAULT_WINDOWS_PX", "texture_feature_names", "haar_features"]
 
 DEFAULT_SCALES_PX = (2, 4, 8)
 DEFAULT_WINDOWS_PX = (7, 9, 11)
@@ -57,22 +57,7 @@ def texture_feature_names(scales_px=DEFAULT_SCALES_PX) -> tuple[str, ...]:
     return tuple(f"haar_{d}{s}" for s in scales_px for d in ("h", "v", "d"))
 
 
-def gray_intensity(image: np.ndarray) -> np.ndarray:
-    """(H, W) float32 intensity in [0, 1] from an (H, W, 3) RGB or (H, W) gray image."""
-    image = np.asarray(image)
-    if image.ndim == 3 and image.shape[2] == 3:
-        if image.dtype == np.uint8:  # 8-bit gray levels first (OpenCV's rounding), then scaled
-            return _to_unit_float32(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY))
-        return cv2.cvtColor(_to_unit_float32(image), cv2.COLOR_RGB2GRAY)  # uint16 or float; other dtypes raise
-    if image.ndim == 2 and (image.dtype in (np.uint8, np.uint16) or np.issubdtype(image.dtype, np.floating)):
-        return _to_unit_float32(image)
-    raise ValueError(
-        f"image must be (H, W) gray or (H, W, 3) RGB of dtype uint8, uint16 or float; "
-        f"got shape {image.shape} dtype {image.dtype}"
-    )
-
-
-_HALF_OF_8_BIT = _to_unit_float32(np.arange(256, dtype=np.uint8)) * np.float32(0.5)  # g / 2 of each level
+_HALF_OF_8_BIT = to_unit_float32(np.arange(256, dtype=np.uint8)) * np.float32(0.5)  # g / 2 of each level
 
 
 @jit

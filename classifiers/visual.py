@@ -35,13 +35,14 @@ import numpy as np
 from classifiers.colour import hsv_features, intensity_features
 from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods, sum_log_likelihoods
 from classifiers.geometry import patch_geometry_features
+from classifiers.images import gray_intensity
 from classifiers.patch_context import (context_statistics, lbp_n_codes, lbp_patch_histograms, patch_adjacency,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import load_state, save_state
 from classifiers.pixel_svm import PixelSVM, compilable
 from classifiers.svm import LibsvmClassifier, NotFittedError
-from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, gray_intensity, haar_features
+from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
 
 __all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "check_feature_params",
            "mode_dimension", "patch_texture_features", "pixel_features"]

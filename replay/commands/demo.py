@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 from classifiers.persistence import atomic_path
-from replay.commands.simulate import _size
 
 NAME = "demo"
 HELP = "simulate three traverses, train and test the vibration and visual classifiers, write a report"
@@ -76,6 +75,7 @@ def _frames_spec(indices) -> str:
 
 def run(args) -> int:
     from replay.log.reader import TraverseLog
+    from replay.sim.image_size import parse_image_size
 
     if not 0.0 < args.manual_fraction < 1.0:
         raise ValueError(f"--manual-fraction must be between 0 and 1; got {args.manual_fraction}")
@@ -90,7 +90,7 @@ def run(args) -> int:
     for name, (terrains, lighting, seed) in logs.items():
         paths[name] = out / "logs" / name
         wanted = {"seed": seed, "length_m": float(args.length_m), "terrains": terrains.split(","),
-                  "lighting": lighting, "image_size": list(_size(args.image_size))}
+                  "lighting": lighting, "image_size": list(parse_image_size(args.image_size))}
         if paths[name].exists() and not args.overwrite and _made_as(TraverseLog.open(paths[name]), wanted):
             print(f"reusing {paths[name]}, simulated with the same settings (--overwrite simulates it again)",
                   file=sys.stderr)

@@ -23,14 +23,6 @@ DESCRIPTION = (
 )
 
 
-def _size(text: str):
-    try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise ValueError(f"--image-size must look like 640x480; got {text!r}") from None
-    return w, h
-
-
 def add_arguments(parser):
     parser.add_argument("--out", required=True, help="output folder (one log, or one sub-folder per log for --preset)")
     parser.add_argument("--preset", choices=["wingaersheek"], help="write a named series of logs instead of one")
@@ -46,6 +38,13 @@ def add_arguments(parser):
     parser.add_argument("--length-scale", type=float, default=1.0,
                         help="shorten every path of --preset by this factor (for quick trials)")
     parser.add_argument("--image-size", default="640x480", help="camera image size WIDTHxHEIGHT")
+    parser.add_argument("--camera", choices=["auto", "fixed"], default="auto",
+                        help="camera processing: auto (auto exposure + grey-world auto white balance, as a real "
+                             "rover camera) or fixed (the sky's nominal exposure and a fixed 5500 K balance)")
+    parser.add_argument("--auto-exposure", choices=["on", "off"], default=None,
+                        help="switch the auto exposure alone (default: as --camera says)")
+    parser.add_argument("--auto-white-balance", choices=["on", "off"], default=None,
+                        help="switch the auto white balance alone (default: as --camera says)")
     parser.add_argument("--frame-period-s", type=float, default=2.0, help="seconds between stereo frames")
     parser.add_argument("--speed-m-s", type=float, default=0.03, help="commanded rover speed (m/s)")
     parser.add_argument("--vibration-hz", type=float, default=44100.0, help="vibration sampling rate (Hz)")
@@ -65,6 +64,7 @@ def _summary(path: Path) -> dict:
         "terrains": prov["parameters"]["terrains"],
         "path_kind": prov["parameters"].get("path", {}).get("kind", "straight"),
         "lighting": prov["parameters"]["lighting"]["name"],
+        "camera": prov["parameters"].get("camera_response", {}).get("mode", "fixed"),
         "seed": prov["seed"],
         "duration_s": round(s["duration_s"], 2),
         "frames": s["n_frames"],
@@ -75,10 +75,17 @@ def _summary(path: Path) -> dict:
 
 def run(args) -> int:
     from replay.sim import simulate_preset, simulate_traverse
+    from replay.sim.image_size import parse_image_size
 
-    size = _size(args.image_size)
+    from replay.sim.camera import camera_response
+
+    size = parse_image_size(args.image_size)
+    onoff = lambda v: None if v is None else v == "on"  # noqa: E731
+    response = camera_response(args.camera, auto_exposure=onoff(args.auto_exposure),
+                               auto_white_balance=onoff(args.auto_white_balance))
     common = dict(image_size=size, frame_period_s=args.frame_period_s, speed_m_s=args.speed_m_s,
-                  vibration_fs_hz=args.vibration_hz, overwrite=args.overwrite, progress=not args.json)
+                  vibration_fs_hz=args.vibration_hz, overwrite=args.overwrite, progress=not args.json,
+                  camera=response)
     out = Path(args.out)
     if args.preset:
         if args.path:
@@ -94,6 +101,6 @@ def run(args) -> int:
     print(f"wrote {len(rows)} log{'s' if len(rows) != 1 else ''}:")
     for r in rows:
         fr = ", ".join(f"{k} {100 * v:.0f}%" for k, v in r["terrain_fraction"].items() if v > 0)
-        print(f"  {r['path']}: {r['length_m']:.1f} m {r['path_kind']}, {r['lighting']}, {r['duration_s']:.0f} s, "
+        print(f"  {r['path']}: {r['length_m']:.1f} m {r['path_kind']}, {r['lighting']}, camera {r['camera']}, {r['duration_s']:.0f} s, "
               f"{r['frames']} frames, {r['vibration_samples']} vibration samples; under the wheel: {fr}")
     return 0

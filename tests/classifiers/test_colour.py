@@ -45,9 +45,9 @@ def _opencv_hsv_features(image_rgb):
     """The features written with OpenCV's conversion (the formulation the compiled pass replaced)."""
     import cv2
 
-    from classifiers.colour import _to_unit_float32
+    from classifiers.images import to_unit_float32
 
-    hsv = cv2.cvtColor(_to_unit_float32(image_rgb), cv2.COLOR_RGB2HSV)
+    hsv = cv2.cvtColor(to_unit_float32(image_rgb), cv2.COLOR_RGB2HSV)
     h_rad = hsv[..., 0] * np.float32(np.pi / 180.0)
     return np.stack([np.sin(h_rad), np.cos(h_rad), hsv[..., 1], hsv[..., 2]], axis=-1)
 

@@ -125,7 +125,7 @@ def test_features_equal_a_per_patch_reference_far_from_the_origin(offset):
 
 
 def test_jacobi_smallest_eigenpairs_match_lapack():
-    from classifiers.geometry import _smallest_eigenpairs
+    from classifiers.geometry_kernels import _smallest_eigenpairs
 
     rng = np.random.default_rng(11)
     R = np.linalg.qr(rng.normal(size=(500, 3, 3)))[0]

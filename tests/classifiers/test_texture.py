@@ -100,7 +100,7 @@ def _opencv_float32_features(image, scales_px, windows_px):
     filters for the block means and the windows, the magnitudes in float32 numpy."""
     import cv2
 
-    from classifiers.texture import gray_intensity
+    from classifiers.images import gray_intensity
 
     g_half = gray_intensity(image) * np.float32(0.5)
     H, W = g_half.shape
