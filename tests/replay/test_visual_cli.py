@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from replay.cli import main
+from classifiers.visual import VisualClassifier
 
 
 CLASSES = "sand,rock"
@@ -81,7 +82,7 @@ def test_bad_inputs_print_one_line(folders, capsys):
     assert code == 1 and "depth" in capsys.readouterr().err
 
 
-def test_grayscale_images_default_to_texture_and_intensity(tmp_path, capsys):
+def test_grayscale_images_default_to_the_gray_no_depth_preset(tmp_path, capsys):
     images, labels = tmp_path / "images", tmp_path / "labels"
     images.mkdir()
     labels.mkdir()
@@ -89,9 +90,20 @@ def test_grayscale_images_default_to_texture_and_intensity(tmp_path, capsys):
         img, lab = make_image(i)
         cv2.imwrite(str(images / f"g{i}.jpg"), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
         cv2.imwrite(str(labels / f"g{i}.png"), lab)
+    # the plain command picks the settings validated for grayscale images without depth
     assert main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
                  "--patch-px", "16", "--samples-per-class", "30", "--out", str(tmp_path / "m.pkl")]) == 0
+    out = capsys.readouterr().out
+    assert "trained modes patch_texture " in out and "preset gray-no-depth" in out
+    model = VisualClassifier.load(tmp_path / "m.pkl")
+    assert model.feature_params["lbp_radii_px"] == (1, 2, 3) and model.feature_params["context_px"] == 128
+    assert model.class_prior_ is not None  # the training frequencies
+    # the paper's settings on request: texture and intensity on grayscale images, uniform prior
+    assert main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
+                 "--preset", "paper", "--patch-px", "16", "--samples-per-class", "30",
+                 "--out", str(tmp_path / "p.pkl")]) == 0
     assert "texture, intensity" in capsys.readouterr().out
+    assert VisualClassifier.load(tmp_path / "p.pkl").class_prior_ is None
     code = main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
                  "--modes", "colour,texture", "--out", str(tmp_path / "m2.pkl")])
     assert code == 1 and "grayscale" in capsys.readouterr().err
@@ -172,7 +184,7 @@ def test_ai4mars_small_subset(tmp_path, capsys):
 def test_frame_lists_accept_ranges_with_steps_and_reject_nonsense():
     import pytest
 
-    from replay.commands.visual import _parse_frames
+    from replay.datasets.splits import parse_frames as _parse_frames
 
     available = list(range(100))
     assert _parse_frames("0,4,10-13,20-30:5,4", available) == [0, 4, 10, 11, 12, 13, 20, 25, 30]
