@@ -3,19 +3,82 @@
 Each subcommand lives in ``replay/commands/<name>.py`` and defines ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``. Known errors (bad input, missing files)
 print one line naming the problem and exit with status 1; ``--debug`` shows the traceback.
+
+SIGINT and SIGTERM print one line (``tortoise: interrupted (SIGINT)``) and exit 130 / 143, from
+the first moment of start-up on; temporary outputs are removed on the way out (the signal
+unwinds like an exception). A signal whose exception is swallowed because it landed inside a
+callback from compiled code (ctypes, cffi, LIBSVM, OpenCV) is still honoured: the command
+exits 130 / 143 as soon as control is back, never 0.
 """
 
 from __future__ import annotations
 
-import argparse
-import importlib
 import signal
 import sys
 import threading
+from contextlib import contextmanager
+from pathlib import Path
 
-from replay.allocator import retain_freed_memory
+COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench"]
 
-COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench", "slip"]
+
+class Interrupted(BaseException):
+    """Raised by the ``tortoise`` command's SIGINT/SIGTERM handler (not an ``Exception``: it unwinds everything)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+_received: list[int] = []  # signals that arrived while the command line's handlers were installed
+
+
+def _on_signal(signum, frame):
+    first = not _received
+    _received.append(signum)
+    if first:  # a second signal during clean-up does not interrupt the clean-up
+        raise Interrupted(signum)
+
+
+def _ignore_swallowed_interrupt(unraisable, _default=sys.unraisablehook):
+    # an Interrupted raised inside a compiled-code callback cannot propagate; main() honours it later
+    if isinstance(unraisable.exc_value, Interrupted):
+        return
+    _default(unraisable)
+
+
+def _install_handlers():
+    """Install the command line's handlers; return a function that restores the previous ones."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = {}
+    for s in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored signal (nohup, a background job) stays ignored
+            previous[s] = signal.signal(s, _on_signal)
+    hook = sys.unraisablehook
+    sys.unraisablehook = _ignore_swallowed_interrupt
+
+    def restore():
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        sys.unraisablehook = hook
+
+    return restore
+
+
+if sys.argv and Path(sys.argv[0]).name in ("tortoise", "__main__.py"):
+    # run as the command: from the very start, before the slow imports below, so an early
+    # Ctrl-C gives the one-line message instead of a KeyboardInterrupt traceback
+    _restore_startup = _install_handlers()
+
+try:
+    import argparse
+    import importlib
+
+    from replay.allocator import retain_freed_memory
+except Interrupted as _exc:  # pragma: no cover - start-up race
+    print(f"tortoise: interrupted ({_exc})", file=sys.stderr)
+    sys.exit(128 + _exc.signum)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,28 +102,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _exit_on_sigterm(signum, frame):
-    # SystemExit unwinds like any exception, so temporary outputs are removed on the way out
-    raise SystemExit(128 + signum)
+@contextmanager
+def _signals_as_exit():
+    restore = _install_handlers()
+    try:
+        yield
+    finally:
+        restore()
+
+
+def error_message(exc: BaseException) -> str:
+    """The one line printed for a known error."""
+    if isinstance(exc, KeyError):
+        return f"missing key {exc}"
+    if isinstance(exc, OSError) and exc.strerror and exc.filename is not None:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    retain_freed_memory()  # per-frame arrays are reused instead of page-faulting every frame
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
-        return int(args._run(args) or 0)
-    except (ValueError, OSError, KeyError) as exc:
-        if args.debug:
-            raise
-        message = str(exc) if not isinstance(exc, KeyError) else f"missing key {exc}"
-        print(f"tortoise: error: {message}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("tortoise: interrupted", file=sys.stderr)
-        return 130
+        return _main(argv)
+    except Interrupted as exc:  # landed between two handlers
+        print(f"tortoise: interrupted ({exc})", file=sys.stderr)
+        return 128 + exc.signum
+
+
+def _main(argv):
+    del _received[:]
+    with _signals_as_exit():
+        debug = False
+        try:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            debug = args.debug
+            retain_freed_memory()  # per-frame arrays are reused instead of page-faulting every frame
+            rc = int(args._run(args) or 0)
+        except Interrupted as exc:
+            print(f"tortoise: interrupted ({exc})", file=sys.stderr)
+            return 128 + exc.signum
+        except KeyboardInterrupt:  # raised by a library's own handler
+            print("tortoise: interrupted (SIGINT)", file=sys.stderr)
+            return 128 + signal.SIGINT
+        except (ValueError, OSError, KeyError) as exc:
+            if _received:  # the error is the interruption's consequence
+                print(f"tortoise: interrupted ({signal.Signals(_received[0]).name})", file=sys.stderr)
+                return 128 + _received[0]
+            if debug:
+                raise
+            print(f"tortoise: error: {error_message(exc)}", file=sys.stderr)
+            return 1
+        except MemoryError:
+            if debug:
+                raise
+            print("tortoise: error: out of memory (an input larger than this machine can hold?)", file=sys.stderr)
+            return 1
+        if _received:  # swallowed inside a compiled-code callback: honour it now
+            print(f"tortoise: interrupted ({signal.Signals(_received[0]).name})", file=sys.stderr)
+            return 128 + _received[0]
+        return rc
 
 
 if __name__ == "__main__":

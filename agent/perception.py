@@ -1,0 +1,91 @@
+"""Perception: a stereo frame and a body pose -> 20 cm ground patches with their geometry.
+
+Pure functions on arrays: a :class:`~agent.events.StereoFrame` (colour + z-depth), the
+:class:`~agent.rover.CameraModel` and a 4x4 ``T_world_body`` (the agent's *tracked* pose; the
+log readers use the ground truth for hand-trained baselines only). The 2.5-D outlier rule, the
+world points, their cells and the cells' geometry features all come from one call,
+:func:`classifiers.geometry.frame_patch_geometry`.
+
+Frames: world (x along the initial heading, y left, z up); body and camera as in
+:mod:`agent.rover`. A patch's ``range_m`` is the horizontal distance from the camera to the
+centre of its cell: how far ahead the patch was when it was seen.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from agent.rover import CameraModel, T_world_body_from_pose
+from classifiers.geometry import RayPlanes, frame_patch_geometry, ray_planes
+
+__all__ = ["FramePatches", "frame_patches", "T_world_camera", "camera_ray_planes", "pose_from_trajectory"]
+
+
+@dataclass(frozen=True, eq=False)
+class FramePatches:
+    """One frame's ground patches.
+
+    ``patch_index`` (H, W) int64 row of ``cells`` per pixel (-1: no accepted range);
+    ``cells`` (P, 2) int64 world cells (i, j), sorted; ``geometry`` (P, 4) float64
+    [slope_deg, plane_msd_m2, height_var_m2, height_range_m] (NaN rows: under 3 points);
+    ``counts`` (P,) points per patch; ``centre_xy_m`` (P, 2) cell centres; ``range_m`` (P,).
+    """
+
+    patch_index: np.ndarray
+    cells: np.ndarray
+    geometry: np.ndarray
+    counts: np.ndarray
+    centre_xy_m: np.ndarray
+    range_m: np.ndarray
+
+    @property
+    def n_patches(self) -> int:
+        return int(self.cells.shape[0])
+
+
+def T_world_camera(T_world_body, camera: CameraModel) -> np.ndarray:
+    """(4, 4) camera-to-world transform for a body pose."""
+    T = np.asarray(T_world_body, dtype=np.float64)
+    if T.shape != (4, 4):
+        raise ValueError(f"T_world_body must be 4x4; got shape {T.shape}")
+    return T @ np.asarray(camera.T_body_camera)
+
+
+def camera_ray_planes(camera: CameraModel) -> RayPlanes:
+    """The camera's pixel rays in the form :func:`frame_patches` reads fastest (compute once)."""
+    return ray_planes(camera.rays_camera())
+
+
+def frame_patches(depth_m, camera: CameraModel, T_world_body, cell_m: float = 0.2, rays=None,
+                  jump_m: float = 0.5, n_rows: int = 5, min_points: int = 3) -> FramePatches:
+    """The ground patches of one z-depth frame seen from body pose ``T_world_body``.
+
+    ``depth_m`` (H, W) z-depth in metres (NaN = no range), e.g. ``StereoFrame.depth_m``;
+    ``rays`` is :func:`camera_ray_planes` of the camera (computed here when None);
+    ``jump_m`` / ``n_rows`` the 2.5-D outlier rule (paper: 0.5 m, 5 rows).
+    """
+    T = T_world_camera(T_world_body, camera)
+    planes = camera_ray_planes(camera) if rays is None else rays
+    geo = frame_patch_geometry(depth_m, planes, T, cell_m, jump_m=jump_m, n_rows=n_rows, min_points=min_points,
+                               return_points=False)
+    centre = (geo.cells.astype(np.float64) + 0.5) * float(cell_m)
+    range_m = np.hypot(centre[:, 0] - T[0, 3], centre[:, 1] - T[1, 3])
+    return FramePatches(geo.patch_index, geo.cells, geo.features, geo.counts, centre, range_m)
+
+
+def pose_from_trajectory(trajectory: dict, t_s: float) -> np.ndarray:
+    """(4, 4) ``T_world_body`` interpolated at ``t_s`` from a trajectory table.
+
+    ``trajectory`` holds equal-length arrays ``t_s``, ``x_m``, ``y_m``, ``z_m``, ``roll_rad``,
+    ``pitch_rad``, ``yaw_rad`` (e.g. a log's ground truth); angles are unwrapped before the
+    linear interpolation. A time outside the table is an error (no extrapolation).
+    """
+    t = np.asarray(trajectory["t_s"], dtype=np.float64)
+    if t.size == 0 or not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
+        span = f"{t[0]:.3f}-{t[-1]:.3f} s" if t.size else "empty"
+        raise ValueError(f"frame time {t_s:.3f} s is outside the trajectory ({span})")
+    values = [np.interp(t_s, t, trajectory[k]) for k in ("x_m", "y_m", "z_m")]
+    angles = [np.interp(t_s, t, np.unwrap(trajectory[k])) for k in ("roll_rad", "pitch_rad", "yaw_rad")]
+    return T_world_body_from_pose(*values, *angles)

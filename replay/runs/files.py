@@ -1,0 +1,63 @@
+"""Small writers for run folders: reproducible npz, CSV and JSON (equal content, equal bytes)."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_npz", "write_csv", "write_json", "file_sha256", "log_fingerprint"]
+
+
+def write_npz(path, **arrays) -> None:
+    """A compressed ``.npz`` (readable by ``np.load(allow_pickle=False)``) with fixed zip
+    timestamps, so that equal arrays give equal bytes (``np.savez_compressed`` stamps the time)."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
+            zf.writestr(info, buf.getvalue())
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, bool):
+        return "1" if v else "0"
+    return str(v)
+
+
+def write_csv(path, columns, rows) -> None:
+    """A CSV with a header; floats written with ``repr`` (exact round trip)."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(columns)
+        for row in rows:
+            w.writerow([_cell(v) for v in row])
+
+
+def write_json(path, data) -> None:
+    Path(path).write_text(json.dumps(data, indent=1, sort_keys=True, allow_nan=True) + "\n")
+
+
+def file_sha256(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def log_fingerprint(log_path) -> str:
+    """sha256 of a log's ``manifest.json`` and ``frames.csv``: which traverse a checkpoint is of."""
+    h = hashlib.sha256()
+    for name in ("manifest.json", "frames.csv"):
+        h.update(Path(log_path, name).read_bytes())
+    return h.hexdigest()[:16]

@@ -1,0 +1,425 @@
+"""Replaying a traverse log through the agent and writing the run folder (``docs/replay.md``).
+
+:func:`replay_log` drives ``TraverseLog.events()`` through a :class:`agent.TerrainAgent` and
+records everything into a run folder: ``settings.json``, ``frames.csv`` + ``frames/NNNNNN.npz``
+(one per stereo frame), optionally ``images/NNNNNN.png``, ``labels.csv``, ``trajectory.csv``,
+``true_trajectory.csv``, ``summary.json``, ``timing.json`` and ``checkpoints/``. The folder is
+built in ``OUT.partial`` beside ``OUT`` and renamed onto ``OUT`` when the replay is complete;
+an interrupted replay leaves ``OUT.partial`` with its checkpoints, from which
+``--resume`` continues.
+
+Everything but ``timing.json`` and the checkpoint files (zip timestamps) is reproducible: the
+same log, models, settings and seed give the same bytes, whether or not the replay was stopped
+and resumed in between.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agent.checkpoint import load_checkpoint, save_checkpoint
+from agent.config import AgentConfig
+from agent.events import StereoFrame, VibrationChunk
+from agent.terrain_agent import FramePrediction, TerrainAgent
+from classifiers.persistence import library_version
+from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_npz
+
+__all__ = ["ReplaySettings", "replay_log", "check_inputs", "RUN_FORMAT", "RUN_FORMAT_VERSION", "partial_path",
+           "patch_truth"]
+
+RUN_FORMAT = "tortoise-run"
+RUN_FORMAT_VERSION = 1
+TRAJECTORY_COLUMNS = ("frame", "t_s", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad", "speed_m_s")
+
+
+@dataclass
+class ReplaySettings:
+    """What a replay was run with: everything that determines its outputs (``settings.json``)."""
+
+    log: str
+    vibration_model: str | None
+    config: AgentConfig = field(default_factory=AgentConfig)
+    visual_model: str | None = None
+    learning: bool = True
+    images: bool = False
+    vibration_chunk_s: float = 1.0
+
+    def to_dict(self, log_id: str, models: dict) -> dict:
+        return {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "library_version": library_version(),
+                "log": self.log, "log_fingerprint": log_id, "vibration_model": self.vibration_model,
+                "visual_model": self.visual_model, "model_sha256": models, "learning": self.learning,
+                "images": self.images, "vibration_chunk_s": self.vibration_chunk_s, "config": self.config.to_dict()}
+
+
+def partial_path(out) -> Path:
+    """Where a replay into ``out`` is built (and left, with its checkpoints, if interrupted)."""
+    out = Path(out)
+    return out.with_name(out.name + ".partial")
+
+
+def patch_truth(labels, patch_index, n_patches: int, n_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per patch the majority label of its labelled pixels (-1: none labelled) and the fraction
+    of its labelled pixels that hold it."""
+    idx = np.asarray(patch_index).reshape(-1)
+    lab = np.asarray(labels).reshape(-1)
+    use = (idx >= 0) & (lab < n_classes)
+    counts = np.zeros((n_patches, n_classes), dtype=np.int64)
+    np.add.at(counts, (idx[use], lab[use].astype(np.int64)), 1)
+    total = counts.sum(axis=1)
+    best = counts.argmax(axis=1) if n_patches else np.zeros(0, np.int64)
+    frac = np.where(total > 0, counts.max(axis=1, initial=0) / np.maximum(total, 1), 0.0)
+    return np.where(total > 0, best, -1).astype(np.int16), frac.astype(np.float32)
+
+
+def check_inputs(log, supervisor, visual_model, learning: bool) -> None:
+    """One-line errors for inputs that cannot be replayed (before anything is written)."""
+    if not log.frames:
+        raise ValueError(f"{log.path}: has no stereo frames; the visual classifier needs frames.csv rows")
+    names = list(log.terrain_names)
+    if learning:
+        if log.n_vibration_samples == 0:
+            raise ValueError(f"{log.path}: has no vibration (manifest vibration.n_samples is 0); the supervisor "
+                             "needs it (apply a fixed classifier with --visual-model and --no-learning instead)")
+        classes = [str(c) for c in supervisor.classes_]
+        unknown = [c for c in classes if c not in names]
+        if unknown:
+            raise ValueError(f"the vibration model was trained on terrains {classes}; the log {log.path} names "
+                             f"{names} (unknown: {', '.join(unknown)})")
+        if abs(float(supervisor.fs_hz) - log.vibration_fs_hz) > 1e-6 * log.vibration_fs_hz:
+            raise ValueError(f"the vibration model expects {supervisor.fs_hz:g} Hz; the log {log.path} is "
+                             f"{log.vibration_fs_hz:g} Hz")
+        if tuple(supervisor.channels) != tuple(log.vibration_channels):
+            raise ValueError(f"the vibration model expects channels {list(supervisor.channels)}; the log "
+                             f"{log.path} has {list(log.vibration_channels)}")
+        if tuple(getattr(supervisor, "extra_features", ())):
+            raise ValueError("the vibration model uses extra (companion) features, which the online agent does "
+                             "not have; train it without --companions")
+    if visual_model is not None and [str(c) for c in visual_model.classes_] != names:
+        raise ValueError(f"the visual model's classes {[str(c) for c in visual_model.classes_]} differ from the log's "
+                         f"terrain names {names} (same names, same order)")
+
+
+class _Recorder:
+    """What the run folder accumulates besides the per-frame files (kept in checkpoints)."""
+
+    def __init__(self, classes, modes):
+        self.classes = list(classes)
+        self.modes = list(modes)
+        self.frames = []  # frames.csv rows
+        self.trajectory = []
+        self.true_trajectory = []
+        self.labels = []
+        self.series = {"frame": [], "t_s": [], "labelled_patches": [], "training_samples": {m: [] for m in modes},
+                       "retrained": [], "has_model": []}
+
+    def get_state(self) -> dict:
+        return {"frames": self.frames, "trajectory": self.trajectory, "true_trajectory": self.true_trajectory,
+                "labels": self.labels, "series": self.series}
+
+    def set_state(self, state: dict) -> None:
+        self.frames = [list(r) for r in state["frames"]]
+        self.trajectory = [list(r) for r in state["trajectory"]]
+        self.true_trajectory = [list(r) for r in state["true_trajectory"]]
+        self.labels = [list(r) for r in state["labels"]]
+        self.series = state["series"]
+
+
+def _truth_pose(gt, t_s):
+    t = gt["t_s"]
+    if not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
+        return None
+    return [float(np.interp(t_s, t, gt[k])) for k in ("x_m", "y_m", "z_m")] + [
+        float(np.interp(t_s, t, np.unwrap(gt[k]))) for k in ("roll_rad", "pitch_rad", "yaw_rad")] + [
+        float(np.interp(t_s, t, gt["speed_m_s"]))]
+
+
+def _frame_files(pred: FramePrediction, labels, k: int):
+    arrays = {
+        "patch_id": pred.patch_id, "cell_i": pred.cells[:, 0], "cell_j": pred.cells[:, 1],
+        "x_m": pred.x_m, "y_m": pred.y_m, "range_m": pred.range_m,
+        "n_pixels": np.bincount(pred.patch_index[pred.patch_index >= 0], minlength=pred.n_patches).astype(np.int32),
+        "proba": pred.proba.astype(np.float32),
+    }
+    for m, p in sorted(pred.mode_proba.items()):
+        arrays[f"proba_{m}"] = p.astype(np.float32)
+    if labels is not None:
+        arrays["truth"], arrays["truth_fraction"] = patch_truth(labels, pred.patch_index, pred.n_patches, k)
+    return arrays
+
+
+def _class_map(pred: FramePrediction) -> np.ndarray:
+    cls = pred.predicted_class()
+    patch_class = np.where(cls >= 0, cls, 255).astype(np.uint8)
+    idx = pred.patch_index
+    return np.where(idx >= 0, patch_class[np.maximum(idx, 0)], 255).astype(np.uint8)
+
+
+def _summary(agent: TerrainAgent, rec: _Recorder, log) -> dict:
+    frames = rec.frames
+    with_model = [r for r in frames if r[5]]
+    out = {
+        "frames": len(frames),
+        "frames_with_model": len(with_model),
+        "first_model_frame": with_model[0][0] if with_model else None,
+        "retrains": agent.n_retrains,
+        "classes": rec.classes,
+        "modes": rec.modes,
+        "vibration_windows": agent.n_windows,
+        "patch_verdicts": len(rec.labels),
+        "labelled_patches": {c: int(n) for c, n in zip(rec.classes, agent.n_labelled)},
+        "unconfident_patches": agent.n_rejected,
+        "training_samples": {m: {c: int(n) for c, n in zip(rec.classes, v)} for m, v in agent.buffer.counts().items()},
+        "series": rec.series,
+    }
+    true_cls = [r[-1] for r in rec.labels if r[8] and r[-1] >= 0]
+    if true_cls:
+        accepted = [r for r in rec.labels if r[8] and r[-1] >= 0]
+        out["labelling_accuracy"] = {"accepted_patches_with_truth": len(accepted),
+                                     "correct": int(sum(r[5] == r[-1] for r in accepted)),
+                                     "fraction_correct": float(np.mean([r[5] == r[-1] for r in accepted]))}
+    if rec.true_trajectory:
+        tr = np.array([r[2:8] for r in rec.trajectory], dtype=np.float64)
+        tt = np.array([r[2:8] for r in rec.true_trajectory], dtype=np.float64)
+        err_xy = np.hypot(tr[:, 0] - tt[:, 0], tr[:, 1] - tt[:, 1])
+        yaw = np.degrees(np.angle(np.exp(1j * (tr[:, 5] - tt[:, 5]))))
+        out["pose_error"] = {"frames": int(err_xy.size), "xy_rms_m": float(np.sqrt(np.mean(err_xy**2))),
+                             "xy_max_m": float(err_xy.max()), "xy_final_m": float(err_xy[-1]),
+                             "yaw_rms_deg": float(np.sqrt(np.mean(yaw**2))), "series_xy_m": err_xy.tolist()}
+    return out
+
+
+def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=None, overwrite: bool = False,
+               checkpoint_every: int = 0, resume=None, progress: bool = False, stop_after_frames: int | None = None,
+               log_stem: str | None = None) -> dict:
+    """Replay ``log`` (an open :class:`~replay.log.reader.TraverseLog`) into the run folder ``out``.
+
+    ``supervisor``: the trained VibrationClassifier (None without learning); ``visual_model`` a
+    fixed VisualClassifier (with ``settings.learning`` False). ``checkpoint_every`` N > 0 writes
+    ``checkpoints/frame_NNNNNN.npz`` after every N-th frame; ``resume`` a checkpoint to continue
+    from. ``stop_after_frames`` stops (leaving ``OUT.partial``, as an interruption would) once
+    that many frames are done (tests). Returns the summary. Errors are one-line ValueError /
+    OSError, raised before anything is written.
+    """
+    out = Path(out)
+    work = partial_path(out)
+    check_inputs(log, supervisor, visual_model, settings.learning)
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out}: already exists (pass --overwrite to replace it)")
+    if out.exists() and not (out / "settings.json").is_file():
+        raise FileExistsError(f"{out}: exists and is not a run folder (no settings.json); refusing to replace it")
+    if checkpoint_every < 0:
+        raise ValueError(f"--checkpoint-every must be >= 0 frames (0: none); got {checkpoint_every}")
+    log_id = log_fingerprint(log.path)
+    models = {}
+    for key, path in (("vibration_model", settings.vibration_model), ("visual_model", settings.visual_model)):
+        if path is not None:
+            models[key] = file_sha256(path)
+    settings_dict = settings.to_dict(log_id, models)
+    identity = {"log": log_id, "settings": json.dumps({k: v for k, v in settings_dict.items() if k not in ("log", "vibration_model", "visual_model")}, sort_keys=True)}
+    k = len(log.terrain_names)
+    gt = log.ground_truth()
+
+    if resume is not None:
+        resume = Path(resume)
+        agent, extra, _ = load_checkpoint(resume, identity)
+        source = resume.parent.parent
+        done_frame = int(extra["last_frame"])
+        done_t = float(extra["last_t_s"])
+        if source.resolve() != work.resolve():
+            if work.exists():
+                if not overwrite:
+                    raise FileExistsError(f"{work}: a partial replay is there (resume from one of its checkpoints, or "
+                                          "pass --overwrite to discard it)")
+                shutil.rmtree(work)
+            for sub in ("frames", "images", "checkpoints"):
+                (work / sub).mkdir(parents=True, exist_ok=True)
+            for sub in ("frames", "images", "checkpoints"):
+                if (source / sub).is_dir():
+                    for f in sorted((source / sub).iterdir()):
+                        n = _frame_number(f)
+                        if n is not None and n <= done_frame:
+                            shutil.copy2(f, work / sub / f.name)
+        else:  # continue in the partial folder itself: drop what came after the checkpoint
+            for sub in ("frames", "images", "checkpoints"):
+                for f in sorted((work / sub).iterdir()) if (work / sub).is_dir() else []:
+                    n = _frame_number(f)
+                    if n is not None and n > done_frame:
+                        f.unlink()
+        rec = _Recorder(agent.classes, agent.config.modes)
+        rec.set_state(extra["recorder"])
+        events = _resumed_events(log, settings.vibration_chunk_s, agent, done_frame, done_t)
+    else:
+        agent = TerrainAgent(log.rover, log.camera, log.terrain_names, supervisor if settings.learning else None,
+                             settings.config, visual_model=visual_model, learning=settings.learning)
+        if work.exists():
+            if not overwrite:
+                raise FileExistsError(f"{work}: a partial replay is there (resume from one of its checkpoints with "
+                                      "--resume, or pass --overwrite to discard it)")
+            shutil.rmtree(work)
+        for sub in ("frames", "checkpoints") + (("images",) if settings.images else ()):
+            (work / sub).mkdir(parents=True, exist_ok=True)
+        rec = _Recorder(agent.classes, agent.config.modes)
+        events = log.events(vibration_chunk_s=settings.vibration_chunk_s)
+    write_json(work / "settings.json", settings_dict)
+
+    n_total = len(log.frames)
+    bar = None
+    if progress:
+        import sys
+
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_total, initial=len(rec.frames), desc="frames", unit="frame", file=sys.stderr, disable=None)
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    timing = {"reading": 0.0, "pose": 0.0, "vibration": 0.0, "frames": 0.0, "writing": 0.0}
+    clock = time.process_time
+    stopped = False
+    n_this_run = 0
+    it = iter(events)
+    while True:
+        t0 = clock()
+        event = next(it, None)
+        t1 = clock()
+        timing["reading"] += t1 - t0
+        if event is None:
+            break
+        pred = agent.observe(event)
+        t2 = clock()
+        if pred is None:
+            timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t2 - t1
+            if agent.learning:
+                for lab in agent.pop_labels():
+                    rec.labels.append(_label_row(lab, gt, rec.modes))
+            continue
+        timing["frames"] += t2 - t1
+        for lab in agent.pop_labels():
+            rec.labels.append(_label_row(lab, gt, rec.modes))
+        _record_frame(work, pred, log, rec, agent, settings, gt, k)
+        timing["writing"] += clock() - t2
+        n_this_run += 1
+        if bar is not None:
+            bar.update(1)
+        done = len(rec.frames)
+        if checkpoint_every and done % checkpoint_every == 0:
+            _checkpoint(work, agent, rec, pred, identity)
+        if stop_after_frames is not None and n_this_run >= stop_after_frames:
+            stopped = True
+            break
+    if bar is not None:
+        bar.close()
+    if stopped:
+        return {"stopped": True, "frames": len(rec.frames)}
+    summary = _summary(agent, rec, log)
+    _write_tables(work, rec, log)
+    write_json(work / "summary.json", summary)
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    write_json(work / "timing.json", {
+        "note": "timings of this process only (not reproducible; a resumed run counts its own part)",
+        "frames_this_process": n_this_run, "wall_s": wall, "cpu_s": cpu,
+        "log_duration_s": log.duration_s,
+        "real_time_factor_cpu": (log.duration_s * n_this_run / max(n_total, 1)) / cpu if cpu > 0 else None,
+        "stage_cpu_s": timing, "agent_frame_stage_cpu_s": dict(agent.stage_cpu_s),
+        "retrain_cpu_s": agent.retrain_cpu_s, "retrains_this_process": agent.n_retrains,
+        "resumed_from": None if resume is None else str(resume),
+    })
+    if out.exists():
+        shutil.rmtree(out)
+    work.rename(out)
+    return summary
+
+
+def _frame_number(path: Path):
+    stem = path.name.split(".")[0]
+    digits = stem.rsplit("_", 1)[-1]
+    return int(digits) if digits.isdigit() else None
+
+
+def _label_row(lab, gt, modes):
+    true_cls = -1
+    if gt is not None and gt["t_s"].size:
+        i = int(np.clip(np.searchsorted(gt["t_s"], lab.t_s), 0, gt["t_s"].size - 1))
+        true_cls = int(gt["terrain"][i])
+    return ([lab.t_s, lab.patch_id, lab.cell[0], lab.cell[1], lab.n_windows, lab.class_index, lab.confidence,
+             lab.remembered, lab.accepted] + [int(lab.n_samples.get(m, 0)) for m in modes]
+            + [float(p) for p in lab.proba] + [true_cls])
+
+
+def _record_frame(work, pred, log, rec, agent, settings, gt, k):
+    labels = log.labels(pred.frame_index)
+    name = f"{pred.frame_index:06d}"
+    write_npz(work / "frames" / f"{name}.npz", **_frame_files(pred, labels, k))
+    image = ""
+    if settings.images:
+        import cv2
+
+        image = f"images/{name}.png"
+        if not cv2.imwrite(str(work / image), _class_map(pred)):
+            raise OSError(f"{work / image}: could not write")
+    rec.frames.append([pred.frame_index, pred.t_s, f"frames/{name}.npz", image, pred.n_patches, pred.has_model,
+                       pred.retrained, labels is not None])
+    p = agent.pose.pose()
+    rec.trajectory.append([pred.frame_index, pred.t_s, p.x_m, p.y_m, p.z_m, p.roll_rad, p.pitch_rad, p.yaw_rad,
+                           p.speed_m_s])
+    if gt is not None:
+        truth = _truth_pose(gt, pred.t_s)
+        if truth is not None:
+            rec.true_trajectory.append([pred.frame_index, pred.t_s] + truth)
+    s = rec.series
+    s["frame"].append(pred.frame_index)
+    s["t_s"].append(pred.t_s)
+    s["labelled_patches"].append([int(v) for v in agent.n_labelled])
+    counts = agent.buffer.counts()
+    for m in rec.modes:
+        s["training_samples"][m].append([int(v) for v in counts[m]])
+    s["retrained"].append(bool(pred.retrained))
+    s["has_model"].append(bool(pred.has_model))
+
+
+def _write_tables(work, rec: _Recorder, log) -> None:
+    write_csv(work / "frames.csv", ("frame", "t_s", "file", "image", "n_patches", "has_model", "retrained",
+                                    "has_labels"), rec.frames)
+    write_csv(work / "trajectory.csv", TRAJECTORY_COLUMNS, rec.trajectory)
+    if rec.true_trajectory:
+        write_csv(work / "true_trajectory.csv", TRAJECTORY_COLUMNS, rec.true_trajectory)
+    write_csv(work / "labels.csv", ("t_s", "patch_id", "cell_i", "cell_j", "n_windows", "class", "confidence",
+                                    "remembered", "accepted") + tuple(f"n_samples_{m}" for m in rec.modes)
+              + tuple(f"p_{c}" for c in rec.classes) + ("true_class",), rec.labels)
+
+
+def _checkpoint(work, agent, rec, pred, identity) -> None:
+    extra = {"recorder": rec.get_state(), "last_frame": int(pred.frame_index), "last_t_s": float(pred.t_s)}
+    save_checkpoint(work / "checkpoints" / f"frame_{pred.frame_index:06d}.npz", agent, identity, extra)
+
+
+def _resumed_events(log, chunk_s: float, agent: TerrainAgent, done_frame: int, done_t: float):
+    """The events after frame ``done_frame``: from its time on, minus those consumed before it
+    (telemetry and fixes at its time, vibration samples the agent already holds)."""
+    t_next = agent.vibration_next_t_s  # None: the agent holds no vibration
+    joined = False
+    for event in log.events(vibration_chunk_s=chunk_s, start_s=done_t):
+        if isinstance(event, StereoFrame):
+            if event.index <= done_frame:
+                continue
+        elif isinstance(event, VibrationChunk):
+            if not joined:
+                if t_next is None:
+                    if event.t <= done_t:
+                        continue
+                else:
+                    fs = event.fs_hz
+                    skip = int(round((t_next - event.t) * fs))
+                    if skip >= event.samples.shape[0]:
+                        continue
+                    if skip > 0:
+                        event = VibrationChunk(t=event.t + skip / fs, fs_hz=fs, samples=event.samples[skip:],
+                                               channels=event.channels)
+                joined = True  # continuous from here on
+        elif event.t <= done_t:
+            continue
+        yield event
