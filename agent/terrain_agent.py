@@ -238,7 +238,7 @@ class TerrainAgent:
             return
         n_win = (self._vib.shape[0] - win) // hop + 1
         used = (n_win - 1) * hop + win
-        X, starts = sup.transform(self._vib[:used])
+        X, starts = sup.window_features(self._vib[:used])
         proba = sup.predict_proba(X)
         t_mid = self._vib_t0 + (starts + win / 2.0) / fs
         consumed = n_win * hop

@@ -8,7 +8,7 @@ labels train the visual classifiers.
 Typical use::
 
     clf = VibrationClassifier(fs_hz=44100, channels=("mic",))
-    X, starts = clf.transform(signal)                 # (n_windows, 557), start samples
+    X, starts = clf.window_features(signal)           # (n_windows, 557), start samples
     clf.fit(X, y, groups=run_ids)                     # C, coef0 chosen by run-grouped CV
     names = clf.predict(X)                            # class names or "unknown"
     proba = clf.predict_proba(X)                      # (n_windows, n_classes)
@@ -140,7 +140,7 @@ class VibrationClassifier:
         "mean" subtracts each window's mean dB per channel (spectral shape only).
     extra_features : sequence of str
         Names of extra per-window features appended after the PSD (e.g. wheel current); callers
-        pass them to :meth:`transform`. Empty by default.
+        pass them to :meth:`window_features`. Empty by default.
     kernel, degree, gamma : SVM kernel (default: the paper's 2nd-order polynomial; gamma "scale").
     C_grid, coef0_grid : float or sequence of floats
         Candidate values; a single value fixes the parameter (no search).
@@ -287,14 +287,15 @@ class VibrationClassifier:
 
     # -- features ------------------------------------------------------------------------------
 
-    def transform(self, signal, extra=None) -> tuple[np.ndarray, np.ndarray]:
-        """Features of every whole window of ``signal`` (n_samples, n_channels).
+    def window_features(self, signal, extra=None) -> tuple[np.ndarray, np.ndarray]:
+        """Features of every whole window of ``signal`` (n_samples, n_channels), and where the
+        windows start (not ``transform``: that name promises one array, scikit-learn's convention).
 
         ``extra`` (n_windows, len(extra_features)) is appended when the model uses extra
         features. Returns ``(features, start_sample)``. Raises ValueError for a wrong channel
         count, an empty or too-short signal, NaN, or missing/mis-shaped extras.
         """
-        feats, starts = self.transform_psd(signal)
+        feats, starts = self.window_psd_features(signal)
         n_extra = len(tuple(self.extra_features))
         if n_extra:
             if extra is None:
@@ -311,8 +312,8 @@ class VibrationClassifier:
             raise ValueError("extra features given but this classifier has extra_features=()")
         return feats, starts
 
-    def transform_psd(self, signal) -> tuple[np.ndarray, np.ndarray]:
-        """The log-PSD part of :meth:`transform` (no extra features)."""
+    def window_psd_features(self, signal) -> tuple[np.ndarray, np.ndarray]:
+        """The log-PSD part of :meth:`window_features` (no extra features)."""
         self._validate_params()
         x = np.asarray(signal)
         if x.ndim == 1:
@@ -343,7 +344,7 @@ class VibrationClassifier:
         d = len(self.channels) * self.frequencies_hz().size + len(self.extra_features)
         if X.ndim != 2 or X.shape[1] != d:
             raise ValueError(
-                f"features must be (n_windows, {d}) as made by transform(); got shape {X.shape}"
+                f"features must be (n_windows, {d}) as made by window_features(); got shape {X.shape}"
             )
         if X.shape[0] == 0:
             raise ValueError("no windows (0 feature rows)")
@@ -352,7 +353,7 @@ class VibrationClassifier:
         return X
 
     def fit(self, X, y, groups=None) -> "VibrationClassifier":
-        """Train on feature rows ``X`` (from :meth:`transform`) with class names ``y``.
+        """Train on feature rows ``X`` (from :meth:`window_features`) with class names ``y``.
 
         ``groups`` (one run id per row) is required when the C/coef0 grid has more than one
         point: the search holds out whole runs.
@@ -471,7 +472,7 @@ class VibrationClassifier:
 
     def classify(self, signal, extra=None, threshold=None) -> dict:
         """Everything for a signal: window starts (s), probabilities, confidence, gated names."""
-        X, starts = self.transform(signal, extra)
+        X, starts = self.window_features(signal, extra)
         proba = self.predict_proba(X)
         return {
             "t_start_s": starts / self.fs_hz,

@@ -1,6 +1,6 @@
 """Benchmark: features + classification of a whole traverse's 44.1 kHz vibration.
 
-Fast path (what Tortoise runs): :meth:`VibrationClassifier.transform` (all 1 s windows framed
+Fast path (what Tortoise runs): :meth:`VibrationClassifier.window_features` (all 1 s windows framed
 with strides, one batched float32 rfft per block) then :meth:`VibrationClassifier.predict_proba`
 (one kernel matrix against the support vectors, vectorised pairwise coupling).
 
@@ -63,7 +63,7 @@ def run(quick: bool, seed: int) -> dict:
     X, y = [], []
     for name in _CENTRES_HZ:
         for _ in range(4):
-            f, _ = clf.transform(_terrain_audio(name, 30.0, rng))
+            f, _ = clf.window_features(_terrain_audio(name, 30.0, rng))
             X.append(f)
             y += [name] * f.shape[0]
     clf.fit(np.vstack(X), np.array(y))
@@ -72,7 +72,7 @@ def run(quick: bool, seed: int) -> dict:
 
     with threadpool_limits(limits=1):
         def fast():
-            feats, _ = clf.transform(audio)
+            feats, _ = clf.window_features(audio)
             return clf.predict_proba(feats)
 
         proba = fast()

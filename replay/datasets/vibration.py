@@ -259,7 +259,7 @@ def window_table(clf, sources, straddle="drop", use_companions=False, block_wind
         for w0 in range(0, n_win, block_windows):
             w1 = min(n_win, w0 + block_windows)
             x = src.read(w0 * hop, (w1 - 1) * hop + win)[:, chan]
-            f, _ = clf.transform_psd(x)
+            f, _ = clf.window_psd_features(x)
             feats.append(f[: w1 - w0])
         X = np.vstack(feats)
         starts = np.arange(n_win) * hop

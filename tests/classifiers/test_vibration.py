@@ -26,7 +26,7 @@ def dataset(n_runs=3, seconds=6.0, seed=0, channels=1):
     X, y, g = [], [], []
     for k, name in enumerate(TERRAINS):
         for r in range(n_runs):
-            f, _ = clf.transform(terrain_signal(name, seconds, seed * 1000 + 10 * k + r, channels))
+            f, _ = clf.window_features(terrain_signal(name, seconds, seed * 1000 + 10 * k + r, channels))
             X.append(f)
             y += [name] * f.shape[0]
             g += [f"{name}/{r}"] * f.shape[0]
@@ -89,13 +89,13 @@ def test_grouped_folds_hold_out_whole_runs():
 def test_errors_are_clear(trained):
     clf, X, y, g = trained
     with pytest.raises(ValueError, match="signal has 2 channel"):
-        clf.transform(np.zeros((4000, 2)))
+        clf.window_features(np.zeros((4000, 2)))
     with pytest.raises(ValueError, match="shorter than one"):
-        clf.transform(np.zeros(100))
+        clf.window_features(np.zeros(100))
     with pytest.raises(ValueError, match="empty"):
-        clf.transform(np.zeros((0, 1)))
+        clf.window_features(np.zeros((0, 1)))
     with pytest.raises(ValueError, match="NaN"):
-        clf.transform(np.full(4000, np.nan))
+        clf.window_features(np.full(4000, np.nan))
     with pytest.raises(UnknownClassError, match="gravel"):
         clf.class_index(["sand", "gravel"])
     assert clf.class_index(["sand", "rock"]).tolist() == [2, 1]
@@ -111,15 +111,15 @@ def test_errors_are_clear(trained):
     with pytest.raises(ValueError, match="'threshold' parameter"):
         VibrationClassifier(fs_hz=FS, channels=("c0",), threshold=1.5).fit(X, y, groups=g)
     with pytest.raises(ValueError, match="'channels' parameter"):
-        VibrationClassifier(fs_hz=FS, channels="c0").transform(np.zeros(4000))
+        VibrationClassifier(fs_hz=FS, channels="c0").window_features(np.zeros(4000))
 
 
 def test_multichannel_and_extra_features():
     clf = VibrationClassifier(fs_hz=FS, channels=("x", "z"), extra_features=("current_A",), C_grid=1.0, coef0_grid=1.0)
     x = terrain_signal("sand", 3.0, 1, channels=2)
     with pytest.raises(ValueError, match="extra"):
-        clf.transform(x)
-    X, _ = clf.transform(x, extra=np.ones((3, 1)))
+        clf.window_features(x)
+    X, _ = clf.window_features(x, extra=np.ones((3, 1)))
     assert X.shape == (3, 2 * clf.frequencies_hz().size + 1)
     assert clf.feature_names()[-1] == "current_A"
 

@@ -137,7 +137,7 @@ def test_log_source_from_ground_truth(tmp_path):
     assert table.y.tolist() == ["sand", "sand", "", "rock", "rock", "rock"]
     assert table.t_start_s.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
     # blocks read from the log give the same features as the whole signal at once
-    whole, _ = clf.transform(src.read(0, src.n_samples))
+    whole, _ = clf.window_features(src.read(0, src.n_samples))
     np.testing.assert_allclose(table.X, whole)
     with pytest.raises(ValueError, match=r"channel\(s\) \['az'\]"):
         window_table(VibrationClassifier(fs_hz=fs, channels=("az",)), [src])
