@@ -31,7 +31,7 @@ import numpy as np
 
 from classifiers.slip_curve import SlipCurve
 from classifiers.slip_risk import RISK_CLASSES, RiskThresholds, risk_class, risk_proba, terrain_thresholds
-from classifiers.slope import PlaneFit, fit_plane_ransac
+from classifiers.slope import PlaneFit, fit_plane_ransac, thin_to_grid
 
 __all__ = ["SlipSample", "SlipMeter", "SlipPrediction", "SlipPredictor", "slope_ahead", "level_points",
            "DEFAULT_MAE_DEG", "UNKNOWN_RISK"]
@@ -69,7 +69,7 @@ class SlipMeter:
     under the wheel at that time (None or ``"unknown"`` when it is not confident).
     """
 
-    def __init__(self, wheel_radius_m: float, window_s: float = 20.0, min_label_fraction: float = 0.8,
+    def __init__(self, wheel_radius_m: float, window_s: float = 10.0, min_label_fraction: float = 0.8,
                  min_wheel_speed_m_s: float = 0.005):
         if not (wheel_radius_m > 0 and window_s > 0 and 0.5 <= min_label_fraction <= 1.0 and min_wheel_speed_m_s >= 0):
             raise ValueError(
@@ -153,14 +153,17 @@ def level_points(points_body, pitch_rad: float, roll_rad: float) -> np.ndarray:
 
 
 def slope_ahead(depth_m, camera, pitch_rad: float, roll_rad: float, ahead_m: float = 1.0, width_m: float = 0.8,
-                area_m2: float = 0.8, threshold_m: float = 0.03, n_iter: int = 200, seed: int = 0,
-                min_points: int = 50) -> PlaneFit | None:
+                area_m2: float = 0.8, threshold_m: float = 0.06, cell_m: float = 0.04, n_iter: int = 200,
+                seed: int = 0, min_points: int = 50) -> PlaneFit | None:
     """RANSAC slope of the region of interest ahead of the rover from one frame's z-depth.
 
     The ROI is ``area_m2 / width_m`` long (1.0 m by default) and ``width_m`` wide, starting
     ``ahead_m`` in front of the body origin along the heading, centred on it, in the levelled
-    rover frame. ``camera`` is an :class:`agent.rover.CameraModel`. Returns the plane fit (slope
-    in ``slope_deg``) or None when fewer than ``min_points`` points fall in the ROI or agree.
+    rover frame. ``camera`` is an :class:`agent.rover.CameraModel`. The ROI's points are thinned
+    to one per ``cell_m`` grid cell (:func:`classifiers.slope.thin_to_grid`: the plane covering the
+    most ground wins, not the nearest) and fitted with inlier distance ``threshold_m`` (range
+    noise plus the ground's own roughness; measured choices in ``docs/slip.md``). Returns the plane
+    fit (slope in ``slope_deg``) or None when fewer than ``min_points`` cells fall in the ROI or agree.
     """
     if not (width_m > 0 and area_m2 > 0):
         raise ValueError(f"width_m and area_m2 must be positive; got {width_m}, {area_m2}")
@@ -171,9 +174,10 @@ def slope_ahead(depth_m, camera, pitch_rad: float, roll_rad: float, ahead_m: flo
     pl = level_points(pb, pitch_rad, roll_rad)
     length = area_m2 / width_m
     roi = (pl[:, 0] >= ahead_m) & (pl[:, 0] <= ahead_m + length) & (np.abs(pl[:, 1]) <= width_m / 2)
-    if roi.sum() < min_points:
+    pts = thin_to_grid(pl[roi], cell_m)
+    if pts.shape[0] < min_points:
         return None
-    return fit_plane_ransac(pl[roi], threshold_m=threshold_m, n_iter=n_iter, seed=seed, min_inliers=min_points)
+    return fit_plane_ransac(pts, threshold_m=threshold_m, n_iter=n_iter, seed=seed, min_inliers=min_points)
 
 
 # --------------------------------------------------------------------------------------------

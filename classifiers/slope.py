@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PlaneFit", "fit_plane_ransac", "slope_deg_from_coef", "least_squares_plane"]
+__all__ = ["PlaneFit", "fit_plane_ransac", "slope_deg_from_coef", "least_squares_plane", "thin_to_grid"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,24 @@ def least_squares_plane(points) -> np.ndarray:
     A = np.column_stack([p[:, 0], p[:, 1], np.ones(p.shape[0])])
     coef, *_ = np.linalg.lstsq(A, p[:, 2], rcond=None)
     return coef
+
+
+def thin_to_grid(points, cell_m: float) -> np.ndarray:
+    """Keep one point (the first) per ``cell_m`` x ``cell_m`` cell of the x-y plane.
+
+    A stereo cloud is far denser near the camera (density falls with range squared), so without
+    this RANSAC picks the plane of the nearest ground, not the one covering most of the region.
+    Rows keep their order; non-finite rows are dropped.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    p = p[np.all(np.isfinite(p), axis=1)]
+    if not cell_m > 0:
+        raise ValueError(f"cell_m must be positive; got {cell_m}")
+    if p.shape[0] == 0:
+        return p
+    key = np.floor(p[:, :2] / float(cell_m)).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return p[np.sort(first)]
 
 
 def _orthogonal_distance(points, coef) -> np.ndarray:

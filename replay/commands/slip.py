@@ -75,8 +75,47 @@ def add_arguments(parser):
     p.add_argument("--vibration-model", metavar="MODEL",
                    help="label the terrain with this vibration supervisor (tortoise vibration train); default: the log's ground truth")
     p.add_argument("--threshold", type=float, default=None, help="supervisor confidence gate; None: the model's")
-    p.add_argument("--window-s", type=_positive, default=20.0, help="seconds of driving per slip sample")
+    p.add_argument("--window-s", type=_positive, default=10.0, help="seconds of driving per slip sample (10 s: 0.3 m at 3 cm/s)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+    p = sub.add_parser("slope", **fmt, help="slope ahead in every frame of a log, and its MAE per terrain",
+                       description="RANSAC plane of the region of interest ahead of the rover in every stereo frame "
+                       "(rover frame levelled by the tilt sensor); with ground truth, the MAE per terrain against the "
+                       "heightmap plane of the same region (the --mae of 'slip fit').")
+    p.add_argument("log", metavar="LOG", help="traverse log folder")
+    p.add_argument("--ahead-m", type=_positive, default=1.0, help="start of the region, ahead of the body origin (m)")
+    p.add_argument("--width-m", type=_positive, default=0.8, help="width of the region (m)")
+    p.add_argument("--area-m2", type=_positive, default=0.8, help="area of the region (m^2); its length is area / width")
+    p.add_argument("--threshold-m", type=_positive, default=0.06, help="RANSAC inlier distance (m)")
+    p.add_argument("--cell-m", type=_positive, default=0.04, help="points thinned to one per cell of this size (m)")
+    p.add_argument("--seed", type=int, default=0, help="RANSAC seed (frame i uses seed + i)")
+    p.add_argument("--out", metavar="CSV", help="also write one row per frame (index,t_s,slope_deg,n_inliers,truth_slope_deg,terrain)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+
+
+def _slope(args) -> int:
+    from replay.datasets.slip import measure_log_slope_ahead, write_rows_csv
+
+    rows, summary = measure_log_slope_ahead(args.log, ahead_m=args.ahead_m, width_m=args.width_m, area_m2=args.area_m2,
+                                            threshold_m=args.threshold_m, cell_m=args.cell_m, seed=args.seed,
+                                            progress=sys.stderr.isatty())
+    if args.out:
+        write_rows_csv(args.out, rows, ("index", "t_s", "slope_deg", "n_inliers", "truth_slope_deg", "terrain"))
+        summary["out"] = str(args.out)
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{summary['n_fitted']} of {summary['n_frames']} frames with a slope ahead ({args.area_m2:g} m^2 from "
+          f"{args.ahead_m:g} m ahead) in {args.log}")
+    if summary["mae_deg"]:
+        print("  MAE against the heightmap: " + ", ".join(f"{k} {v:.2f} deg (n = {summary['n'][k]})"
+                                                       for k, v in summary["mae_deg"].items()))
+        print("  for slip fit: " + " ".join(f"--mae {k}={v:.2f}" for k, v in summary["mae_deg"].items()))
+    else:
+        print("  no ground truth: no MAE")
+    if args.out:
+        print(f"  per frame: {args.out}")
+    return 0
 
 
 def _fit(args) -> int:
@@ -155,4 +194,4 @@ def _extract(args) -> int:
 
 
 def run(args) -> int:
-    return {"fit": _fit, "extract": _extract}[args.slip_command](args)
+    return {"fit": _fit, "extract": _extract, "slope": _slope}[args.slip_command](args)

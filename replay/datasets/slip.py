@@ -19,7 +19,9 @@ import numpy as np
 
 from classifiers.persistence import atomic_path
 
-__all__ = ["SlipSamples", "read_slip_csv", "write_slip_csv", "measure_log_slip", "SLIP_COLUMNS", "EXTRACT_COLUMNS"]
+__all__ = ["SlipSamples", "read_slip_csv", "write_slip_csv", "measure_log_slip", "measure_log_slope_ahead", "roi_truth",
+           "write_rows_csv",
+           "SLIP_COLUMNS", "EXTRACT_COLUMNS"]
 
 SLIP_COLUMNS = ("terrain", "slope_deg", "slip")
 EXTRACT_COLUMNS = ("t_start_s", "t_end_s", "terrain", "slope_deg", "slip", "distance_m")
@@ -106,6 +108,17 @@ def write_slip_csv(path, samples) -> int:
     return n
 
 
+def write_rows_csv(path, rows, columns) -> int:
+    """Write dict rows (``columns`` of each) as CSV atomically; floats with repr precision."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", newline="") as f:
+            w = csv.writer(f, lineterminator="\n")
+            w.writerow(columns)
+            for r in rows:
+                w.writerow([repr(float(r[c])) if isinstance(r[c], float) else r[c] for c in columns])
+    return len(rows)
+
+
 def _vibration_labeller(clf, log, threshold):
     """Gated supervisor label per vibration chunk (the chunk is one classifier window)."""
     if clf.extra_features:
@@ -124,7 +137,7 @@ def _vibration_labeller(clf, log, threshold):
     return label
 
 
-def measure_log_slip(log_path, vibration_model=None, window_s: float = 20.0, threshold=None, pose_config=None,
+def measure_log_slip(log_path, vibration_model=None, window_s: float = 10.0, threshold=None, pose_config=None,
                      progress: bool = False):
     """The (terrain, slope, slip) samples a rover measures on a log; returns ``(samples, info)``.
 
@@ -188,3 +201,97 @@ def measure_log_slip(log_path, vibration_model=None, window_s: float = 20.0, thr
     info = {"log": str(log.path), "terrain_source": source, "window_s": float(window_s), "n_samples": len(samples),
             "n_dropped": dict(meter.n_dropped_)}
     return samples, info
+
+
+def roi_truth(terrain_map: dict, T_world_body, ahead_m: float, width_m: float, area_m2: float):
+    """Ground truth in the ROI ahead of a true pose: (slope_deg along the heading, majority class, cells).
+
+    The ROI is the one :func:`agent.slip.slope_ahead` cuts (heading from the pose's yaw, level);
+    the true slope is the least-squares plane of the heightmap cells inside it.
+    """
+    from classifiers.slope import least_squares_plane, slope_deg_from_coef
+
+    T = np.asarray(T_world_body, dtype=np.float64)
+    yaw = math.atan2(T[1, 0], T[0, 0])
+    c, s = math.cos(yaw), math.sin(yaw)
+    h = terrain_map["height_m"]
+    res = float(terrain_map["resolution_m"])
+    ox, oy = (float(v) for v in terrain_map["origin_xy_m"])
+    length = area_m2 / width_m
+    # cells of a bounding box, then the exact rotated rectangle
+    corners = [(ahead_m, -width_m / 2), (ahead_m, width_m / 2), (ahead_m + length, -width_m / 2), (ahead_m + length, width_m / 2)]
+    wx = [T[0, 3] + c * a - s * b for a, b in corners]
+    wy = [T[1, 3] + s * a + c * b for a, b in corners]
+    j0, j1 = max(int(math.floor((min(wx) - ox) / res)), 0), min(int(math.ceil((max(wx) - ox) / res)) + 1, h.shape[1])
+    i0, i1 = max(int(math.floor((min(wy) - oy) / res)), 0), min(int(math.ceil((max(wy) - oy) / res)) + 1, h.shape[0])
+    if j1 <= j0 or i1 <= i0:
+        return math.nan, -1, 0
+    jj, ii = np.meshgrid(np.arange(j0, j1), np.arange(i0, i1))
+    x = ox + jj * res - T[0, 3]
+    y = oy + ii * res - T[1, 3]
+    fwd, left = c * x + s * y, -s * x + c * y
+    inside = (fwd >= ahead_m) & (fwd <= ahead_m + length) & (np.abs(left) <= width_m / 2)
+    if inside.sum() < 3:
+        return math.nan, -1, int(inside.sum())
+    pts = np.column_stack([fwd[inside], left[inside], h[i0:i1, j0:j1][inside]])
+    slope = slope_deg_from_coef(*least_squares_plane(pts)[:2])[0]
+    classes = terrain_map["class_map"][i0:i1, j0:j1][inside]
+    return float(slope), int(np.bincount(classes).argmax()), int(inside.sum())
+
+
+def measure_log_slope_ahead(log_path, ahead_m: float = 1.0, width_m: float = 0.8, area_m2: float = 0.8,
+                            threshold_m: float = 0.06, cell_m: float = 0.04, seed: int = 0, progress: bool = False) -> tuple[list[dict], dict]:
+    """RANSAC slope of the ROI ahead in every frame of a log, against the truth where the log has it.
+
+    Each frame's ROI is levelled with the tilt sensor's latest pitch and roll (what the rover
+    knows); the truth is the heightmap plane in the same ROI placed with the true pose, and the
+    terrain the majority class there (``ground_truth.csv`` and ``terrain_map.npz``). Returns
+    one dict per frame and a summary with the MAE per terrain (eq. 10).
+    """
+    from agent.events import StereoFrame, Tilt
+    from agent.rover import T_world_body_from_pose
+    from agent.slip import slope_ahead
+    from replay.log.reader import TraverseLog
+
+    log = TraverseLog.open(log_path)
+    gt = log.ground_truth()
+    tmap = log.terrain_map() if gt is not None else None
+    tilt = None
+    rows = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(log.frames), desc="slope ahead", unit="frame", leave=False)
+    for event in log.events(vibration_chunk_s=10.0):
+        if isinstance(event, Tilt):
+            tilt = (event.pitch_rad, event.roll_rad)
+            continue
+        if not isinstance(event, StereoFrame):
+            continue
+        if bar is not None:
+            bar.update(1)
+        if tilt is None:
+            continue
+        fit = slope_ahead(event.depth_m, log.camera, tilt[0], tilt[1], ahead_m=ahead_m, width_m=width_m, area_m2=area_m2,
+                          threshold_m=threshold_m, cell_m=cell_m, seed=seed + event.index)
+        row = {"index": event.index, "t_s": event.t, "slope_deg": fit.slope_deg if fit else math.nan,
+               "n_inliers": fit.n_inliers if fit else 0, "truth_slope_deg": math.nan, "terrain": ""}
+        if tmap is not None:
+            T = T_world_body_from_pose(*(float(np.interp(event.t, gt["t_s"], gt[c]))
+                                         for c in ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad")))
+            truth, cls, _ = roi_truth(tmap, T, ahead_m, width_m, area_m2)
+            row["truth_slope_deg"] = truth
+            row["terrain"] = log.terrain_names[cls] if cls >= 0 else ""
+        rows.append(row)
+    if bar is not None:
+        bar.close()
+    summary = {"log": str(log.path), "n_frames": len(rows), "n_fitted": sum(math.isfinite(r["slope_deg"]) for r in rows),
+               "roi": {"ahead_m": ahead_m, "width_m": width_m, "area_m2": area_m2}, "mae_deg": {}, "n": {}}
+    for name in sorted({r["terrain"] for r in rows if r["terrain"]}):
+        err = [abs(r["slope_deg"] - r["truth_slope_deg"]) for r in rows
+               if r["terrain"] == name and math.isfinite(r["slope_deg"]) and math.isfinite(r["truth_slope_deg"])]
+        if err:
+            summary["mae_deg"][name] = float(np.mean(err))
+            summary["n"][name] = len(err)
+    return rows, summary
