@@ -19,9 +19,11 @@ from __future__ import annotations
 import numpy as np
 from sklearn.base import clone
 
+from classifiers.superpixels import pixels_to_patches
 from replay.evaluation.metrics import save_figure_png
 
 __all__ = ["cross_validate", "normalised_confusion", "learning_curve", "ConfusionCounter", "save_learning_curve_png",
+           "choose_and_fit", "evaluate_images", "evaluate_log", "score_probability_maps", "FEATURE_PARAMS",
            "save_normalised_confusion_png", "cv_splits"]
 
 
@@ -207,3 +209,222 @@ def save_learning_curve_png(curve: dict, path, title="Learning curve (superpixel
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     return save_figure_png(plt, fig, path)
+
+
+# --------------------------------------------------------------------------------------------
+# Choosing settings by cross-validation inside the training side, and scoring held-out images
+# --------------------------------------------------------------------------------------------
+
+FEATURE_PARAMS = ("modes", "n_segments", "compactness", "glcm_levels", "glcm_distances_px")
+
+
+def _grid_points(grid: dict) -> list[dict]:
+    import itertools
+
+    keys = list(grid)
+    return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
+
+
+def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int = 6, seed: int = 0,
+                   max_cv_samples: int | None = None, max_train_samples: int | None = None, tie: float = 0.001,
+                   progress: bool = True):
+    """Fit ``model`` on the training side, with settings chosen by grouped stratified CV there.
+
+    ``make_samples(model)`` gives the :class:`replay.datasets.superpixel.SuperpixelSamples` of the
+    training images under a model's segmentation and features (called once per distinct feature
+    setting). ``grid`` {param: [values]} lists the candidates (any constructor parameter); every
+    combination is scored by ``n_splits``-fold cross-validation grouped by image (superpixels of
+    one image never on both sides), on a seeded subsample of at most ``max_cv_samples`` rows.
+    Rule, fixed before any result is seen: the highest mean CV accuracy; among those within
+    ``tie`` of it, the first in grid order (list simpler values first). The chosen model is then
+    fitted on (at most ``max_train_samples`` rows of) all training samples.
+
+    Returns (fitted model, report dict: candidates with CV mean/std accuracy and balanced accuracy,
+    the chosen parameters, sample counts).
+    """
+    rng = np.random.default_rng(seed)
+    points = _grid_points(grid) if grid else [{}]
+    cache = {}
+
+    def samples_for(params):
+        key = tuple((k, repr(params.get(k, model.get_params()[k]))) for k in FEATURE_PARAMS)
+        if key not in cache:
+            m = clone(model).set_params(**{k: v for k, v in params.items() if k in FEATURE_PARAMS})
+            cache.clear()  # one feature setting in memory at a time (grid order groups them)
+            cache[key] = make_samples(m)
+        return cache[key]
+
+    def subsample(s, limit):
+        if limit is None or s.y.size <= limit:
+            return np.arange(s.y.size)
+        return np.sort(rng.choice(s.y.size, size=int(limit), replace=False))
+
+    candidates = [None] * len(points)
+    if len(points) > 1:
+        # run feature settings together, so each set of features is computed once
+        run_order = sorted(range(len(points)), key=lambda i: tuple(repr(points[i].get(k)) for k in FEATURE_PARAMS))
+        for i in run_order:
+            p = points[i]
+            s = samples_for(p)
+            rows = subsample(s, max_cv_samples)
+            cv = cross_validate(clone(model).set_params(**p), s.X[rows], s.y[rows], groups=s.groups[rows],
+                                n_splits=n_splits, seed=seed)
+            c = {"params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in p.items()},
+                 "cv_accuracy_mean": float(np.mean(cv["fold_accuracy"])),
+                 "cv_accuracy_std": float(np.std(cv["fold_accuracy"], ddof=1)),
+                 "cv_balanced_accuracy_mean": float(np.mean(cv["fold_balanced_accuracy"])),
+                 "cv_balanced_accuracy_std": float(np.std(cv["fold_balanced_accuracy"], ddof=1)),
+                 "n_cv_samples": int(rows.size)}
+            candidates[i] = c
+            if progress:
+                import sys
+
+                print(f"  CV {c['params']}: accuracy {c['cv_accuracy_mean']:.4f} (std {c['cv_accuracy_std']:.4f}), "
+                      f"balanced {c['cv_balanced_accuracy_mean']:.4f}", file=sys.stderr)
+        best = max(c["cv_accuracy_mean"] for c in candidates)
+        chosen = points[next(i for i, c in enumerate(candidates) if c["cv_accuracy_mean"] >= best - tie)]
+    else:
+        candidates = []
+        chosen = points[0]
+    final = clone(model).set_params(**chosen)
+    s = samples_for(chosen)
+    rows = subsample(s, max_train_samples)
+    final.fit(s.X[rows], s.y[rows])
+    report = {"candidates": candidates, "chosen": {k: (list(v) if isinstance(v, tuple) else v) for k, v in chosen.items()},
+              "rule": f"highest mean {n_splits}-fold CV accuracy (grouped by image); within {tie} the first in grid order",
+              "n_train_samples": int(rows.size), "n_samples": int(s.y.size), "n_images": len(s.stems),
+              "class_counts": s.class_counts(len(model.classes))}
+    return final, report
+
+
+def _tile_scores(p_pix, labels, k, patch_px, min_labelled, min_purity, counters, collect):
+    from replay.datasets.superpixel import tile_labels
+
+    idx, n, plabel = tile_labels(labels, patch_px, k, min_labelled, min_purity)
+    tile_p = pixels_to_patches(p_pix, idx, n)
+    ok = (plabel >= 0) & np.isfinite(tile_p).all(axis=1)
+    counters["patch"].add(plabel[ok], tile_p[ok].argmax(axis=1))
+    collect["y"].append(plabel[ok])
+    collect["p"].append(tile_p[ok])
+
+
+def _pixel_scores(p_pix, labels, counters):
+    ok = np.isfinite(p_pix).all(axis=2)
+    pred = np.where(ok, np.nan_to_num(p_pix).argmax(axis=2), -1)
+    counters["pixel"].add(labels, pred)
+
+
+def _finish(counters, collect, classes, extra) -> dict:
+    from replay.evaluation.metrics import classification_metrics
+
+    out = {name: c.summary(classes) for name, c in counters.items() if c.n}
+    if collect["y"]:
+        y, p = np.concatenate(collect["y"]), np.concatenate(collect["p"])
+        if y.size:
+            m = classification_metrics(y, p / p.sum(axis=1, keepdims=True), classes)
+            out["patch_roc_auc"] = m["roc_auc"]
+            out["patch_y"], out["patch_proba"] = y, p  # per-patch probabilities, for reports (not in JSON)
+    out.update(extra)
+    return out
+
+
+def evaluate_images(model, items, ignore: int = 255, patch_px: int = 32, min_labelled: float = 0.5,
+                    min_purity: float = 0.5, progress: bool = True) -> dict:
+    """Per-pixel, per-superpixel and per-tile scores of ``model`` on labelled image folder items.
+
+    Pixels take their superpixel's probabilities; tiles (``patch_px`` squares labelled by the
+    visual SVM's rule: ``min_labelled`` of their pixels labelled, majority ``min_purity``) take
+    the mean over their pixels; superpixels are scored where more than half one class. Returns
+    {"pixel", "superpixel", "patch": {n, accuracy, balanced_accuracy, recall, confusion,
+    class_counts}, "patch_roc_auc", "patch_y", "patch_proba" (arrays: the per-patch
+    probabilities for ROC curves and reports), "n_images"}.
+    """
+    from classifiers.superpixels import superpixel_labels
+    from replay.datasets.superpixel import load_image
+
+    classes = list(model.classes_)
+    k = len(classes)
+    counters = {n: ConfusionCounter(k) for n in ("pixel", "superpixel", "patch")}
+    collect = {"y": [], "p": []}
+    for item in (_bar(items, "images") if progress else items):
+        rgb, gray, labels = load_image(item, k, ignore)
+        try:
+            pred = model.predict_image(rgb[..., 0] if gray else rgb)
+        except ValueError as exc:
+            raise ValueError(f"{item.image_path}: {exc}") from None
+        ys = superpixel_labels(pred.segments, labels, pred.n_segments, k)
+        counters["superpixel"].add(ys, pred.superpixel_proba.argmax(axis=1))
+        _pixel_scores(pred.pixel_proba, labels, counters)
+        _tile_scores(pred.pixel_proba, labels, k, patch_px, min_labelled, min_purity, counters, collect)
+    return _finish(counters, collect, classes, {"n_images": len(items), "patch_px": patch_px})
+
+
+def score_probability_maps(pred_dir, items, classes, ignore: int = 255, patch_px: int = 32, min_labelled: float = 0.5,
+                           min_purity: float = 0.5, progress: bool = True) -> dict:
+    """The same per-pixel and per-tile scores for any classifier's ``STEM.npy`` probability maps
+    (``tortoise visual predict`` output of the SVM or of this classifier), against the label images."""
+    from pathlib import Path
+
+    from replay.datasets.superpixel import load_image
+
+    k = len(classes)
+    counters = {n: ConfusionCounter(k) for n in ("pixel", "patch")}
+    collect = {"y": [], "p": []}
+    for item in (_bar(items, "images") if progress else items):
+        path = Path(pred_dir) / f"{item.stem}.npy"
+        if not path.is_file():
+            raise ValueError(f"{path}: no probability map for image {item.stem}")
+        p = np.load(path, allow_pickle=False).astype(np.float64)
+        _, _, labels = load_image(item, k, ignore)
+        if p.shape != labels.shape + (k,):
+            raise ValueError(f"{path}: shape {p.shape}; expected {labels.shape + (k,)} for {k} classes (class count mismatch?)")
+        _pixel_scores(p, labels, counters)
+        _tile_scores(p, labels, k, patch_px, min_labelled, min_purity, counters, collect)
+    return _finish(counters, collect, list(classes), {"n_images": len(items), "patch_px": patch_px})
+
+
+def evaluate_log(model, log, frames, roi_m, resolution_m_px: float, cell_m: float = 0.2, progress: bool = True) -> dict:
+    """Scores on a traverse log's labelled frames through the top view: camera pixels (the
+    top-view probabilities mapped back), top-view superpixels, and ``cell_m`` ground cells of the
+    top view (labelled by majority of at least half their pixels, as the SVM's ground cells)."""
+    from classifiers.superpixels import superpixel_labels
+    from replay.datasets.superpixel import log_frame_camera_proba, log_frame_top_view
+    from replay.datasets.visual import patch_labels
+
+    classes = list(model.classes_)
+    k = len(classes)
+    if list(log.terrain_names) != classes:
+        raise ValueError(f"{log.path}: terrain names {list(log.terrain_names)} differ from the model's classes {classes}")
+    counters = {n: ConfusionCounter(k) for n in ("pixel", "superpixel", "patch")}
+    collect = {"y": [], "p": []}
+    gt = log.ground_truth()
+    seen = 0
+    for index in (_bar(frames, "frames") if progress else frames):
+        tv = log_frame_top_view(log, index, roi_m, resolution_m_px, gt)
+        if tv.labels is None or not tv.view.valid.any():
+            continue
+        seen += 1
+        try:
+            pred, camera, patch_index = log_frame_camera_proba(model, tv, cell_m)
+        except ValueError as exc:
+            raise ValueError(f"{log.path}: frame {index}: {exc}") from None
+        ys = superpixel_labels(pred.segments, tv.labels, pred.n_segments, k)
+        counters["superpixel"].add(ys, pred.superpixel_proba.argmax(axis=1))
+        ok_cam = np.isfinite(camera).all(axis=2)
+        counters["pixel"].add(np.where(ok_cam, tv.camera_labels, 255), np.where(ok_cam, np.nan_to_num(camera).argmax(axis=2), -1))
+        n = pred.patch_proba.shape[0]
+        plabel = patch_labels(tv.labels, patch_index, n, k, 0.5, 0.5)
+        ok = (plabel >= 0) & np.isfinite(pred.patch_proba).all(axis=1)
+        counters["patch"].add(plabel[ok], pred.patch_proba[ok].argmax(axis=1))
+        collect["y"].append(plabel[ok])
+        collect["p"].append(pred.patch_proba[ok])
+    return _finish(counters, collect, classes, {"n_frames": seen, "cell_m": cell_m, "roi_m": list(roi_m),
+                                                "resolution_m_px": resolution_m_px})
+
+
+def _bar(items, desc):
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(items, total=len(items), desc=desc, disable=None, file=sys.stderr, leave=False)
