@@ -40,6 +40,8 @@ __all__ = [
     "window_table",
     "companion_window_means",
     "companion_names",
+    "classifier_for_sources",
+    "write_predictions_csv",
 ]
 
 STRADDLE_POLICIES = ("drop", "majority")
@@ -298,3 +300,62 @@ def companion_names(sources) -> list[str]:
         elif n != names:
             raise ValueError(f"{src.name}: companion columns {n} differ from other sources' {names}")
     return names or []
+
+
+def classifier_for_sources(sources, options: dict, seed: int = 0):
+    """A :class:`classifiers.vibration.VibrationClassifier` for ``sources`` with the training
+    ``options`` of a preset (:mod:`replay.datasets.presets`; keys as the command's options):
+    the sources' sample rate, the named channels (None: all of the first source's), and the
+    companion features when ``options["companions"] == "features"``."""
+    from classifiers.vibration import VibrationClassifier
+
+    first = sources[0]
+    channels = options.get("channels")
+    channels = tuple(first.channels) if not channels else tuple(c.strip() for c in channels.split(",") if c.strip())
+    band = tuple(options["band_hz"])
+    if len(band) != 2:
+        raise ValueError(f"--band-hz needs two numbers LO,HI; got {list(band)}")
+    extra = ()
+    if options["companions"] == "features":
+        extra = tuple(companion_names(sources))
+        if not extra:
+            raise ValueError("--companions features: the DATA have no companion files")
+    return VibrationClassifier(
+        fs_hz=first.fs_hz, channels=channels, window_s=options["window_s"], hop_s=options["hop_s"],
+        kernel=options["kernel"], degree=options["degree"], nperseg=options["nperseg"],
+        noverlap=options["noverlap"], band_hz=band, normalize=options["normalize"], extra_features=extra,
+        C_grid=tuple(options["C_grid"]), coef0_grid=tuple(options["coef0_grid"]), cv_folds=options["search_folds"],
+        cv_max_windows=options["search_max_windows"], threshold=options["threshold"], random_state=seed,
+    )
+
+
+def write_predictions_csv(path, table: WindowTable, classes, proba, threshold, fold=None) -> np.ndarray:
+    """One row per window: ``source, t_start_s, t_end_s, [fold], [true], predicted, confidence,
+    gated, p_<class>...``. ``predicted`` is the most probable class of every window (the
+    classifier's decision); ``gated`` is the supervisor's label: ``predicted`` where the
+    confidence reaches ``threshold``, ``unknown`` below it. ``true`` is written when any window
+    is labelled (empty for unlabelled ones). Written atomically. Returns the gated names."""
+    from classifiers.persistence import atomic_path
+    from classifiers.vibration import gate
+
+    classes = [str(c) for c in classes]
+    proba = np.asarray(proba)
+    conf = proba.max(axis=1)
+    best = np.asarray(classes, dtype=object)[proba.argmax(axis=1)]
+    gated = gate(classes, proba, threshold)
+    has_truth = bool(table.labelled.any())
+    header = ["source", "t_start_s", "t_end_s"] + (["fold"] if fold is not None else [])
+    header += (["true"] if has_truth else []) + ["predicted", "confidence", "gated"] + [f"p_{c}" for c in classes]
+    with atomic_path(path, suffix=".csv") as tmp:
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.writer(f)
+            w.writerow(header)
+            for i in range(proba.shape[0]):
+                row = [table.source[i], f"{table.t_start_s[i]:.6f}", f"{table.t_end_s[i]:.6f}"]
+                if fold is not None:
+                    row.append(int(fold[i]))
+                if has_truth:
+                    row.append(table.y[i])
+                row += [best[i], f"{conf[i]:.9g}", gated[i]] + [f"{v:.9g}" for v in proba[i]]
+                w.writerow(row)
+    return gated

@@ -112,14 +112,13 @@ def repeated_cross_validate(clf: VibrationClassifier, table, n_folds: int = 5, s
     share right, and each class's recall, the mean, sample std, min and max over the repeats;
     ``fold_accuracy`` (the same over every fold of every repeat); ``run_bootstrap_90``
     (the 90 % run-bootstrap interval of the first repeat's accuracy) and ``per_run_accuracy``
-    (first repeat). The last repeat's pooled probabilities are kept in ``last``.
+    (first repeat). The first repeat's :func:`cross_validate` result is kept in ``first``.
     """
     seeds = tuple(int(s) for s in seeds)
     if not seeds:
         raise ValueError("seeds must hold at least one seed")
     repeats, fold_acc = [], []
     first = None
-    res = None
     for s in seeds:
         res = cross_validate(clf, table, n_folds, s, progress=progress)
         m = gated_metrics(res["classes"], table.y, res["proba"], clf.threshold)
@@ -127,9 +126,9 @@ def repeated_cross_validate(clf: VibrationClassifier, table, n_folds: int = 5, s
         repeats.append({"seed": s, "metrics": m, "fold_accuracy": [f["accuracy"] for f in res["folds"]],
                         "C": [f["C"] for f in res["folds"]], "coef0": [f["coef0"] for f in res["folds"]]})
         if first is None:
-            pred = res["classes"][res["proba"].argmax(axis=1)]
-            first = {"right": pred == table.y, "pred": pred}
+            first = res
     classes = [str(c) for c in repeats[0]["metrics"]["classes"]]
+    first_pred = first["classes"][first["proba"].argmax(axis=1)]
     summary = {
         "accuracy": _spread([r["metrics"]["accuracy"] for r in repeats]),
         "balanced_accuracy": _spread([r["metrics"]["balanced_accuracy"] for r in repeats]),
@@ -137,11 +136,11 @@ def repeated_cross_validate(clf: VibrationClassifier, table, n_folds: int = 5, s
         "gated_share_right": _spread([r["metrics"]["gated"]["share_right"] for r in repeats]),
         "recall": {c: _spread([r["metrics"]["recall"][c] for r in repeats]) for c in classes},
         "fold_accuracy": _spread(fold_acc),
-        "run_bootstrap_90": run_bootstrap_interval(table.groups, first["right"]),
-        "per_run_accuracy": per_run_accuracy(table.groups, table.y, first["pred"]),
+        "run_bootstrap_90": run_bootstrap_interval(table.groups, first_pred == table.y),
+        "per_run_accuracy": per_run_accuracy(table.groups, table.y, first_pred),
         "n_folds": int(n_folds),
         "seeds": list(seeds),
         "n_runs": int(np.unique(table.groups).size),
         "n_windows": int(table.y.size),
     }
-    return {"repeats": repeats, "summary": summary, "last": res}
+    return {"repeats": repeats, "summary": summary, "first": first}

@@ -67,13 +67,16 @@ def test_evaluate_json_and_plots(model, folder, tmp_path, capsys):
     capsys.readouterr()
     assert main(["vibration", "evaluate", "--model", str(model), str(folder), "--json", "--plots", str(tmp_path / "plots")]) == 0
     m = json.loads(capsys.readouterr().out)
-    for key in ("accuracy", "balanced_accuracy", "confusion", "classes", "roc_auc", "gated"):
+    for key in ("accuracy", "balanced_accuracy", "recall", "confusion", "classes", "roc_auc", "gated"):
         assert key in m
+    assert m["balanced_accuracy"] == pytest.approx(np.mean(list(m["recall"].values())))
+    assert m["gated"]["share_right"] <= min(m["accuracy"], m["gated"]["coverage"])
     assert m["accuracy"] > 0.9 and len(m["confusion"]) == 3
     assert (tmp_path / "plots" / "roc.png").stat().st_size > 1000
     assert (tmp_path / "plots" / "confusion.png").stat().st_size > 1000
     assert main(["vibration", "evaluate", "--model", str(model), str(folder)]) == 0
-    assert "balanced accuracy" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "balanced accuracy" in out and "recall per class: grass" in out
 
 
 def test_cv_grouped_by_run(folder, tmp_path, capsys):
@@ -93,6 +96,14 @@ def test_cv_grouped_by_run(folder, tmp_path, capsys):
     assert len(m["folds"]) == 3
     runs = [set(f["test_runs"]) for f in m["folds"]]
     assert sum(len(r) for r in runs) == 9 and len(set().union(*runs)) == 9
+    # runs are dealt class by class: each fold holds one run of every class
+    assert all({r.split("/")[0] for r in fold} == set(CENTRES) for fold in runs)
+    # repeated with other fold assignments, the spread reported
+    assert [r["seed"] for r in m["repeats"]] == [0, 1, 2]
+    s = m["summary"]["accuracy"]
+    assert s["min"] <= s["mean"] <= s["max"] and s["std"] >= 0
+    assert m["repeats"][0]["accuracy"] == m["accuracy"]
+    assert set(m["recall"]) == set(CENTRES)
     assert m["accuracy"] > 0.8
 
 
@@ -101,13 +112,18 @@ def test_predict_csv(model, folder, tmp_path, capsys):
     assert main(["vibration", "predict", "--model", str(model), str(folder), "--out", str(out), "--threshold", "0.999999"]) == 0
     with open(out, newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["source", "t_start_s", "t_end_s", "true", "predicted", "confidence", "p_grass", "p_rock", "p_sand"]
+    assert list(rows[0]) == ["source", "t_start_s", "t_end_s", "true", "predicted", "confidence", "gated",
+                             "p_grass", "p_rock", "p_sand"]
     assert len(rows) == 45
     for r in rows:
         p = [float(r[f"p_{c}"]) for c in CENTRES]
         assert sum(p) == pytest.approx(1.0, abs=1e-6)
         assert float(r["confidence"]) == pytest.approx(max(p))
-        assert r["predicted"] == "unknown" or float(r["confidence"]) >= 0.999999
+        # every window gets its most probable class; the gate only decides the supervisor's label
+        assert r["predicted"] == list(CENTRES)[int(np.argmax(p))]
+        assert r["gated"] == (r["predicted"] if float(r["confidence"]) >= 0.999999 else "unknown")
+    assert sum(r["gated"] == "unknown" for r in rows) > 0
+    assert np.mean([r["predicted"] == r["true"] for r in rows]) > 0.8
     assert rows[1]["t_start_s"] == "1.000000" and rows[1]["t_end_s"] == "2.000000"
     assert {r["true"] for r in rows} == set(CENTRES)
 
@@ -144,7 +160,8 @@ def test_borealtc_cv_smoke(capsys):
     root = _borealtc()
     if not root.is_dir():
         pytest.skip(f"{root} is absent")
-    assert main(["vibration", "cv", str(root), "--folds", "2", "--C-grid", "1", "--coef0-grid", "10", "--json"]) == 0
+    assert main(["vibration", "cv", str(root), "--folds", "2", "--repeats", "1", "--C-grid", "1", "--coef0-grid", "10",
+                 "--json"]) == 0
     m = json.loads(capsys.readouterr().out)
     assert m["classes"] == ["ASPHALT", "FLOORING", "ICE", "SANDY_LOAM", "SNOW"]
     assert m["n_runs"] >= 40 and m["n"] > 3000
