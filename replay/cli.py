@@ -13,13 +13,11 @@ exits 130 / 143 as soon as control is back, never 0.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
-import threading
-from contextlib import contextmanager
-from pathlib import Path
 
-COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench"]
+COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench", "slip", "replay", "pose"]
 
 
 class Interrupted(BaseException):
@@ -49,12 +47,13 @@ def _ignore_swallowed_interrupt(unraisable, _default=sys.unraisablehook):
 
 def _install_handlers():
     """Install the command line's handlers; return a function that restores the previous ones."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
     previous = {}
-    for s in (signal.SIGINT, signal.SIGTERM):
-        if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored signal (nohup, a background job) stays ignored
-            previous[s] = signal.signal(s, _on_signal)
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(s) is not signal.SIG_IGN:  # an ignored signal (nohup, a background job) stays ignored
+                previous[s] = signal.signal(s, _on_signal)
+    except ValueError:  # not the main thread: signals are not ours to handle
+        return lambda: None
     hook = sys.unraisablehook
     sys.unraisablehook = _ignore_swallowed_interrupt
 
@@ -66,7 +65,7 @@ def _install_handlers():
     return restore
 
 
-if sys.argv and Path(sys.argv[0]).name in ("tortoise", "__main__.py"):
+if sys.argv and os.path.basename(sys.argv[0]) in ("tortoise", "__main__.py"):
     # run as the command: from the very start, before the slow imports below, so an early
     # Ctrl-C gives the one-line message instead of a KeyboardInterrupt traceback
     _restore_startup = _install_handlers()
@@ -74,6 +73,7 @@ if sys.argv and Path(sys.argv[0]).name in ("tortoise", "__main__.py"):
 try:
     import argparse
     import importlib
+    from contextlib import contextmanager
 
     from replay.allocator import retain_freed_memory
 except Interrupted as _exc:  # pragma: no cover - start-up race

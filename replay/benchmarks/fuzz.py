@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 import shutil
 import signal
 import tempfile
@@ -84,7 +85,11 @@ def run_command(argv: list[str], timeout_s: float = 60.0) -> dict:
 
         previous = signal.signal(signal.SIGALRM, on_alarm)
         signal.setitimer(signal.ITIMER_REAL, timeout_s)
+    c_err = stack_fd = None
     try:
+        c_err = tempfile.TemporaryFile()  # what C code writes to file descriptor 2 counts too
+        stack_fd = os.dup(2)
+        os.dup2(c_err.fileno(), 2)
         with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out), \
                 contextlib.redirect_stderr(err):
             warnings.simplefilter("always")
@@ -100,7 +105,13 @@ def run_command(argv: list[str], timeout_s: float = 60.0) -> dict:
         if use_alarm:
             signal.setitimer(signal.ITIMER_REAL, 0)
             signal.signal(signal.SIGALRM, previous)
-    result.update(stdout=out.getvalue(), stderr=err.getvalue(),
+        if stack_fd is not None:
+            os.dup2(stack_fd, 2)
+            os.close(stack_fd)
+    c_err.seek(0)
+    c_text = c_err.read().decode("utf-8", "replace")
+    c_err.close()
+    result.update(stdout=out.getvalue(), stderr=c_text + err.getvalue(),
                   warnings=[f"{w.category.__name__}: {w.message}" for w in caught])
     return result
 

@@ -119,6 +119,10 @@ def evaluate_images(model, sources, colour_check=True, progress=None, return_sco
     scores = ImageScores(model.classes_, model.trained_modes_)
     for name, load in sources:
         ps = load()
+        if ps.n_patches == 0:  # e.g. a log frame whose depth is all "no range": no ground cell to score
+            if progress is not None:
+                progress.update(1)
+            continue
         if colour_check and "colour" in model.trained_modes_ and ps.grayscale:
             raise ValueError(f"{name}: grayscale image, but the model uses the colour mode")
         proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, return_modes=True,

@@ -8,12 +8,15 @@ of OpenCV's pixel-limit assertion or a wrong-kind image reaching the classifiers
 
 from __future__ import annotations
 
+import os
 import struct
+import sys
+import tempfile
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PngInfo", "png_info", "COLOUR_TYPES"]
+__all__ = ["PngInfo", "png_info", "imread_quietly", "COLOUR_TYPES"]
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 COLOUR_TYPES = {0: "gray", 2: "RGB", 3: "palette", 4: "gray + alpha", 6: "RGBA"}
@@ -53,3 +56,34 @@ def png_info(path) -> PngInfo:
     if colour not in COLOUR_TYPES or depth not in (1, 2, 4, 8, 16) or width == 0 or height == 0:
         raise ValueError(f"{path}: not a readable PNG (invalid IHDR: {width}x{height}, depth {depth}, colour type {colour})")
     return PngInfo(width, height, depth, colour)
+
+
+def imread_quietly(path, flags) -> tuple[object, str]:
+    """``cv2.imread`` with libpng's own messages ("libpng error: ...", written by C code straight
+    to file descriptor 2) caught instead of printed; returns (image or None, those messages).
+
+    A corrupt PNG then gives the command's one-line error, with libpng's reason in it, and
+    nothing else on the terminal.
+    """
+    import cv2
+
+    try:
+        fd = sys.stderr.fileno() if sys.stderr is not None else 2
+    except (AttributeError, OSError, ValueError):  # a captured stderr (pytest, io.StringIO): fd 2 is the C one
+        fd = 2
+    with tempfile.TemporaryFile() as sink:
+        saved = os.dup(fd)
+        try:
+            os.dup2(sink.fileno(), fd)
+            try:
+                image = cv2.imread(str(path), flags)
+            except cv2.error as exc:
+                image, reason = None, str(exc).strip().splitlines()[-1]
+            else:
+                reason = ""
+        finally:
+            os.dup2(saved, fd)
+            os.close(saved)
+        sink.seek(0)
+        messages = sink.read(2000).decode("utf-8", "replace").strip()
+    return image, "; ".join(x for x in (reason, " ".join(messages.split())) if x)

@@ -22,7 +22,7 @@ import soundfile as sf
 
 from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Tilt, VibrationChunk, WheelEncoders
 from replay.log.manifest import LogFormatError, path_inside_log, read_manifest
-from replay.log.png import png_info
+from replay.log.png import imread_quietly, png_info
 from replay.log.writer import (
     DEPTH_FRAME_COLUMNS, FIX_COLUMNS, GROUND_TRUTH_COLUMNS, STEREO_FRAME_COLUMNS, telemetry_columns,
 )
@@ -51,7 +51,7 @@ class FrameRecord:
 
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
-_INTEGER = re.compile(r"\d+")
+_INTEGER = re.compile(r"\+?\d+")
 
 
 def _open_text(path: Path):
@@ -397,12 +397,9 @@ class TraverseLog:
 
     def _read_png(self, rel: str, flags, what: str) -> np.ndarray:
         path = self.path / rel
-        try:
-            image = cv2.imread(str(path), flags)
-        except cv2.error as exc:
-            raise LogFormatError(f"{path}: not a readable PNG ({what}: {str(exc).strip().splitlines()[-1]})") from None
+        image, messages = imread_quietly(path, flags)
         if image is None:
-            raise LogFormatError(f"{path}: not a readable PNG ({what}; truncated or corrupt)")
+            raise LogFormatError(f"{path}: not a readable PNG ({what}; truncated or corrupt{': ' + messages if messages else ''})")
         want = (self.camera.height_px, self.camera.width_px)
         if image.shape[:2] != want:
             raise LogFormatError(
