@@ -44,7 +44,7 @@ def write_csv(path, columns, rows) -> None:
 
 
 def write_json(path, data) -> None:
-    Path(path).write_text(json.dumps(data, indent=1, sort_keys=True, allow_nan=True) + "\n")
+    Path(path).write_text(json.dumps(data, indent=1, allow_nan=True) + "\n")  # insertion order: classes stay in order
 
 
 def file_sha256(path) -> str:
