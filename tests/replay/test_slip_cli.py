@@ -19,7 +19,7 @@ def sim_csv(tmp_path_factory):
     rng = np.random.default_rng(0)
     rows = []
     for name in ("sand", "rock"):
-        x = rng.uniform(0, 22, 200)
+        x = rng.uniform(0, 22, 150)
         s = np.clip(slip_mean(name, x) + rng.normal(0, SLIP_NOISE_SD[name], x.size), -1, 1)
         rows += [(name, float(a), float(b)) for a, b in zip(x, s)]
     return write_csv(tmp_path_factory.mktemp("slip") / "samples.csv", rows)
@@ -81,3 +81,63 @@ def test_sparse_terrain_is_skipped_with_a_note(sim_csv, tmp_path, capsys):
     assert "terrain 'grass' has 3 sample(s)" in captured.err
     res = json.loads(captured.out)
     assert res["skipped"] == {"grass": 3} and all(r["mae_deg"] == 0.5 for r in res["terrains"])
+
+
+# -- on a simulated log ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def tiny_log(tmp_path_factory):
+    from replay.sim import simulate_traverse
+
+    return simulate_traverse(tmp_path_factory.mktemp("sim") / "log", length_m=1.2, terrains=["sand", "rock"],
+                             lighting="sun", image_size=(96, 72), frame_period_s=4.0, vibration_fs_hz=22050.0, seed=3)
+
+
+def test_extract_from_ground_truth_chains_into_fit(tiny_log, tmp_path, capsys):
+    from replay.log.reader import TraverseLog
+
+    out = tmp_path / "samples.csv"
+    assert main(["slip", "extract", str(tiny_log), "--out", str(out), "--window-s", "2", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["terrain_source"] == "ground truth" and info["n_samples"] >= 10
+    lines = out.read_text().splitlines()
+    assert lines[0] == "t_start_s,t_end_s,terrain,slope_deg,slip,distance_m" and len(lines) == info["n_samples"] + 1
+    # the measured slip follows the simulator's true slip over the same windows
+    gt = TraverseLog.open(tiny_log).ground_truth()
+    err = []
+    for row in lines[1:]:
+        t0, t1, terrain, slope, slip, _ = row.split(",")
+        m = (gt["t_s"] >= float(t0)) & (gt["t_s"] < float(t1))
+        err.append(float(slip) - gt["slip"][m].mean())
+        assert abs(float(slope) - gt["slope_deg"][m].mean()) < 1.0
+    assert np.mean(np.abs(err)) < 0.15
+    main(["slip", "fit", str(out), "--min-samples", "3", "--folds", "3", "--json"])
+    assert json.loads(capsys.readouterr().out)["terrains"]
+    # an existing output is replaced only by a complete new one; a log without ground truth says what to do
+    assert main(["slip", "extract", str(tmp_path / "nolog"), "--out", str(out)]) == 1
+    assert "tortoise: error:" in capsys.readouterr().err
+    assert out.read_text().splitlines() == lines
+
+
+def test_slope_reports_mae_per_terrain(tiny_log, tmp_path, capsys):
+    rows = tmp_path / "slope.csv"
+    assert main(["slip", "slope", str(tiny_log), "--json", "--out", str(rows)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["n_frames"] == res["n_fitted"] >= 3
+    assert set(res["mae_deg"]) <= {"sand", "rock"} and all(0 <= v < 5 for v in res["mae_deg"].values())
+    assert rows.read_text().splitlines()[0] == "index,t_s,slope_deg,n_inliers,truth_slope_deg,terrain"
+    assert main(["slip", "slope", str(tiny_log)]) == 0
+    assert "for slip fit: --mae" in capsys.readouterr().out
+
+
+def test_extract_with_the_vibration_supervisor(tiny_log, tmp_path, capsys):
+    model = tmp_path / "vib.model"
+    assert main(["vibration", "train", str(tiny_log), "--C-grid", "1", "--coef0-grid", "1", "--out", str(model)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "vib_samples.csv"
+    assert main(["slip", "extract", str(tiny_log), "--out", str(out), "--window-s", "2", "--vibration-model", str(model),
+                 "--threshold", "0.5"]) == 0
+    text = capsys.readouterr().out
+    assert "terrain from the vibration supervisor" in text
+    terrains = {row.split(",")[2] for row in out.read_text().splitlines()[1:]}
+    assert terrains and terrains <= {"sand", "rock"}
