@@ -42,7 +42,7 @@ from classifiers.superpixels import (DEFAULT_GLCM_DISTANCES_PX, DEFAULT_GLCM_LEV
                                      superpixel_labels, superpixels_to_pixels)
 
 __all__ = ["SuperpixelGBDT", "SuperpixelPrediction", "MODEL_FORMAT", "tree_arrays", "predict_raw_from_trees",
-           "predict_raw_from_trees_reference", "save_npz_model", "load_npz_model"]
+           "predict_raw_from_trees_reference", "save_npz_model", "load_npz_model", "is_model_file"]
 
 MODEL_FORMAT = "tortoise-npz-model/1"
 _KIND = "SuperpixelGBDT"
@@ -557,6 +557,22 @@ def save_npz_model(path, header: dict, arrays: dict) -> None:
                 info.compress_type = zipfile.ZIP_DEFLATED
                 with zf.open(info, "w", force_zip64=True) as f:
                     np.lib.format.write_array(f, np.ascontiguousarray(a), allow_pickle=False)
+
+
+def is_model_file(path) -> bool:
+    """Whether ``path`` is an npz model file of :class:`SuperpixelGBDT` (header read, nothing run)."""
+    path = Path(path)
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        return False
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if "header.npy" not in zf.namelist():
+                return False
+            with zf.open("header.npy") as f:
+                blob = np.lib.format.read_array(f, allow_pickle=False)
+        return json.loads(blob.tobytes().decode("utf-8")).get("kind") == _KIND
+    except Exception:  # any unreadable header: not ours (load_npz_model gives the precise error)
+        return False
 
 
 def load_npz_model(path, kind: str) -> tuple[dict, dict]:

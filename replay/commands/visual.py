@@ -21,6 +21,7 @@ from tqdm import tqdm
 
 from replay.datasets.presets import VISUAL_PRESETS, preset_help, visual_preset
 from replay.datasets.splits import parse_frames, split_items
+from replay.commands import visual_superpixel
 
 NAME = "visual"
 HELP = "train, evaluate and apply the visual (colour/texture/geometry) terrain classifier"
@@ -138,6 +139,7 @@ def add_arguments(parser):
     t.add_argument("--out", type=Path, required=True, help="model file to write")
     _add_patch_rule(t, defaults_from_model=False)
     _add_split(t)
+    visual_superpixel.add_train_arguments(t)  # --method and the superpixel-gbdt options
 
     e = sub.add_parser("evaluate", formatter_class=argparse.ArgumentDefaultsHelpFormatter, help="per-pixel and per-patch accuracy, per-class recall and ROC AUC on labelled images")
     e.add_argument("--model", type=Path, required=True, help="model file written by `tortoise visual train`")
@@ -230,6 +232,8 @@ def _train(args) -> int:
     from replay.datasets import visual as vd
     from replay.datasets.visual_training import fit_visual, fit_visual_balanced
 
+    if args.method == "superpixel-gbdt":
+        return visual_superpixel.train(args, _select)
     if (args.log is None) == (args.images is None):
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:
@@ -330,6 +334,8 @@ def _evaluate(args) -> int:
     from replay.datasets import visual as vd
     from replay.evaluation.visual_images import evaluate_images
 
+    if visual_superpixel.is_superpixel_model(args.model):
+        return visual_superpixel.evaluate(args, _select)
     model = VisualClassifier.load(args.model)
     info = model.training_info_
     classes = list(model.classes_)
@@ -386,6 +392,8 @@ def _predict(args) -> int:
     from classifiers.visual import VisualClassifier
     from replay.datasets import visual as vd
 
+    if visual_superpixel.is_superpixel_model(args.model):
+        return visual_superpixel.predict(args)
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
     model = VisualClassifier.load(args.model)

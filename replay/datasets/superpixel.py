@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from classifiers.colour import is_grayscale
 from classifiers.patches import ground_cells, tile_patch_index
 from classifiers.persistence import atomic_path
 from classifiers.superpixels import superpixel_labels
@@ -31,7 +32,7 @@ from replay.datasets.visual import find_images, patch_labels, read_image, read_l
 
 __all__ = ["SuperpixelSamples", "FrameTopView", "DEFAULT_ROI_M", "DEFAULT_RESOLUTION_M_PX", "image_samples",
            "log_frame_top_view", "log_samples", "top_view_cells", "write_image_predictions", "find_images",
-           "load_image", "image_tiles", "log_frame_camera_proba", "tile_labels"]
+           "load_image", "image_tiles", "log_frame_camera_proba", "tile_labels", "read_image", "is_grayscale"]
 
 DEFAULT_ROI_M = (0.6, 2.6, -1.0, 1.0)  # 2 m x 2 m from 0.6 m ahead of the body origin
 DEFAULT_RESOLUTION_M_PX = 0.01
