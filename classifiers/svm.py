@@ -86,8 +86,8 @@ def pairwise_probabilities(decision, probA, probB) -> np.ndarray:
     probB = np.asarray(probB, dtype=np.float64)
     if decision.ndim != 2 or decision.shape[1] != probA.shape[0] or probA.shape != probB.shape:
         raise ValueError(
-            f"pairwise_probabilities: decision must be (n, n_pairs) with n_pairs = len(probA) = "
-            f"len(probB); got decision {decision.shape}, probA {probA.shape}, probB {probB.shape}"
+            f"decision must be (n, n_pairs) with n_pairs = len(probA) = len(probB); "
+            f"got decision {decision.shape}, probA {probA.shape}, probB {probB.shape}"
         )
     fApB = decision * probA + probB
     e = np.exp(-np.abs(fApB))  # exp(-fApB) when fApB >= 0, exp(fApB) otherwise
@@ -110,8 +110,7 @@ def pairwise_coupling(r_pairs, n_classes: int) -> np.ndarray:
     pairs = class_pairs(k)
     if k < 2 or r_pairs.ndim != 2 or r_pairs.shape[1] != len(pairs):
         raise ValueError(
-            f"pairwise_coupling: expected r_pairs of shape (n, {len(pairs)}) for {k} classes; "
-            f"got {r_pairs.shape}"
+            f"r_pairs must be (n, {len(pairs)}) for {k} classes (k >= 2); got shape {r_pairs.shape}"
         )
     n = r_pairs.shape[0]
     if k == 2:
@@ -313,10 +312,7 @@ class LibsvmClassifier:
         valid = self.get_params()
         for key, value in params.items():
             if key not in valid:
-                raise ValueError(
-                    f"Invalid parameter {key!r} for estimator LibsvmClassifier. "
-                    f"Valid parameters are: {sorted(valid)!r}."
-                )
+                raise ValueError(f"set_params: parameter must be one of {', '.join(valid)}; got {key!r}")
             setattr(self, key, value)
         return self
 
@@ -327,9 +323,7 @@ class LibsvmClassifier:
     def _validate_params(self) -> None:
         def bad(name, expected):
             value = getattr(self, name)
-            raise ValueError(
-                f"The '{name}' parameter of LibsvmClassifier must be {expected}. Got {value!r} instead."
-            )
+            raise ValueError(f"{name} must be {expected}; got {value!r}")
 
         if self.kernel not in _KERNEL_CODES:
             bad("kernel", "a str among {'linear', 'poly', 'rbf'}")
@@ -366,23 +360,18 @@ class LibsvmClassifier:
         try:
             X = np.asarray(X, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"LibsvmClassifier: X must be a numeric array ({exc})") from exc
+            raise ValueError(f"X must be a numeric array; got {exc}") from exc
         if X.ndim != 2:
-            raise ValueError(f"LibsvmClassifier: expected a 2-D array X (n_samples, n_features); got shape {X.shape}")
+            raise ValueError(f"X must be a 2-D array (n_samples, n_features); got shape {X.shape}")
         if X.shape[0] == 0:
-            raise ValueError("LibsvmClassifier: X has 0 samples; at least one is required")
+            raise ValueError(f"X must have at least one sample; got shape {X.shape}")
         if X.shape[1] == 0:
-            raise ValueError("LibsvmClassifier: X has 0 features; at least one is required")
+            raise ValueError(f"X must have at least one feature; got shape {X.shape}")
         if not np.isfinite(X).all():
             bad = np.argwhere(~np.isfinite(X))[0]
-            raise ValueError(
-                f"LibsvmClassifier: X contains NaN or infinity (first at row {bad[0]}, column {bad[1]})"
-            )
+            raise ValueError(f"X must be finite; got {X[tuple(bad)]} at row {bad[0]}, column {bad[1]}")
         if not fitting and X.shape[1] != self.n_features_in_:
-            raise ValueError(
-                f"X has {X.shape[1]} features, but LibsvmClassifier is expecting "
-                f"{self.n_features_in_} features as input."
-            )
+            raise ValueError(f"X must have {self.n_features_in_} features (as in fit); got {X.shape[1]}")
         return X
 
     # -- training ------------------------------------------------------------------------------
@@ -395,9 +384,7 @@ class LibsvmClassifier:
         X = self._check_X(X, fitting=True)
         y = np.asarray(y)
         if y.ndim != 1 or y.shape[0] != X.shape[0]:
-            raise ValueError(
-                f"LibsvmClassifier: y must be 1-D with one label per row of X; got y {y.shape}, X {X.shape}"
-            )
+            raise ValueError(f"y must be 1-D with one label per row of X {X.shape}; got shape {y.shape}")
         try:
             classes = np.unique(y)
         except TypeError:  # not sortable: keep order of first appearance
@@ -407,9 +394,7 @@ class LibsvmClassifier:
             classes = np.empty(len(seen), dtype=object)
             classes[:] = list(seen)
         if classes.shape[0] < 2:
-            raise ValueError(
-                f"LibsvmClassifier: need at least 2 classes to train; got {classes.shape[0]} ({classes.tolist()!r})"
-            )
+            raise ValueError(f"y must hold at least 2 classes to train; got {classes.shape[0]} ({classes.tolist()!r})")
         index = {label: i for i, label in enumerate(classes.tolist())}
         y_idx = np.fromiter((index[label] for label in y.tolist()), dtype=np.int64, count=y.shape[0])
 
@@ -644,10 +629,8 @@ class LibsvmClassifier:
     def from_state(cls, state: dict) -> "LibsvmClassifier":
         """Inverse of :meth:`get_state`."""
         if not isinstance(state, dict) or state.get("state_version") != _STATE_VERSION:
-            raise ValueError(
-                f"LibsvmClassifier.from_state: unsupported state (expected state_version {_STATE_VERSION}, "
-                f"got {state.get('state_version') if isinstance(state, dict) else type(state).__name__})"
-            )
+            got = state.get("state_version") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"LibsvmClassifier state_version must be {_STATE_VERSION}; got {got!r}")
         model = cls(**state["params"])
         model._validate_params()
         dtype = state["classes_dtype"]

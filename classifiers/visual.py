@@ -199,10 +199,24 @@ class VisualClassifier:
         self.neighbour_weight = neighbour_weight
         self.random_state = random_state
 
-    def get_params(self) -> dict:
-        return {k: getattr(self, k) for k in ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor",
-                                              "feature_params", "class_prior", "neighbour_weight",
-                                              "random_state")}
+    _PARAM_NAMES = ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor", "feature_params",
+                    "class_prior", "neighbour_weight", "random_state")
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor's arguments as given (``deep`` is accepted for scikit-learn: no
+        parameter is itself an estimator)."""
+        return {k: getattr(self, k) for k in self._PARAM_NAMES}
+
+    def set_params(self, **params) -> "VisualClassifier":
+        """Set constructor arguments (takes effect at the next ``fit``); returns the classifier."""
+        for key, value in params.items():
+            if key not in self._PARAM_NAMES:
+                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAM_NAMES)}; got {key!r}")
+            setattr(self, key, value)
+        return self
+
+    def __repr__(self) -> str:
+        return "VisualClassifier(" + ", ".join(f"{k}={v!r}" for k, v in self.get_params().items()) + ")"
 
     # -- training ------------------------------------------------------------------------------
 

@@ -59,15 +59,13 @@ def test_decision_function_is_kernel_expansion_in_pair_order():
     np.testing.assert_allclose(model.support_vectors_, (X[model.support_] - model.mean_) / model.scale_)
 
 
-def test_same_seed_same_model_other_seed_other_probability_model():
+def test_the_seed_drives_the_probability_model():
+    # (same seed, same model: tests/classifiers/test_estimator_checks.py, for every learner)
     X, y = blobs(3)
     a = LibsvmClassifier(random_state=11).fit(X, y)
-    b = LibsvmClassifier(random_state=11).fit(X, y)
     c = LibsvmClassifier(random_state=12).fit(X, y)
-    assert np.array_equal(a.probA_, b.probA_) and np.array_equal(a.probB_, b.probB_)
-    assert np.array_equal(a.dual_coef_, b.dual_coef_)
-    assert np.array_equal(a.predict_proba(X), b.predict_proba(X))
-    # the seed drives LIBSVM's probability cross-validation folds
+    # the seed drives LIBSVM's probability cross-validation folds, not the SVM itself
+    assert np.array_equal(a.dual_coef_, c.dual_coef_)
     assert not np.array_equal(a.probA_, c.probA_)
 
 
@@ -119,13 +117,13 @@ def test_pure_functions_match_definitions():
 @pytest.mark.parametrize(
     "params, fragment",
     [
-        ({"C": -1.0}, "'C' parameter"),
-        ({"kernel": "cubic"}, "'kernel' parameter"),
-        ({"degree": 0}, "'degree' parameter"),
-        ({"gamma": "auto"}, "'gamma' parameter"),
-        ({"gamma": -2.0}, "'gamma' parameter"),
-        ({"random_state": -1}, "'random_state' parameter"),
-        ({"coef0": float("nan")}, "'coef0' parameter"),
+        ({"C": -1.0}, r"^C must be a float in the range \(0, inf\); got -1.0$"),
+        ({"kernel": "cubic"}, r"^kernel must be a str among \{'linear', 'poly', 'rbf'\}; got 'cubic'$"),
+        ({"degree": 0}, "^degree must be an int in the range"),
+        ({"gamma": "auto"}, "^gamma must be .*; got 'auto'$"),
+        ({"gamma": -2.0}, "^gamma must be .*; got -2.0$"),
+        ({"random_state": -1}, "^random_state must be .*; got -1$"),
+        ({"coef0": float("nan")}, "^coef0 must be a finite float; got nan$"),
     ],
 )
 def test_bad_parameters_are_named(params, fragment):
@@ -136,20 +134,18 @@ def test_bad_parameters_are_named(params, fragment):
 
 def test_bad_input_errors():
     X, y = blobs(2, n_per=10)
-    with pytest.raises(NotFittedError, match="not fitted"):
-        LibsvmClassifier().predict_proba(X)
-    with pytest.raises(ValueError, match="0 samples"):
+    with pytest.raises(ValueError, match=r"X must have at least one sample; got shape \(0, 3\)"):
         LibsvmClassifier().fit(np.empty((0, 3)), [])
     Xn = X.copy()
     Xn[3, 2] = np.nan
-    with pytest.raises(ValueError, match="NaN.*row 3, column 2"):
+    with pytest.raises(ValueError, match="X must be finite; got nan at row 3, column 2"):
         LibsvmClassifier().fit(Xn, y)
-    with pytest.raises(ValueError, match="at least 2 classes"):
+    with pytest.raises(ValueError, match="y must hold at least 2 classes to train; got 1"):
         LibsvmClassifier().fit(X, ["a"] * len(y))
-    with pytest.raises(ValueError, match="one label per row"):
+    with pytest.raises(ValueError, match=r"y must be 1-D with one label per row of X \(20, 8\); got shape \(19,\)"):
         LibsvmClassifier().fit(X, y[:-1])
     model = LibsvmClassifier(random_state=0).fit(X, y)
-    with pytest.raises(ValueError, match="X has 3 features, but LibsvmClassifier is expecting 8"):
+    with pytest.raises(ValueError, match=r"X must have 8 features \(as in fit\); got 3"):
         model.predict_proba(X[:, :3])
     with pytest.raises(ValueError, match="not a readable|no such model"):
         LibsvmClassifier.load("/nonexistent/model.pkl")
