@@ -29,12 +29,13 @@ class Interrupted(BaseException):
 
 
 _received: list[int] = []  # signals that arrived while the command line's handlers were installed
+_raising = [False]  # False while the module imports (signals are only recorded), True inside main()
 
 
 def _on_signal(signum, frame):
     first = not _received
     _received.append(signum)
-    if first:  # a second signal during clean-up does not interrupt the clean-up
+    if first and _raising[0]:  # a second signal during clean-up does not interrupt the clean-up
         raise Interrupted(signum)
 
 
@@ -65,20 +66,17 @@ def _install_handlers():
     return restore
 
 
-if sys.argv and os.path.basename(sys.argv[0]) in ("tortoise", "__main__.py"):
-    # run as the command: from the very start, before the slow imports below, so an early
-    # Ctrl-C gives the one-line message instead of a KeyboardInterrupt traceback
-    _restore_startup = _install_handlers()
+if sys.argv and (os.path.basename(sys.argv[0]) == "tortoise"
+                 or sys.argv[0].endswith(os.path.join("replay", "__main__.py"))):
+    # run as the command: from the very start, so a Ctrl-C before main() is recorded (and
+    # honoured by main() with the one line) instead of a KeyboardInterrupt traceback
+    _install_handlers()
 
-try:
-    import argparse
-    import importlib
-    from contextlib import contextmanager
+import argparse  # noqa: E402
+import importlib  # noqa: E402
+from contextlib import contextmanager  # noqa: E402
 
-    from replay.allocator import retain_freed_memory
-except Interrupted as _exc:  # pragma: no cover - start-up race
-    print(f"tortoise: interrupted ({_exc})", file=sys.stderr)
-    sys.exit(128 + _exc.signum)
+from replay.allocator import retain_freed_memory  # noqa: E402
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -105,9 +103,11 @@ def build_parser() -> argparse.ArgumentParser:
 @contextmanager
 def _signals_as_exit():
     restore = _install_handlers()
+    raising, _raising[0] = _raising[0], True
     try:
         yield
     finally:
+        _raising[0] = raising
         restore()
 
 
@@ -126,13 +126,16 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as exc:  # landed between two handlers
         print(f"tortoise: interrupted ({exc})", file=sys.stderr)
         return 128 + exc.signum
+    finally:
+        del _received[:]
 
 
 def _main(argv):
-    del _received[:]
     with _signals_as_exit():
         debug = False
         try:
+            if _received:  # arrived during start-up, before main()
+                raise Interrupted(_received[0])
             parser = build_parser()
             args = parser.parse_args(argv)
             debug = args.debug

@@ -57,3 +57,69 @@ def test_camera_mount_transform_points_the_optical_axis_forward_and_down():
     np.testing.assert_allclose(z_optical_in_body, [np.cos(np.radians(30)), 0.0, -np.sin(np.radians(30))], atol=1e-12)
     np.testing.assert_allclose(T[:3, :3] @ [1.0, 0.0, 0.0], [0.0, -1.0, 0.0], atol=1e-12)  # image x = body right
     np.testing.assert_allclose(T[:3, 3], [0.3, 0.0, 0.9])
+
+
+GOOD_CAMERA = dict(width_px=32, height_px=24, fx_px=26.0, fy_px=26.0, cx_px=15.5, cy_px=11.5)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("fx_px", float("nan"), "CameraModel.fx_px must be a positive finite number"),
+    ("fy_px", float("inf"), "CameraModel.fy_px must be a positive finite number"),
+    ("fx_px", 0.0, "CameraModel.fx_px must be a positive finite number; got 0.0"),
+    ("fy_px", -3.0, "CameraModel.fy_px must be a positive finite number"),
+    ("cx_px", "15.5", "CameraModel.cx_px must be a finite number; got '15.5'"),
+    ("cy_px", -1.0, "CameraModel.cy_px must lie inside the image"),
+    ("cx_px", 40.0, "CameraModel.cx_px must lie inside the image"),
+    ("width_px", 0, "CameraModel.width_px must be an integer from 1 to 65535"),
+    ("height_px", 24.5, "CameraModel.height_px must be an integer"),
+    ("width_px", True, "CameraModel.width_px must be an integer"),
+    ("baseline_m", 0.0, "CameraModel.baseline_m must be a positive finite number"),
+])
+def test_camera_refuses_impossible_intrinsics(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        CameraModel(**{**GOOD_CAMERA, field: value})
+
+
+@pytest.mark.parametrize("T, message", [
+    (np.diag([2.0, 2.0, 2.0, 1.0]), "must be a rigid transform"),
+    (np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 1, 1.0]]), "last row 0 0 0 1"),
+    (np.diag([1.0, 1.0, -1.0, 1.0]), "determinant \\+1"),
+    (np.eye(3), "must be 4x4"),
+    (np.full((4, 4), np.nan), "finite"),
+    ([["a"] * 4] * 4, "4x4 list of numbers"),
+])
+def test_camera_mount_must_be_rigid(T, message):
+    with pytest.raises(ValueError, match=message):
+        CameraModel(**GOOD_CAMERA, T_body_camera=T)
+    from agent.rover import T_body_camera_from_mount
+
+    CameraModel(**GOOD_CAMERA, T_body_camera=T_body_camera_from_mount((0.3, 0, 0.9), 30.0, 10.0, 2.0))  # a real mount
+
+
+@pytest.mark.parametrize("change, message", [
+    (dict(wheel_radius_m=float("nan")), "wheel_radius_m must be a positive finite number"),
+    (dict(wheel_radius_m=0.0), "wheel_radius_m must be a positive finite number"),
+    (dict(length_m=float("inf")), "length_m must be a positive finite number"),
+    (dict(width_m=-0.5), "width_m must be a positive finite number"),
+    (dict(height_m="tall"), "height_m must be a positive finite number"),
+    (dict(wheel_positions_m=((0.3, 0.25),) * 4), r"wheel_positions_m\[0\] must be \[x, y, z\]"),
+    (dict(wheel_positions_m=((0.3, 0.25, 0.0),) * 3), r"wheel_positions_m must hold one \[x, y, z\] per wheel name"),
+    (dict(wheel_positions_m=((0.3, float("nan"), 0.0),) * 4), r"wheel_positions_m\[0\] must be a finite number"),
+    (dict(wheel_names=("a", "a", "b", "front_right")), "wheel_names must be distinct"),
+    (dict(wheel_names="front_right"), "wheel_names must be a non-empty list"),
+])
+def test_rover_refuses_impossible_geometry(change, message):
+    d = {**TORTOISE.to_dict(), **change}
+    with pytest.raises(ValueError, match="RoverGeometry." + message):
+        RoverGeometry(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+    with pytest.raises(ValueError, match="rover." + message):
+        RoverGeometry.from_dict({k: list(v) if isinstance(v, tuple) else v for k, v in d.items()})
+
+
+def test_validation_comes_before_any_arithmetic_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ValueError, match="fx_px"):
+            CameraModel(**{**GOOD_CAMERA, "fx_px": 0.0}).rays_camera()
