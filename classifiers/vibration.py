@@ -72,7 +72,7 @@ def grouped_folds(groups, n_folds: int, seed=0) -> list[np.ndarray]:
     groups = np.asarray(groups)
     uniq, inverse, counts = np.unique(groups, return_inverse=True, return_counts=True)
     if uniq.size < n_folds:
-        raise ValueError(f"need at least {n_folds} distinct groups (runs) for {n_folds} folds; got {uniq.size}")
+        raise ValueError(f"groups must hold at least {n_folds} distinct groups (runs) for {n_folds} folds; got {uniq.size}")
     rng = np.random.default_rng(seed)
     order = rng.permutation(uniq.size)
     order = order[np.argsort(-counts[order], kind="stable")]
@@ -95,7 +95,7 @@ def class_index(classes, labels) -> np.ndarray:
     bad = classes[idx] != names
     if bad.any():
         unknown = sorted(set(names[bad].tolist()))
-        raise UnknownClassError(f"label(s) {unknown} not among the model's classes {classes.tolist()}")
+        raise UnknownClassError(f"labels must be among the model's classes {classes.tolist()}; got {unknown}")
     return idx
 
 
@@ -116,7 +116,7 @@ def _stratified_subsample(y_idx, max_n, rng) -> np.ndarray:
 def _as_grid(name, value) -> tuple[float, ...]:
     values = (value,) if isinstance(value, numbers.Real) else tuple(value)
     if not values or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in values):
-        raise ValueError(f"The '{name}' parameter of VibrationClassifier must be a float or a non-empty sequence of floats. Got {value!r} instead.")
+        raise ValueError(f"{name} must be a float or a non-empty sequence of floats; got {value!r}")
     return tuple(float(v) for v in values)
 
 
@@ -212,10 +212,7 @@ class VibrationClassifier:
     def set_params(self, **params) -> "VibrationClassifier":
         for key, value in params.items():
             if key not in self._PARAM_NAMES:
-                raise ValueError(
-                    f"Invalid parameter {key!r} for estimator VibrationClassifier. "
-                    f"Valid parameters are: {sorted(self._PARAM_NAMES)!r}."
-                )
+                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAM_NAMES)}; got {key!r}")
             setattr(self, key, value)
         return self
 
@@ -225,9 +222,7 @@ class VibrationClassifier:
     # -- derived configuration -----------------------------------------------------------------
 
     def _bad(self, name, expected):
-        raise ValueError(
-            f"The '{name}' parameter of VibrationClassifier must be {expected}. Got {getattr(self, name)!r} instead."
-        )
+        raise ValueError(f"{name} must be {expected}; got {getattr(self, name)!r}")
 
     def _validate_params(self) -> None:
         if not isinstance(self.fs_hz, numbers.Real) or not (0 < self.fs_hz < np.inf):
@@ -255,14 +250,14 @@ class VibrationClassifier:
         for name in ("C_grid", "coef0_grid"):
             _as_grid(name, getattr(self, name))
         if any(c <= 0 for c in _as_grid("C_grid", self.C_grid)):
-            self._bad("C_grid", "positive")
+            self._bad("C_grid", "positive floats")
         self._window_len()
         band_bins(self.fs_hz, self._nperseg(), self.band_hz)
 
     def _window_len(self) -> int:
         n = int(round(self.window_s * self.fs_hz))
         if n < 2:
-            raise ValueError(f"window_s={self.window_s} s is {n} sample(s) at fs_hz={self.fs_hz}; need >= 2")
+            raise ValueError(f"window_s must be at least 2 samples at fs_hz={self.fs_hz}; got {self.window_s} s ({n} sample(s))")
         return n
 
     def _nperseg(self) -> int:
@@ -300,16 +295,16 @@ class VibrationClassifier:
         if n_extra:
             if extra is None:
                 raise ValueError(
-                    f"this classifier uses extra features {list(self.extra_features)}; pass extra=(n_windows, {n_extra})"
+                    f"extra must be (n_windows, {n_extra}) for the extra features {list(self.extra_features)}; got None"
                 )
             extra = np.asarray(extra, dtype=np.float64)
             if extra.shape != (feats.shape[0], n_extra):
                 raise ValueError(f"extra must be ({feats.shape[0]}, {n_extra}) (one row per window); got {extra.shape}")
             if not np.isfinite(extra).all():
-                raise ValueError("extra features contain NaN or infinity")
+                raise ValueError("extra must be finite; got NaN or infinity")
             feats = np.hstack([feats, extra])
         elif extra is not None:
-            raise ValueError("extra features given but this classifier has extra_features=()")
+            raise ValueError("extra must be None (this classifier has extra_features=()); got an array")
         return feats, starts
 
     def window_psd_features(self, signal) -> tuple[np.ndarray, np.ndarray]:
@@ -321,9 +316,7 @@ class VibrationClassifier:
         channels = tuple(self.channels)
         if x.ndim != 2 or x.shape[1] != len(channels):
             got = x.shape[1] if x.ndim == 2 else f"shape {x.shape}"
-            raise ValueError(
-                f"signal has {got} channel(s); this classifier expects {len(channels)} ({', '.join(channels)})"
-            )
+            raise ValueError(f"signal must have {len(channels)} channel(s) ({', '.join(channels)}); got {got}")
         hop_s = None if self.hop_s is None else self.hop_len / self.fs_hz
         feats, starts = psd_features(
             x, self.fs_hz, window_s=self._window_len() / self.fs_hz, hop_s=hop_s, nperseg=self._nperseg(),
@@ -347,9 +340,9 @@ class VibrationClassifier:
                 f"features must be (n_windows, {d}) as made by window_features(); got shape {X.shape}"
             )
         if X.shape[0] == 0:
-            raise ValueError("no windows (0 feature rows)")
+            raise ValueError("features must have at least one window; got 0 rows")
         if not np.isfinite(X).all():
-            raise ValueError("features contain NaN or infinity")
+            raise ValueError("features must be finite; got NaN or infinity")
         return X
 
     def fit(self, X, y, groups=None) -> "VibrationClassifier":
@@ -365,18 +358,18 @@ class VibrationClassifier:
             raise ValueError(f"y must hold one class name per window ({X.shape[0]}); got shape {y.shape}")
         names = [str(v) for v in y.tolist()]
         if UNKNOWN in names:
-            raise ValueError(f"{UNKNOWN!r} is reserved for gated predictions and cannot be a training class")
+            raise ValueError(f"y must not hold {UNKNOWN!r} (reserved for gated predictions); got {names.count(UNKNOWN)} such labels")
         classes = np.array(sorted(set(names)))
         if classes.size < 2:
-            raise ValueError(f"need windows of at least 2 classes to train; got {classes.tolist()}")
+            raise ValueError(f"y must hold windows of at least 2 classes to train; got {classes.tolist()}")
         y_idx = np.searchsorted(classes, np.array(names))
         grid = [(C, r) for C in _as_grid("C_grid", self.C_grid) for r in _as_grid("coef0_grid", self.coef0_grid)]
         results = []
         if len(grid) > 1:
             if groups is None:
                 raise ValueError(
-                    "groups (one run id per window) are needed for the run-grouped search over "
-                    "C_grid x coef0_grid; pass groups, or a single C and coef0"
+                    "groups must be one run id per window for the run-grouped search over C_grid x coef0_grid "
+                    "(or give a single C and coef0); got None"
                 )
             groups = np.asarray(groups)
             if groups.shape != (X.shape[0],):
@@ -390,7 +383,7 @@ class VibrationClassifier:
                 # every terrain on both sides while neighbouring windows mostly stay together.
                 n_blocks = min(int(self.cv_folds), X.shape[0] // 2)
                 if n_blocks < 2:
-                    raise ValueError("the hyper-parameter search needs at least 4 windows")
+                    raise ValueError(f"X must have at least 4 windows for the hyper-parameter search; got {X.shape[0]}")
                 block = (np.arange(X.shape[0]) * (4 * n_blocks)) // X.shape[0]
                 groups = block % n_blocks
                 n_groups = n_blocks
@@ -404,7 +397,8 @@ class VibrationClassifier:
                     continue
                 splits.append((train[_stratified_subsample(y_idx[train], self.cv_max_windows, rng)], test))
             if not splits:
-                raise ValueError("no search fold has training windows of 2 classes; add runs")
+                raise ValueError("groups must leave windows of 2 classes on the training side of a search fold; "
+                                 "got no such fold (add runs)")
             for C, r in grid:
                 correct = total = 0
                 for train, test in splits:
@@ -509,7 +503,8 @@ class VibrationClassifier:
     @classmethod
     def from_state(cls, state: dict) -> "VibrationClassifier":
         if not isinstance(state, dict) or state.get("state_version") != _STATE_VERSION:
-            raise ValueError(f"VibrationClassifier.from_state: unsupported state version (expected {_STATE_VERSION})")
+            got = state.get("state_version") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"VibrationClassifier state_version must be {_STATE_VERSION}; got {got!r}")
         params = dict(state["params"])
         params["channels"] = tuple(params["channels"])
         params["extra_features"] = tuple(params["extra_features"])

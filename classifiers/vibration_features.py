@@ -64,7 +64,7 @@ def default_nperseg(fs_hz: float, window_len: int) -> int:
     """Welch segment length: the paper's 2048 at 44.1 kHz, the same duration (rounded to a power
     of two, at least 32 samples) at other rates, never longer than the window."""
     if fs_hz <= 0 or window_len < 1:
-        raise ValueError(f"default_nperseg: need fs_hz > 0 and window_len >= 1; got {fs_hz}, {window_len}")
+        raise ValueError(f"fs_hz must be > 0 and window_len >= 1; got {fs_hz}, {window_len}")
     p = 2 ** int(round(math.log2(fs_hz * PAPER_NPERSEG / PAPER_FS_HZ)))
     return int(min(max(p, 32), window_len))
 
@@ -73,7 +73,7 @@ def _check_segments(window_len: int, nperseg: int, noverlap: int | None) -> int:
     if not isinstance(nperseg, (int, np.integer)) or nperseg < 2:
         raise ValueError(f"nperseg must be an int >= 2; got {nperseg!r}")
     if nperseg > window_len:
-        raise ValueError(f"nperseg ({nperseg}) must not exceed the window length ({window_len} samples)")
+        raise ValueError(f"nperseg must be at most the window length ({window_len} samples); got {nperseg}")
     noverlap = nperseg // 2 if noverlap is None else int(noverlap)
     if not 0 <= noverlap < nperseg:
         raise ValueError(f"noverlap must be in [0, nperseg={nperseg}); got {noverlap}")
@@ -98,8 +98,8 @@ def band_bins(fs_hz: float, nperseg: int, band_hz=PAPER_BAND_HZ) -> np.ndarray:
     keep = np.flatnonzero((freqs > 0) & (freqs >= lo) & (freqs <= hi))
     if keep.size == 0:
         raise ValueError(
-            f"band_hz {band_hz!r} holds no frequency bin at fs_hz={fs_hz} with nperseg={nperseg} "
-            f"(bins are {freqs[1]:.4g} Hz apart, up to {freqs[-1]:.4g} Hz)"
+            f"band_hz must hold a frequency bin at fs_hz={fs_hz} with nperseg={nperseg} "
+            f"(bins are {freqs[1]:.4g} Hz apart, up to {freqs[-1]:.4g} Hz); got {band_hz!r}"
         )
     return keep
 
@@ -125,7 +125,7 @@ def _as_2d(signal, name="signal") -> np.ndarray:
     if x.ndim != 2:
         raise ValueError(f"{name} must be (n_samples,) or (n_samples, n_channels); got shape {x.shape}")
     if x.shape[1] == 0:
-        raise ValueError(f"{name} has 0 channels")
+        raise ValueError(f"{name} must have at least one channel; got shape {x.shape}")
     return x
 
 
@@ -228,23 +228,23 @@ def psd_features(
     if not fs_hz > 0 or not np.isfinite(fs_hz):
         raise ValueError(f"fs_hz must be a positive finite sample rate; got {fs_hz!r}")
     if x.shape[0] == 0:
-        raise ValueError("signal is empty (0 samples)")
+        raise ValueError(f"signal must not be empty; got shape {x.shape}")
     window_len = int(round(window_s * fs_hz))
     hop = window_len if hop_s is None else int(round(hop_s * fs_hz))
     if window_len < 2:
-        raise ValueError(f"window_s={window_s} s is {window_len} sample(s) at {fs_hz} Hz; need >= 2")
+        raise ValueError(f"window_s must be at least 2 samples at {fs_hz} Hz; got {window_s} s ({window_len} sample(s))")
     if hop < 1:
-        raise ValueError(f"hop_s={hop_s} s is less than one sample at {fs_hz} Hz")
+        raise ValueError(f"hop_s must be at least one sample at {fs_hz} Hz; got {hop_s} s")
     if normalize not in ("none", "mean"):
         raise ValueError(f"normalize must be 'none' or 'mean'; got {normalize!r}")
     if x.shape[0] < window_len:
         raise ValueError(
-            f"signal has {x.shape[0]} samples ({x.shape[0] / fs_hz:.3g} s), shorter than one "
-            f"{window_s} s window ({window_len} samples at {fs_hz} Hz)"
+            f"signal must be at least one {window_s} s window long ({window_len} samples at {fs_hz} Hz); "
+            f"got {x.shape[0]} samples ({x.shape[0] / fs_hz:.3g} s), shorter than one window"
         )
     if not np.isfinite(x).all():
         row, col = np.argwhere(~np.isfinite(x))[0]
-        raise ValueError(f"signal contains NaN or infinity (first at sample {row}, channel {col})")
+        raise ValueError(f"signal must be finite; got NaN or infinity at sample {row}, channel {col}")
     nperseg = default_nperseg(fs_hz, window_len) if nperseg is None else int(nperseg)
     bins = band_bins(fs_hz, nperseg, band_hz)
     psd = welch_psd_windows(x, fs_hz, window_len, hop, nperseg, noverlap, bins=bins, dtype=dtype)

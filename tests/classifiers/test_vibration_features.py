@@ -82,12 +82,12 @@ def test_band_limits_and_windows_count():
 @pytest.mark.parametrize(
     "signal, kwargs, fragment",
     [
-        (np.zeros(0), {}, "empty"),
-        (np.zeros(50), {}, "shorter than one"),
-        (np.array([0.0] * 60 + [np.nan] + [0.0] * 139), {}, "NaN.*sample 60"),
+        (np.zeros(0), {}, r"signal must not be empty; got shape \(0, 1\)"),
+        (np.zeros(50), {}, "signal must be at least one 1.0 s window long .*; got 50 samples"),
+        (np.array([0.0] * 60 + [np.nan] + [0.0] * 139), {}, "signal must be finite; got NaN or infinity at sample 60, channel 0"),
         (np.zeros((200, 2, 2)), {}, "n_samples, n_channels"),
-        (np.zeros(200), {"band_hz": (60, 70)}, "no frequency bin"),
-        (np.zeros(200), {"nperseg": 500}, "must not exceed the window"),
+        (np.zeros(200), {"band_hz": (60, 70)}, "band_hz must hold a frequency bin .*; got \\(60, 70\\)"),
+        (np.zeros(200), {"nperseg": 500}, r"nperseg must be at most the window length \(100 samples\); got 500"),
         (np.zeros(200), {"normalize": "zscore"}, "normalize"),
         (np.array(["a"] * 200), {}, "numeric"),
     ],
