@@ -133,7 +133,7 @@ def test_errors_are_one_line(model, folder, tmp_path, capsys):
     (other / "gravel").mkdir(parents=True)
     sf.write(other / "gravel" / "g.wav", signal("rock", 3.0, 1), FS, subtype="FLOAT")
     assert main(["vibration", "evaluate", "--model", str(model), str(other)]) == 1
-    assert "['gravel'] not among the model's classes" in capsys.readouterr().err
+    assert "labels must be among the model's classes ['grass', 'rock', 'sand']; got ['gravel']" in capsys.readouterr().err
     assert main(["vibration", "evaluate", "--model", str(tmp_path / "nope.model"), str(folder)]) == 1
     assert "no such model file" in capsys.readouterr().err
     assert main(["vibration", "train", str(folder), "--out", str(tmp_path / "x"), "--channels", "az"]) == 1
