@@ -76,7 +76,7 @@ def mode_dimension(mode: str, feature_params: dict | None = None) -> int:
         lbp = sum(lbp_n_codes(r) for r in params["lbp_radii_px"])
         return (base + lbp) * (2 if params["context_px"] else 1)
     if mode not in MODE_DIMENSIONS:
-        raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+        raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
     return MODE_DIMENSIONS[mode]
 
 
@@ -92,7 +92,7 @@ def pixel_features(image, modes, feature_params: dict | None = None) -> dict:
         elif mode == "intensity":
             out[mode] = intensity_features(image, params["intensity_window_px"])
         elif mode not in PATCH_MODES:
-            raise ValueError(f"unknown mode {mode!r}; expected one of {MODES}")
+            raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
     return out
 
 
@@ -226,12 +226,12 @@ class VisualClassifier:
         if y.dtype.kind in "iu":
             if y.size and (y.min() < 0 or y.max() >= k):
                 bad = y[(y < 0) | (y >= k)][0]
-                raise ValueError(f"{mode} samples: class index {int(bad)} is not in 0..{k - 1} ({list(self.classes_)})")
+                raise ValueError(f"{mode} samples: y must be class indices in 0..{k - 1} ({list(self.classes_)}); got {int(bad)}")
             return y.astype(np.int64)
         lookup = {name: i for i, name in enumerate(self.classes_)}
         unknown = sorted({str(v) for v in y.tolist()} - set(lookup))
         if unknown:
-            raise ValueError(f"{mode} samples: unknown class {unknown[0]!r}; classes are {list(self.classes_)}")
+            raise ValueError(f"{mode} samples: y must be class names among {list(self.classes_)}; got unknown class {unknown[0]!r}")
         return np.array([lookup[str(v)] for v in y.tolist()], dtype=np.int64)
 
     def fit(self, samples: dict) -> "VisualClassifier":
@@ -246,10 +246,10 @@ class VisualClassifier:
             raise ValueError(f"classes must be at least two distinct names; got {classes}")
         modes = _check_modes(self.modes)
         if not isinstance(samples, dict):
-            raise ValueError("samples must be a dict {mode: (X, y)}")
+            raise ValueError(f"samples must be a dict {{mode: (X, y)}}; got {type(samples).__name__}")
         extra = [m for m in samples if m not in modes]
         if extra:
-            raise ValueError(f"samples given for mode(s) {extra} not in this classifier's modes {modes}")
+            raise ValueError(f"samples must be keyed by this classifier's modes {modes}; got other mode(s) {extra}")
         self.classes_ = np.array(classes)
         self.modes_ = modes
         self.feature_params_ = check_feature_params(self.feature_params)
@@ -284,7 +284,7 @@ class VisualClassifier:
             C = self.C.get(mode, 1.0) if isinstance(self.C, dict) else self.C
             kernel = self.kernel.get(mode, "poly") if isinstance(self.kernel, dict) else self.kernel
             if mode in PIXEL_MODES and not compilable(kernel, self.degree):
-                raise ValueError(f"pixel mode {mode!r} needs a 'linear' or degree-1/2 'poly' kernel (compiled per pixel); "
+                raise ValueError(f"kernel must be 'linear' or degree-1/2 'poly' for pixel mode {mode!r} (compiled per pixel); "
                                  f"got kernel={kernel!r}, degree={self.degree}")
             svm = LibsvmClassifier(kernel=kernel, degree=self.degree, C=C, gamma=self.gamma,
                                    coef0=self.coef0, random_state=self.random_state)
@@ -294,7 +294,7 @@ class VisualClassifier:
             self.n_samples_[mode] = {str(self.classes_[c]): int((y_idx == c).sum()) for c in present}
         if not self.svms_:
             raise ValueError(
-                f"no mode could be trained: every mode needs samples of at least two classes (modes {modes})"
+                f"samples must hold at least two classes for one of the modes {modes} to train; got none that do"
             )
         self._compile()
         return self
@@ -333,7 +333,7 @@ class VisualClassifier:
         """(H, W, k) or (n, k) per-pixel probabilities of a pixel mode."""
         self._check_fitted()
         if mode not in self._pixel_svms:
-            raise ValueError(f"mode {mode!r} is not a trained pixel mode of this classifier ({self.trained_modes_})")
+            raise ValueError(f"mode must be a trained pixel mode of this classifier {self.trained_modes_}; got {mode!r}")
         features = np.asarray(features)
         d = mode_dimension(mode, self.feature_params_)
         if features.ndim not in (2, 3) or features.shape[-1] != d:
@@ -345,7 +345,7 @@ class VisualClassifier:
         """(n, k) probabilities of one mode for feature rows X (NaN rows for non-finite X)."""
         self._check_fitted()
         if mode not in self.svms_:
-            raise ValueError(f"mode {mode!r} is not trained in this classifier ({self.trained_modes_})")
+            raise ValueError(f"mode must be a trained mode of this classifier {self.trained_modes_}; got {mode!r}")
         X = np.asarray(X, dtype=np.float64)
         d = mode_dimension(mode, self.feature_params_)
         if X.ndim != 2 or X.shape[1] != d:
@@ -408,7 +408,7 @@ class VisualClassifier:
                 f = np.asarray(pixel_features[mode])
                 if f.shape[:-1] != patch_index.shape:
                     raise ValueError(
-                        f"{mode} features {f.shape} do not match patch_index {patch_index.shape} (expected (H, W, d))"
+                        f"{mode} features must be (H, W, d) with (H, W) = patch_index's {patch_index.shape}; got {f.shape}"
                     )
                 if idx is None:
                     idx = patch_index.reshape(-1)
@@ -435,8 +435,8 @@ class VisualClassifier:
         per_mode = self.mode_log_likelihoods(patch_index, n_patches, pixel_features, patch_features)
         if not per_mode:
             raise ValueError(
-                f"no input for any trained mode (trained: {self.trained_modes_}; given pixel features "
-                f"{sorted(pixel_features or {})}, patch features {sorted(patch_features or {})})"
+                f"pixel_features or patch_features must give input for a trained mode {self.trained_modes_}; "
+                f"got pixel features {sorted(pixel_features or {})}, patch features {sorted(patch_features or {})}"
             )
         if self.neighbour_weight:
             total, n_modes = sum_log_likelihoods(per_mode)
@@ -495,7 +495,8 @@ class VisualClassifier:
     @classmethod
     def from_state(cls, state: dict) -> "VisualClassifier":
         if not isinstance(state, dict) or state.get("state_version") != _STATE_VERSION:
-            raise ValueError(f"VisualClassifier: unsupported saved state (expected state_version {_STATE_VERSION})")
+            got = state.get("state_version") if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"VisualClassifier state_version must be {_STATE_VERSION}; got {got!r}")
         model = cls(**state["params"])
         model.classes_ = np.array(state["params"]["classes"])
         model.modes_ = tuple(state["params"]["modes"])
@@ -510,7 +511,8 @@ class VisualClassifier:
         return model
 
     def save(self, path) -> None:
-        """Save to ``path`` (versioned pickle, written atomically)."""
+        """Save to ``path`` (one .npz of arrays + a JSON header, written atomically; see
+        :mod:`classifiers.persistence`)."""
         save_state(path, _KIND, self.get_state())
 
     @classmethod

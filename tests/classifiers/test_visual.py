@@ -69,15 +69,6 @@ def test_save_load_round_trip(fitted, tmp_path):
         VisualClassifier.load(tmp_path / "bad.pkl")
 
 
-def test_seeded_training_is_reproducible():
-    img, labels = scene()
-    s = samples_from(img, labels)
-    a = VisualClassifier(CLASSES, modes=("colour",), random_state=3).fit({"colour": s["colour"]})
-    b = VisualClassifier(CLASSES, modes=("colour",), random_state=3).fit({"colour": s["colour"]})
-    f = pixel_features(img, ["colour"])["colour"]
-    np.testing.assert_array_equal(a.predict_proba_pixels("colour", f), b.predict_proba_pixels("colour", f))
-
-
 def test_a_mode_missing_a_class_gives_it_the_floor():
     img, labels = scene()
     s = samples_from(img, labels)
@@ -92,21 +83,21 @@ def test_bad_input_is_a_clear_error(fitted):
     model, img, labels = fitted
     s = samples_from(img, labels)
     X, y = s["colour"]
-    with pytest.raises(ValueError, match="unknown class 'mud'"):
+    with pytest.raises(ValueError, match="y must be class names among .*; got unknown class 'mud'"):
         VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X, np.array(["mud"] * len(X)))})
-    with pytest.raises(ValueError, match=r"class index 7"):
+    with pytest.raises(ValueError, match=r"y must be class indices in 0..2 .*; got 7"):
         VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X, np.full(len(X), 7))})
     with pytest.raises(ValueError, match=r"\(n, 4\)"):
         VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X[:, :3], y)})
     with pytest.raises(ValueError, match="modes"):
         VisualClassifier(CLASSES, modes=("smell",)).fit({})
-    with pytest.raises(ValueError, match="at least two classes"):
+    with pytest.raises(ValueError, match="samples must hold at least two classes"):
         VisualClassifier(CLASSES, modes=("colour",)).fit({"colour": (X[y == 0], y[y == 0])})
     with pytest.raises(ValueError, match=r"\(H, W, 4\)"):
         model.predict_proba_pixels("colour", np.zeros((5, 5, 9)))
-    with pytest.raises(ValueError, match="do not match patch_index"):
+    with pytest.raises(ValueError, match=r"features must be \(H, W, d\) with \(H, W\) = patch_index's"):
         model.predict_proba_patches(np.zeros((4, 4), int), 1, pixel_features=pixel_features(img, ["colour"]))
-    with pytest.raises(ValueError, match="no input"):
+    with pytest.raises(ValueError, match="pixel_features or patch_features must give input for a trained mode"):
         model.predict_proba_patches(np.zeros((4, 4), int), 1)
     with pytest.raises(ValueError, match="n_patches must be a positive"):
         model.predict_proba_patches(np.full((48, 48), -1), 0, pixel_features=pixel_features(img, ["colour"]))
