@@ -128,3 +128,28 @@ def test_bad_inputs_are_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 1 and "label value 2" in err and err.count("\n") == 1
     assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.fixture(scope="module")
+def tiny_log(tmp_path_factory):
+    from replay.sim import simulate_traverse
+
+    return simulate_traverse(tmp_path_factory.mktemp("sim") / "log", length_m=1.2, terrains=["sand", "rock"],
+                             lighting="sun", image_size=(96, 72), frame_period_s=4.0, vibration_fs_hz=22050.0, seed=3)
+
+
+def test_traverse_log_through_the_top_view(tiny_log, tmp_path, capsys):
+    model = tmp_path / "log.npz"
+    assert main(["visual", "train", "--method", "superpixel-gbdt", "--log", str(tiny_log), "--frames", "0-5",
+                 "--n-segments", "30", "--max-iter", "20", "--min-samples-leaf", "2", "--top-view-res-m", "0.04",
+                 "--out", str(model)]) == 0
+    capsys.readouterr()
+    assert main(["visual", "evaluate", "--model", str(model), "--log", str(tiny_log), "--frames", "6-10", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["n_frames"] == 5 and result["resolution_m_px"] == 0.04 and result["cell_m"] == 0.2
+    assert result["n_pixels"] > 0 and result["n_patches"] > 0  # camera pixels and top-view cells both scored
+    assert result["pixel_accuracy"] > 0.6 and result["patch_accuracy"] > 0.6
+    code = main(["visual", "train", "--method", "superpixel-gbdt", "--log", str(tiny_log), "--classes", "a,b,c",
+                 "--out", str(tmp_path / "x.npz")])
+    err = capsys.readouterr().err
+    assert code == 1 and "differ from the log's terrain names" in err and err.count("\n") == 1
