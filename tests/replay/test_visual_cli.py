@@ -263,7 +263,7 @@ def test_patch_texture_with_lbp_context_and_neighbours_on_grayscale_images_and_a
 
 
 def test_split_folds_are_disjoint_and_fold_0_is_the_plain_split():
-    from replay.commands.visual import split_items
+    from replay.datasets.splits import split_items
 
     items = list(range(12))
     tests = [split_items(items, "test", 0.25, 3, fold=f) for f in range(4)]
