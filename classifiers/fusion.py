@@ -138,12 +138,12 @@ class PatchLogMeans:
         p = np.asarray(pixel_proba)
         idx = np.asarray(patch_index)
         if p.ndim != 2 or p.shape[1] != self.n_classes or idx.shape != (p.shape[0],):
-            raise ValueError(f"update expects (m, {self.n_classes}) probabilities and (m,) patch indices; "
+            raise ValueError(f"update must get (m, {self.n_classes}) probabilities and (m,) patch indices; "
                              f"got {p.shape} and {idx.shape}")
         if not np.issubdtype(idx.dtype, np.integer):
             raise ValueError(f"patch_index must be integers; got dtype {idx.dtype}")
         if idx.size and idx.max() >= self.n_patches:
-            raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={self.n_patches})")
+            raise ValueError(f"patch_index must be in [0, n_patches={self.n_patches}); got {int(idx.max())}")
         if not np.issubdtype(p.dtype, np.floating):
             p = p.astype(np.float64)
         _accumulate_patch_products(p, idx, self.floor, self._max_run, self.counts_, self._mantissa, self._exponent)
@@ -197,7 +197,7 @@ def sum_log_likelihoods(mode_log_likelihoods) -> tuple[np.ndarray, np.ndarray]:
     product in log space, before the prior and the normalisation."""
     arrays = list(mode_log_likelihoods.values()) if isinstance(mode_log_likelihoods, dict) else list(mode_log_likelihoods)
     if not arrays:
-        raise ValueError("fuse_log_likelihoods: no modes given")
+        raise ValueError("mode_log_likelihoods must give at least one mode; got none")
     arrays = [np.asarray(a, dtype=np.float64) for a in arrays]
     shape = arrays[0].shape
     if len(shape) != 2 or any(a.shape != shape for a in arrays):

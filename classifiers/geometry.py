@@ -62,7 +62,7 @@ def patch_geometry_features(points_m, patch_index, n_patches: int | None = None,
         used = idx[(idx >= 0) & np.isfinite(pts).all(axis=1)]
         n_patches = int(used.max()) + 1 if used.size else 0
     if idx.size and idx.max() >= n_patches:
-        raise ValueError(f"patch_index holds {int(idx.max())}, outside [0, n_patches={n_patches})")
+        raise ValueError(f"patch_index must be in [0, n_patches={n_patches}) or negative; got {int(idx.max())}")
     if n_patches == 0:
         return np.full((0, 4), np.nan), np.zeros(0, dtype=np.int64)
     counts, acc = patch_moments(pts, idx, int(n_patches))

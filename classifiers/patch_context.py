@@ -39,7 +39,7 @@ _CV_MAX_CHANNELS = 128  # OpenCV 5's limit on an image's channels (CV_CN_MAX; 51
 def _check_index(patch_index, shape, name="field"):
     idx = np.asarray(patch_index)
     if idx.shape != tuple(shape):
-        raise ValueError(f"{name} has leading shape {tuple(shape)}; patch_index is {idx.shape} (expected equal)")
+        raise ValueError(f"{name} must have the leading shape of patch_index {idx.shape}; got leading shape {tuple(shape)}")
     return idx.reshape(-1)
 
 
@@ -75,7 +75,7 @@ def _lbp_codes_of_levels(g8, radius_px) -> np.ndarray:
         raise ValueError(f"LBP radius must be a positive integer (px); got {radius_px}")
     r = int(radius_px)
     if r > min(g8.shape) - 1:
-        raise ValueError(f"LBP radius {r} px is too large for a {g8.shape[0]}x{g8.shape[1]} image")
+        raise ValueError(f"LBP radius must be smaller than the {g8.shape[0]}x{g8.shape[1]} image; got {r} px")
     padded = cv2.copyMakeBorder(g8, r, r, r, r, cv2.BORDER_REFLECT_101)
     codes = local_binary_pattern(padded, LBP_POINTS_PER_RADIUS * r, r, "uniform")
     return codes[r:r + g8.shape[0], r:r + g8.shape[1]].astype(np.int64)
@@ -111,7 +111,7 @@ def lbp_patch_histograms(gray, patch_index, n_patches: int, radii_px, context_px
     radius (``context`` is None when ``context_px`` is 0)."""
     radii = tuple(radii_px)
     if not radii:
-        raise ValueError("radii_px must name at least one LBP radius")
+        raise ValueError(f"radii_px must name at least one LBP radius; got {radii_px!r}")
     g8 = _gray_levels(gray)  # once for all radii
     idx = _check_index(patch_index, g8.shape, "gray")
     use = idx >= 0
@@ -197,7 +197,7 @@ def patch_adjacency(patch_index, n_patches: int) -> sparse.csr_matrix:
         pairs.append(np.stack([a[keep], b[keep]]))
     p = np.concatenate(pairs, axis=1)
     if p.size and p.max() >= n_patches:
-        raise ValueError(f"patch_index holds patch {int(p.max())}, but n_patches is {n_patches}")
+        raise ValueError(f"patch_index must be below n_patches={n_patches}; got {int(p.max())}")
     rows = np.concatenate([p[0], p[1]])
     cols = np.concatenate([p[1], p[0]])
     m = sparse.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n_patches, n_patches))

@@ -24,7 +24,7 @@ def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np
     if not cell_m > 0:
         raise ValueError(f"cell_m must be > 0; got {cell_m}")
     if not np.isfinite(xy[:, :2]).all():
-        raise ValueError("points_xy_m holds NaN or infinite coordinates; drop points without range first")
+        raise ValueError("points_xy_m must be finite (drop points without range first); got NaN or infinite coordinates")
     return np.floor((xy[:, :2] - np.asarray(origin_xy_m, dtype=np.float64)) / cell_m).astype(np.int64)
 
 

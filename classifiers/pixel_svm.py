@@ -403,7 +403,7 @@ def couple_pairwise(r_pairs: np.ndarray, n_classes: int) -> np.ndarray:
     k = int(n_classes)
     pairs = class_pairs(k)
     if k < 2 or r_pairs.ndim != 2 or r_pairs.shape[1] != len(pairs):
-        raise ValueError(f"couple_pairwise: expected r_pairs of shape (n, {len(pairs)}) for {k} classes; got {r_pairs.shape}")
+        raise ValueError(f"r_pairs must be (n, {len(pairs)}) for {k} classes; got shape {r_pairs.shape}")
     out = np.empty((k, r_pairs.shape[0]))
     rt = np.ascontiguousarray(r_pairs.T)
     if k == 2:
@@ -433,11 +433,11 @@ class PixelSVM:
 
     def __init__(self, classifier: LibsvmClassifier):
         if not isinstance(classifier, LibsvmClassifier) or not hasattr(classifier, "support_vectors_"):
-            raise ValueError("PixelSVM needs a fitted classifiers.svm.LibsvmClassifier")
+            raise ValueError(f"classifier must be a fitted classifiers.svm.LibsvmClassifier; got {classifier!r}")
         kernel, degree = classifier.kernel, int(classifier.degree)
         if not compilable(kernel, degree):
             raise ValueError(
-                f"PixelSVM compiles linear and degree-1/2 polynomial kernels only; got kernel={kernel!r}, degree={degree}"
+                f"classifier kernel must be linear or degree-1/2 polynomial (compiled); got kernel={kernel!r}, degree={degree}"
             )
         W = classifier.pair_weights()  # (n_SV, P)
         sv = classifier.support_vectors_  # (n_SV, d), standardised space
@@ -490,7 +490,7 @@ class PixelSVM:
     def _check(self, X) -> np.ndarray:
         X = np.asarray(X)
         if X.ndim != 2 or X.shape[1] != self.n_features_in_:
-            raise ValueError(f"PixelSVM: expected samples of shape (n, {self.n_features_in_}); got {X.shape}")
+            raise ValueError(f"X must be (n, {self.n_features_in_}); got shape {X.shape}")
         return X
 
     def decision_function(self, X) -> np.ndarray:
@@ -575,7 +575,7 @@ class PixelSVM:
         features = np.asarray(features)
         if features.ndim != 3 or features.shape[2] != self.n_features_in_:
             raise ValueError(
-                f"PixelSVM: expected a feature image of shape (H, W, {self.n_features_in_}); got {features.shape}"
+                f"features must be a feature image (H, W, {self.n_features_in_}); got shape {features.shape}"
             )
         h, w, d = features.shape
         return self.predict_proba(features.reshape(h * w, d)).reshape(h, w, -1)

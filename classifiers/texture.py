@@ -349,7 +349,7 @@ def haar_features(image: np.ndarray, scales_px=DEFAULT_SCALES_PX, windows_px=DEF
         if n < 1:
             raise ValueError(f"averaging windows must be >= 1 px; got {n}")
         if s // 2 > min(height, width) - 1:
-            raise ValueError(f"Haar scale {s} px is too large for a {height}x{width} image")
+            raise ValueError(f"Haar scale must be smaller than the {height}x{width} image; got {s} px")
     pad = max(int(s) // 2 for s in scales_px)
     gp = np.empty((height + 2 * pad, width + 2 * pad), dtype=np.float32)
     if g is None:

@@ -77,13 +77,13 @@ def test_prior_shifts_towards_frequent_class():
 
 
 def test_bad_input():
-    with pytest.raises(ValueError, match="leading shape"):
+    with pytest.raises(ValueError, match="must be .* with leading shape equal to patch_index"):
         patch_log_likelihoods(np.zeros((4, 3)), np.zeros(5, int), 1)
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(ValueError, match=r"patch_index must be in \[0, n_patches="):
         patch_log_likelihoods(np.full((4, 3), 1 / 3), np.full(4, 9), 2)
     with pytest.raises(ValueError, match="one shape"):
         fuse([np.ones((3, 2)), np.ones((4, 2))])
-    with pytest.raises(ValueError, match="no modes"):
+    with pytest.raises(ValueError, match="must give at least one mode; got none"):
         fuse([])
     with pytest.raises(ValueError, match="floor"):
         fuse([np.ones((3, 2))], floor=0)

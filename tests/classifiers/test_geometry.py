@@ -75,7 +75,7 @@ def test_no_patch_with_enough_points_reads_no_memory_out_of_bounds(tmp_path):
 def test_bad_input():
     with pytest.raises(ValueError, match=r"\(N, 3\)"):
         patch_geometry_features(np.zeros((4, 2)), np.zeros(4, int))
-    with pytest.raises(ValueError, match="outside"):
+    with pytest.raises(ValueError, match=r"patch_index must be in \[0, n_patches="):
         patch_geometry_features(np.zeros((4, 3)), np.full(4, 5), 2)
 
 

@@ -62,7 +62,7 @@ def test_bad_input():
         haar_features(np.zeros((3, 3, 2)))
     with pytest.raises(ValueError, match="even"):
         haar_features(np.zeros((20, 20)), scales_px=(3,), windows_px=(7,))
-    with pytest.raises(ValueError, match="too large"):
+    with pytest.raises(ValueError, match="Haar scale must be smaller than the .* image; got"):
         haar_features(np.zeros((12, 12, 3), np.uint8), scales_px=(2, 24), windows_px=(7, 7))
     for shape in ((12, 12, 3), (12, 12)):  # integers other than 8/16-bit have no known scale, RGB or gray
         with pytest.raises(ValueError, match="dtype"):
