@@ -61,3 +61,15 @@ def log_fingerprint(log_path) -> str:
     for name in ("manifest.json", "frames.csv"):
         h.update(Path(log_path, name).read_bytes())
     return h.hexdigest()[:16]
+
+
+def write_model_npz(path, kind: str, state) -> None:
+    """A model file that ``classifiers.persistence.read_state_file`` (and so ``Model.load``)
+    reads, written reproducibly (fixed zip timestamps) instead of through ``np.savez``."""
+    from classifiers.persistence import FORMAT, FORMAT_VERSION, encode_state, library_version
+
+    tree_json, arrays = encode_state(state)
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "kind": str(kind),
+              "library_version": library_version(), "state": json.loads(tree_json)}
+    text = json.dumps(header, allow_nan=False, separators=(",", ":"))
+    write_npz(path, header=np.array(text), **arrays)

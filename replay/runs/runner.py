@@ -28,7 +28,7 @@ from agent.config import AgentConfig
 from agent.events import StereoFrame, VibrationChunk
 from agent.terrain_agent import FramePrediction, TerrainAgent
 from classifiers.persistence import library_version
-from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_npz
+from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_model_npz, write_npz
 
 __all__ = ["ReplaySettings", "replay_log", "check_inputs", "RUN_FORMAT", "RUN_FORMAT_VERSION", "partial_path",
            "patch_truth"]
@@ -146,6 +146,10 @@ def _frame_files(pred: FramePrediction, labels, k: int):
         "n_pixels": np.bincount(pred.patch_index[pred.patch_index >= 0], minlength=pred.n_patches).astype(np.int32),
         "proba": pred.proba.astype(np.float32),
     }
+    if pred.slip is not None:  # slope ahead, predicted slip and risk per patch (docs/slip.md)
+        arrays.update({"slope_deg": pred.slip.slope_deg.astype(np.float32), "slip_mean": pred.slip.mean.astype(np.float32),
+                       "slip_std": pred.slip.std.astype(np.float32), "slip_risk": pred.slip.risk.astype(np.int8),
+                       "slip_p_high": pred.slip.p_high.astype(np.float32)})
     for m, p in sorted(pred.mode_proba.items()):
         arrays[f"proba_{m}"] = p.astype(np.float32)
     if labels is not None:
@@ -317,6 +321,8 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         return {"stopped": True, "frames": len(rec.frames)}
     summary = _summary(agent, rec, log)
     _write_tables(work, rec, log)
+    if agent.learning and agent.model is not None:  # the classifier as it stands at the end of the traverse
+        write_model_npz(work / "visual_model.npz", "VisualClassifier", agent.model.get_state())
     write_json(work / "summary.json", summary)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     write_json(work / "timing.json", {
