@@ -31,10 +31,10 @@ import numpy as np
 
 from classifiers.slip_curve import SlipCurve
 from classifiers.slip_risk import RISK_CLASSES, RiskThresholds, risk_class, risk_proba, terrain_thresholds
-from classifiers.slope import PlaneFit, fit_plane_ransac, thin_to_grid
+from classifiers.slope import PlaneFit, fit_plane_ransac, local_plane_slopes, thin_to_grid
 
 __all__ = ["SlipSample", "SlipMeter", "SlipPrediction", "SlipPredictor", "slope_ahead", "level_points",
-           "DEFAULT_MAE_DEG", "UNKNOWN_RISK"]
+           "AgentSlip", "PatchSlip", "RISK_CODES", "DEFAULT_MAE_DEG", "UNKNOWN_RISK"]
 
 DEFAULT_MAE_DEG = 1.0
 """Slope MAE used for a terrain whose MAE is not given: between the paper's 0.75 (sand) and 1.15 deg."""
@@ -115,6 +115,29 @@ class SlipMeter:
         self._last_t = t
         self._held = (float(speed_m_s), float(pitch_rad), omega, terrain)
         return out
+
+    def get_state(self) -> dict:
+        """The open window and counters: JSON-able values (resumes exactly)."""
+        return {"wheel_radius_m": self.wheel_radius_m, "window_s": self.window_s,
+                "min_label_fraction": self.min_label_fraction, "min_wheel_speed_m_s": self.min_wheel_speed_m_s,
+                "t0": self._t0, "dist": self._dist, "rolled": self._rolled, "pitch_dt": self._pitch_dt, "dt": self._dt,
+                "label_names": [k for k in self._label_dt], "label_dt": [v for v in self._label_dt.values()],
+                "last_t": self._last_t, "held": None if self._last_t is None else list(self._held),
+                "n_dropped": dict(self.n_dropped_)}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "SlipMeter":
+        self = cls(state["wheel_radius_m"], state["window_s"], state["min_label_fraction"], state["min_wheel_speed_m_s"])
+        self._t0 = state["t0"]
+        self._dist, self._rolled = float(state["dist"]), float(state["rolled"])
+        self._pitch_dt, self._dt = float(state["pitch_dt"]), float(state["dt"])
+        self._label_dt = {(None if k is None else str(k)): float(v) for k, v in zip(state["label_names"], state["label_dt"])}
+        self._last_t = state["last_t"]
+        if state["held"] is not None:
+            v, p, w, lab = state["held"]
+            self._held = (float(v), float(p), float(w), None if lab is None else str(lab))
+        self.n_dropped_ = {k: int(v) for k, v in state["n_dropped"].items()}
+        return self
 
     def _close(self, t_end):
         if self._dt <= 0:
@@ -358,4 +381,132 @@ class SlipPredictor:
         curves = self.curves_
         for name, s in state["curves"].items():
             curves[str(name)] = SlipCurve.from_state(s)
+        return self
+
+
+# --------------------------------------------------------------------------------------------
+# In the agent loop
+# --------------------------------------------------------------------------------------------
+
+
+RISK_CODES = {"low": 0, "medium": 1, "high": 2, UNKNOWN_RISK: -1}
+"""Integer codes of the risk classes in arrays and files (-1: unknown)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PatchSlip:
+    """Slip predicted for each of a frame's P patches (arrays (P,), read-only).
+
+    ``slope_deg`` along the rover's heading of the plane through the patch's neighbourhood
+    (:func:`classifiers.slope.local_plane_slopes`, NaN where too little ground was seen);
+    ``mean``/``std`` the predicted slip ratio (mixed over the patch's terrain probabilities);
+    ``risk`` codes of :data:`RISK_CODES`; ``p_high`` P(high risk); ``proba`` (P, 3).
+    """
+
+    slope_deg: np.ndarray
+    mean: np.ndarray
+    std: np.ndarray
+    risk: np.ndarray
+    p_high: np.ndarray
+    proba: np.ndarray
+
+    def risk_names(self) -> np.ndarray:
+        names = np.array(RISK_CLASSES + (UNKNOWN_RISK,), dtype=object)
+        return names[np.where(self.risk >= 0, self.risk, 3)]
+
+
+def _frozen(a, dtype=None):
+    out = np.array(a, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+class AgentSlip:
+    """The agent's slip loop: measure slip while driving, refit the curves, predict for patches ahead.
+
+    The :class:`agent.terrain_agent.TerrainAgent` calls :meth:`observe` for every pose event
+    (after its pose tracker), :meth:`set_label` with each supervisor window it attributes to the
+    ground under the wheel, and :meth:`predict_patches` for every frame. Samples measured with a
+    confident label refit that terrain's curve (``learning``); ``samples_`` keeps them all.
+    """
+
+    def __init__(self, wheel_radius_m: float, threshold: float, learning: bool = True,
+                 meter: SlipMeter | None = None, predictor: SlipPredictor | None = None, neighbourhood_cells: int = 2):
+        self.threshold = float(threshold)
+        self.learning = bool(learning)
+        self.meter = SlipMeter(wheel_radius_m) if meter is None else meter
+        self.predictor = SlipPredictor() if predictor is None else predictor
+        self.neighbourhood_cells = int(neighbourhood_cells)
+        self._pitch = None
+        self._label = None
+        self.samples_: list[SlipSample] = []
+
+    def set_label(self, proba, classes) -> None:
+        """The supervisor's latest window under the wheel: its class if confident, else none."""
+        k = int(np.argmax(proba))
+        self._label = str(classes[k]) if float(proba[k]) >= self.threshold else None
+
+    def observe(self, event, pose) -> SlipSample | None:
+        """A tilt or wheel-encoder event with the tracked pose after it; a sample when one is measured."""
+        from agent.events import Tilt, WheelEncoders
+
+        if isinstance(event, Tilt):
+            self._pitch = float(event.pitch_rad)
+            return None
+        if not isinstance(event, WheelEncoders) or self._pitch is None:
+            return None
+        sample = self.meter.add(event.t, pose.speed_m_s, self._pitch, event.omega_rad_s, self._label)
+        if sample is not None:
+            self.samples_.append(sample)
+            if self.learning:
+                self.predictor.update(sample.terrain, sample.slope_deg, sample.slip)
+        return sample
+
+    def predict_patches(self, depth_m, camera, T_world_body, patch_index, cells, proba, classes) -> PatchSlip:
+        """Slope, slip and risk of every patch of a frame (``proba`` (P, K) terrain probabilities)."""
+        T = np.asarray(T_world_body, dtype=np.float64)
+        P = int(np.asarray(cells).shape[0])
+        idx = np.asarray(patch_index).ravel()
+        sel = idx >= 0
+        centroids = np.full((P, 3), np.nan)
+        if P and sel.any():
+            pc = camera.points_camera(depth_m).reshape(-1, 3)[sel]
+            Twc = T @ np.asarray(camera.T_body_camera)
+            pw = pc @ Twc[:3, :3].T + Twc[:3, 3]
+            n = np.bincount(idx[sel], minlength=P).astype(np.float64)
+            for k in range(3):
+                centroids[:, k] = np.bincount(idx[sel], weights=pw[:, k], minlength=P) / np.where(n > 0, n, np.nan)
+        heading = math.atan2(T[1, 0], T[0, 0])
+        slope = local_plane_slopes(cells, centroids, heading, self.neighbourhood_cells) if P else np.zeros(0)
+        pr = self.predictor.predict(np.nan_to_num(np.asarray(proba, dtype=np.float64), nan=0.0), slope, classes=classes) \
+            if P else None
+        if pr is None:
+            empty = np.zeros(0)
+            return PatchSlip(_frozen(empty), _frozen(empty), _frozen(empty), _frozen(np.zeros(0, np.int8)),
+                             _frozen(empty), _frozen(np.zeros((0, 3))))
+        risk = np.array([RISK_CODES[r] for r in pr.risk], dtype=np.int8)
+        return PatchSlip(_frozen(slope), _frozen(pr.mean), _frozen(pr.std), _frozen(risk), _frozen(pr.p_high),
+                         _frozen(pr.proba))
+
+    # -- state ---------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        m = self.meter
+        return {
+            "threshold": self.threshold, "learning": self.learning, "neighbourhood_cells": self.neighbourhood_cells,
+            "pitch": self._pitch, "label": self._label, "predictor": self.predictor.get_state(),
+            "meter": m.get_state(),
+            "samples": np.array([[s.t_start_s, s.t_end_s, s.slope_deg, s.slip, s.distance_m] for s in self.samples_],
+                                dtype=np.float64).reshape(-1, 5),
+            "sample_terrains": [s.terrain for s in self.samples_],
+        }
+
+    @classmethod
+    def from_state(cls, state: dict) -> "AgentSlip":
+        self = cls(1.0, state["threshold"], state["learning"], meter=SlipMeter.from_state(state["meter"]),
+                   predictor=SlipPredictor.from_state(state["predictor"]),
+                   neighbourhood_cells=int(state["neighbourhood_cells"]))
+        self._pitch = None if state["pitch"] is None else float(state["pitch"])
+        self._label = None if state["label"] is None else str(state["label"])
+        self.samples_ = [SlipSample(float(r[0]), float(r[1]), str(t), float(r[2]), float(r[3]), float(r[4]))
+                         for r, t in zip(np.asarray(state["samples"]).reshape(-1, 5), state["sample_terrains"])]
         return self

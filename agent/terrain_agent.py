@@ -45,6 +45,7 @@ from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationC
 from agent.perception import camera_ray_planes, frame_patches
 from agent.pose import PoseTracker
 from agent.rover import CameraModel, RoverGeometry
+from agent.slip import AgentSlip, PatchSlip
 from classifiers.visual import PIXEL_MODES, VisualClassifier, patch_texture_features, pixel_features
 from memory.buffers import TrainingBuffer
 from memory.patch_memory import PatchMemory, cell_keys, cells_from_keys
@@ -87,6 +88,7 @@ class FramePrediction:
     patch_index: np.ndarray
     T_world_body: np.ndarray
     retrained: bool = False
+    slip: PatchSlip | None = None  # per patch: slope ahead, predicted slip (mean, std), risk, P(high) (agent/slip.py)
 
     @property
     def n_patches(self) -> int:
@@ -188,6 +190,8 @@ class TerrainAgent:
         self.n_windows = 0
         self.n_labelled = np.zeros(len(self.classes), dtype=np.int64)  # accepted patches per class
         self.n_rejected = 0
+        # measured slip -> per-terrain slip-vs-slope curves refit online -> slip risk of the patches ahead
+        self.slip = AgentSlip(rover.wheel_radius_m, self.config.supervisor_threshold, learning=self.learning)
 
     # -- the loop ----------------------------------------------------------------------------
 
@@ -196,6 +200,7 @@ class TerrainAgent:
         else None."""
         if isinstance(event, _POSE_EVENTS):
             self.pose.observe(event)
+            self.slip.observe(event, self.pose.pose() if isinstance(event, WheelEncoders) else None)
             if isinstance(event, (WheelEncoders, PositionFix)):
                 x, y, _ = self.pose.wheel_contact_world()
                 self._wheel_xy.append((float(event.t), float(x), float(y)))
@@ -274,6 +279,7 @@ class TerrainAgent:
         key = int(cell_keys(cell)[0])
         for other in [k for k in self._cells if k != key]:  # the wheel has moved on: decide
             self._decide(other)
+        self.slip.set_label(proba, self.classes)  # the terrain under the wheel for the measured slip
         entry = self._cells.setdefault(key, [np.zeros(len(self.classes)), 0, t_s])
         entry[0] += proba
         entry[1] += 1
@@ -354,6 +360,7 @@ class TerrainAgent:
         has_model = self.model is not None
         if has_model and n:
             proba, mode_proba = self.model.predict_proba_patches(fp.patch_index, n, pix, patch, return_modes=True)
+        slip = self.slip.predict_patches(frame.depth_m, self.camera, T, fp.patch_index, fp.cells, proba, self.classes)
         t4 = clock()
         for stage, dt in (("perception", t1 - t0), ("features", t2 - t1), ("memory_and_training", t3 - t2),
                           ("prediction", t4 - t3)):
@@ -363,7 +370,7 @@ class TerrainAgent:
             patch_id=_frozen(cell_keys(fp.cells)), cells=_frozen(fp.cells), x_m=_frozen(fp.centre_xy_m[:, 0]),
             y_m=_frozen(fp.centre_xy_m[:, 1]), range_m=_frozen(fp.range_m), proba=_frozen(proba),
             mode_proba={m: _frozen(v) for m, v in mode_proba.items()}, patch_index=_frozen(fp.patch_index),
-            T_world_body=_frozen(T), retrained=retrained,
+            T_world_body=_frozen(T), retrained=retrained, slip=slip,
         )
 
     def _retrain(self) -> bool:
@@ -413,6 +420,7 @@ class TerrainAgent:
                          "frames_since_training": self._frames_since_training, "n_windows": self.n_windows,
                          "n_rejected": self.n_rejected},
             "n_labelled": self.n_labelled.copy(),
+            "slip": self.slip.get_state(),
         }
 
     @classmethod
@@ -442,4 +450,6 @@ class TerrainAgent:
         agent._new_patches, agent._frames_since_training = int(cnt["new_patches"]), int(cnt["frames_since_training"])
         agent.n_windows, agent.n_rejected = int(cnt["n_windows"]), int(cnt["n_rejected"])
         agent.n_labelled = np.array(state["n_labelled"], dtype=np.int64)
+        if "slip" in state:  # checkpoints from before the slip loop start with empty curves
+            agent.slip = AgentSlip.from_state(state["slip"])
         return agent

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PlaneFit", "fit_plane_ransac", "slope_deg_from_coef", "least_squares_plane", "thin_to_grid"]
+__all__ = ["PlaneFit", "fit_plane_ransac", "slope_deg_from_coef", "least_squares_plane", "thin_to_grid",
+           "local_plane_slopes"]
 
 
 @dataclass(frozen=True)
@@ -141,3 +142,49 @@ def fit_plane_ransac(points, threshold_m: float = 0.03, n_iter: int = 200, seed:
     s, cs, inc = slope_deg_from_coef(coef[0], coef[1])
     return PlaneFit(coef=(float(coef[0]), float(coef[1]), float(coef[2])), inliers=mask, rms_m=rms, slope_deg=s,
                     cross_slope_deg=cs, inclination_deg=inc)
+
+
+def local_plane_slopes(cells, centroids, heading_rad: float, half_width_cells: int = 2, min_cells: int = 6) -> np.ndarray:
+    """Slope along a heading (deg) of the least-squares plane around each grid cell.
+
+    ``cells`` (P, 2) integer cell indices (i along x, j along y, distinct), ``centroids`` (P, 3)
+    the mean point of each cell in a level frame (z up). For every cell, the plane is fitted to
+    the centroids of the cells within ``half_width_cells`` of it in both directions (a
+    (2h+1) x (2h+1) block: 1.0 m^2 for h = 2 and 20 cm cells, about the slip paper's 0.8 m^2 ROI),
+    one point per cell so that near, densely seen ground does not outweigh far ground. The slope
+    is ``atan(a cos(heading) + b sin(heading))`` of ``z = a x + b y + c``; NaN where fewer than
+    ``min_cells`` cells with a finite centroid are in the block. Vectorised: the moments of the
+    centroids are box-summed on the cells' bounding grid and all P 3x3 systems solved at once.
+    """
+    cells = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
+    c = np.asarray(centroids, dtype=np.float64).reshape(-1, 3)
+    P = cells.shape[0]
+    out = np.full(P, np.nan)
+    ok = np.all(np.isfinite(c), axis=1)
+    if P == 0 or not ok.any():
+        return out
+    h = int(half_width_cells)
+    lo = cells.min(axis=0)
+    size = cells.max(axis=0) - lo + 1
+    origin = c[ok].mean(axis=0)
+    x, y, z = (c[:, k] - origin[k] for k in range(3))
+    moments = np.stack([np.ones(P), x, y, z, x * x, x * y, y * y, x * z, y * z], axis=-1)
+    moments[~ok] = 0.0
+    grid = np.zeros((size[0] + 2 * h + 1, size[1] + 2 * h + 1, 9))
+    ii, jj = cells[:, 0] - lo[0] + h + 1, cells[:, 1] - lo[1] + h + 1
+    grid[ii, jj] = moments
+    S = grid.cumsum(axis=0).cumsum(axis=1)
+    box = S[ii + h, jj + h] - S[ii - h - 1, jj + h] - S[ii + h, jj - h - 1] + S[ii - h - 1, jj - h - 1]
+    n, sx, sy, sz, sxx, sxy, syy, sxz, syz = (box[:, k] for k in range(9))
+    A = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1), np.stack([sx, sy, n], -1)], axis=-2)
+    rhs = np.stack([sxz, syz, sz], axis=-1)
+    good = n >= max(int(min_cells), 3)
+    det = np.linalg.det(A[good]) if good.any() else np.zeros(0)
+    scale = (np.maximum(n[good], 1.0) * (1.0 + sxx[good] / np.maximum(n[good], 1.0) + syy[good] / np.maximum(n[good], 1.0))) ** 3
+    solvable = np.zeros(P, dtype=bool)
+    solvable[np.flatnonzero(good)] = np.abs(det) > 1e-9 * scale
+    if solvable.any():
+        coef = np.linalg.solve(A[solvable], rhs[solvable][..., None])[..., 0]
+        grad = coef[:, 0] * math.cos(heading_rad) + coef[:, 1] * math.sin(heading_rad)
+        out[solvable] = np.degrees(np.arctan(grad))
+    return out

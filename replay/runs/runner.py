@@ -150,6 +150,10 @@ def _frame_files(pred: FramePrediction, labels, k: int):
         arrays.update({"slope_deg": pred.slip.slope_deg.astype(np.float32), "slip_mean": pred.slip.mean.astype(np.float32),
                        "slip_std": pred.slip.std.astype(np.float32), "slip_risk": pred.slip.risk.astype(np.int8),
                        "slip_p_high": pred.slip.p_high.astype(np.float32)})
+    if pred.slip is not None:  # slope ahead, predicted slip and risk per patch (docs/slip.md)
+        arrays.update({"slope_deg": pred.slip.slope_deg.astype(np.float32), "slip_mean": pred.slip.mean.astype(np.float32),
+                       "slip_std": pred.slip.std.astype(np.float32), "slip_risk": pred.slip.risk.astype(np.int8),
+                       "slip_p_high": pred.slip.p_high.astype(np.float32)})
     for m, p in sorted(pred.mode_proba.items()):
         arrays[f"proba_{m}"] = p.astype(np.float32)
     if labels is not None:
