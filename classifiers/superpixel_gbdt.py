@@ -430,6 +430,12 @@ class SuperpixelGBDT(ClassifierMixin, BaseEstimator):
         """Class names of the most probable class per row."""
         return self.classes_[self.predict_proba(X).argmax(axis=1)]
 
+    def score(self, X, y, sample_weight=None) -> float:
+        """Mean accuracy on feature rows ``X`` and labels ``y`` (class indices or names)."""
+        y_idx = self._check_y(y, self.classes_) if hasattr(self, "classes_") else np.asarray(y)
+        hit = (self.predict_proba(X).argmax(axis=1) == y_idx).astype(np.float64)
+        return float(np.average(hit, weights=sample_weight))
+
     def predict_image(self, image, mask=None, patch_index=None, n_patches: int | None = None) -> SuperpixelPrediction:
         """Segment, describe and classify one image; probabilities per superpixel, pixel and patch.
 

@@ -145,6 +145,9 @@ def test_estimator_contract():
     b = clone(model).set_params(random_state=3).fit(X, y).predict_proba(X)
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(X, X0)  # inputs not modified
+    fitted = clone(model).fit(X, y)
+    names = fitted.classes_[y]
+    assert fitted.score(X, y) == fitted.score(X, names) == np.mean(fitted.predict(X) == names)
     with pytest.raises(ValueError, match="modes must be given"):
         SuperpixelGBDT(classes=["a", "b"]).fit(X, y)
 
