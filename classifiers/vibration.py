@@ -45,6 +45,7 @@ from classifiers.vibration_features import feature_names as psd_feature_names
 __all__ = ["VibrationClassifier", "UNKNOWN", "UnknownClassError", "gate", "grouped_folds", "class_index"]
 
 UNKNOWN = "unknown"
+MAX_WINDOWS_PER_WINDOW = 1000  # the smallest hop is window_s / 1000 (and one sample)
 _KIND = "VibrationClassifier"
 _STATE_VERSION = 1
 
@@ -252,16 +253,29 @@ class VibrationClassifier:
         if any(c <= 0 for c in _as_grid("C_grid", self.C_grid)):
             self._bad("C_grid", "positive floats")
         self._window_len()
+        self.hop_len  # noqa: B018 -- validates hop_s against the window
         band_bins(self.fs_hz, self._nperseg(), self.band_hz)
 
     def _window_len(self) -> int:
+        for name in ("fs_hz", "window_s"):  # checked here too: window_len is read before fit validates
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (0 < value < np.inf):
+                self._bad(name, "a float in the range (0, inf)")
         n = int(round(self.window_s * self.fs_hz))
         if n < 2:
             raise ValueError(f"window_s must be at least 2 samples at fs_hz={self.fs_hz}; got {self.window_s} s ({n} sample(s))")
         return n
 
     def _nperseg(self) -> int:
-        return default_nperseg(self.fs_hz, self._window_len()) if self.nperseg is None else int(self.nperseg)
+        window_len = self._window_len()
+        if self.nperseg is None:
+            return default_nperseg(self.fs_hz, window_len)
+        if isinstance(self.nperseg, bool) or not isinstance(self.nperseg, numbers.Integral) or not 2 <= self.nperseg <= window_len:
+            self._bad("nperseg", f"an int from 2 to the window length ({window_len} samples) or None")
+        if self.noverlap is not None and (isinstance(self.noverlap, bool) or not isinstance(self.noverlap, numbers.Integral)
+                                          or not 0 <= self.noverlap < self.nperseg):
+            self._bad("noverlap", f"an int in [0, nperseg={self.nperseg}) or None")
+        return int(self.nperseg)
 
     @property
     def window_len(self) -> int:
@@ -271,7 +285,17 @@ class VibrationClassifier:
     @property
     def hop_len(self) -> int:
         """Samples between window starts."""
-        return self._window_len() if self.hop_s is None else max(1, int(round(self.hop_s * self.fs_hz)))
+        window_len = self._window_len()
+        if self.hop_s is None:
+            return window_len
+        if isinstance(self.hop_s, bool) or not isinstance(self.hop_s, numbers.Real) or not (0 < self.hop_s < np.inf):
+            self._bad("hop_s", "a float in the range (0, inf) or None")
+        hop = int(round(self.hop_s * self.fs_hz))
+        least = max(1, window_len // MAX_WINDOWS_PER_WINDOW)
+        if hop < least:  # a hop of a few samples multiplies the work by thousands for no new information
+            raise ValueError(f"hop_s must be at least {least / self.fs_hz:.6g} s ({least} sample(s): one sample and "
+                             f"window_s / {MAX_WINDOWS_PER_WINDOW}); got {self.hop_s!r}")
+        return hop
 
     def frequencies_hz(self) -> np.ndarray:
         """Frequencies of the PSD bins (per channel)."""

@@ -69,12 +69,23 @@ def _select(items, args):
     return split_items(items, inner, args.inner_fraction, args.inner_seed, option="--inner-fraction")
 
 
+def _fraction(text: str) -> float:
+    """An argparse type: a number from 0 to 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a fraction from 0 to 1; got {text!r}")
+    return value
+
+
 def _add_patch_rule(p, defaults_from_model: bool):
     d = None if defaults_from_model else 0.5
     suffix = " (default: the model's)" if defaults_from_model else ""
-    p.add_argument("--min-labelled", type=float, default=d,
+    p.add_argument("--min-labelled", type=_fraction, default=d,
                    help="a patch is labelled when at least this fraction of its pixels is" + suffix)
-    p.add_argument("--min-purity", type=float, default=d,
+    p.add_argument("--min-purity", type=_fraction, default=d,
                    help="...and its majority class holds at least this fraction of them" + suffix)
 
 

@@ -83,10 +83,20 @@ class WindowTable:
 
 
 def read_labels_csv(path, terrain_names=None) -> list[tuple[float, float, str]]:
-    """Intervals from a CSV ``t_start_s,t_end_s,terrain`` (terrain: name, or index into names)."""
+    """Intervals from a CSV ``t_start_s,t_end_s,terrain`` (terrain: name, or index into names;
+    with ``terrain_names``, only those names)."""
     path = Path(path)
+    try:
+        return _read_labels_csv(path, terrain_names)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: byte {exc.start} is not UTF-8 text") from None
+    except csv.Error as exc:
+        raise ValueError(f"{path}: not valid CSV ({exc})") from None
+
+
+def _read_labels_csv(path: Path, terrain_names) -> list[tuple[float, float, str]]:
     out = []
-    with open(path, newline="", encoding="utf-8") as f:
+    with open(path, newline="", encoding="utf-8-sig") as f:
         reader = csv.reader(f)
         header = next(reader, None)
         if header is None or [h.strip() for h in header] != ["t_start_s", "t_end_s", "terrain"]:
@@ -110,6 +120,9 @@ def read_labels_csv(path, terrain_names=None) -> list[tuple[float, float, str]]:
                 name = terrain_names[i]
             if not name:
                 raise ValueError(f"{path}: line {line}: empty terrain")
+            if terrain_names is not None and name not in terrain_names:  # would silently make a new class
+                raise ValueError(f"{path}: line {line}: terrain {name!r} is not one of the data's terrain names "
+                                 f"{list(terrain_names)}")
             out.append((a, b, name, line))
     out.sort()
     for (a0, b0, n0, l0), (a1, b1, n1, l1) in zip(out, out[1:]):

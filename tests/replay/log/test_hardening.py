@@ -215,3 +215,27 @@ def test_a_frame_with_all_zero_depth_is_skipped_not_fatal(prepared, log):
     result = run_command(_commands(prepared, log)["visual"] + ["--json"])
     assert result["rc"] == 0, result["stderr"]
     assert json.loads(result["stdout"])["n_patches"] > 0
+
+
+@pytest.mark.parametrize("params, message", [
+    (dict(nperseg=0), "nperseg must be an int from 2 to the window length"),
+    (dict(nperseg=1), "nperseg must be an int from 2"),
+    (dict(nperseg=-1), "nperseg must be an int from 2"),
+    (dict(nperseg=10**9), "nperseg must be an int from 2"),
+    (dict(window_s=float("inf")), "window_s must be a float in the range"),
+    (dict(hop_s=1e-9), "hop_s must be at least"),
+])
+def test_vibration_window_options_are_refused_before_any_work(params, message):
+    from classifiers.vibration import VibrationClassifier
+
+    clf = VibrationClassifier(fs_hz=2000.0, channels=("ax",), **params)
+    with pytest.raises(ValueError, match=message):
+        clf.window_len, clf.hop_len, clf.frequencies_hz()
+
+
+def test_a_labels_csv_with_a_terrain_the_data_do_not_have_is_refused(prepared, log, tmp_path):
+    labels = tmp_path / "labels.csv"
+    labels.write_text("t_start_s,t_end_s,terrain\n0,3,sand\n3,6,gravel\n")
+    result = run_command(["vibration", "evaluate", str(log), "--model", str(prepared["vibration_model"]),
+                          "--labels", str(labels)])
+    _refused(result, "labels.csv: line 3: terrain 'gravel' is not one of the data's terrain names ['sand', 'rock', 'grass']")
