@@ -92,6 +92,72 @@ def add_arguments(parser):
     p.add_argument("--out", metavar="CSV", help="also write one row per frame (index,t_s,slope_deg,n_inliers,truth_slope_deg,terrain)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
+    p = sub.add_parser("simulate", **fmt, help="samples of the simulator's slip laws, their true thresholds, the online curve's error",
+                       description="Draw (terrain, slope, slip) samples from the simulator's per-terrain slip laws at slopes "
+                       "uniform in [0, --max-slope-deg] (a test bed that climbs set slopes), write them as a CSV for "
+                       "'slip fit', and print the laws' true shifted thresholds; --learning-curve streams the samples into "
+                       "online curves and plots their error against the number of samples.")
+    p.add_argument("--out", required=True, metavar="CSV", help="CSV to write (terrain,slope_deg,slip)")
+    p.add_argument("--terrains", default="sand,rock,grass", help="comma-separated simulator terrains")
+    p.add_argument("--n", type=int, default=300, help="samples per terrain")
+    p.add_argument("--max-slope-deg", type=_positive, default=22.0, help="largest slope drawn (deg)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the samples (and of the curves' folds)")
+    p.add_argument("--mae", type=_mae, action="append", default=[], metavar="TERRAIN=DEG",
+                   help=f"slope MAE per terrain for the thresholds (as in 'slip fit'); terrains not named get {DEFAULT_MAE_DEG:g}")
+    p.add_argument("--learning-curve", metavar="FILE.png", help="also stream the samples into online curves and plot their error")
+    p.add_argument("--window", type=int, default=1000, help="online curves keep this many newest samples (the agent's default)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _mae_dict(pairs, terrains, where):
+    from agent.slip import DEFAULT_MAE_DEG
+
+    mae, default = {}, DEFAULT_MAE_DEG
+    for name, value in pairs:
+        if name is None:
+            default = value
+        elif name not in terrains:
+            raise ValueError(f"--mae {name}={value:g}: terrain {name!r} is not in {where} (terrains: {', '.join(terrains)})")
+        else:
+            mae[name] = value
+    return {t: mae.get(t, default) for t in terrains}
+
+
+def _simulate(args) -> int:
+    from classifiers.slip_risk import terrain_thresholds
+    from replay.datasets.slip import LawCurve, simulate_slip_samples, write_samples_csv
+    from replay.evaluation.slip import online_learning_curve, plot_learning_curve
+
+    terrains = [t.strip() for t in args.terrains.split(",") if t.strip()]
+    samples = simulate_slip_samples(terrains, args.n, args.max_slope_deg, args.seed)
+    mae = _mae_dict(args.mae, terrains, "--terrains")
+    n = write_samples_csv(args.out, samples)
+    truth = {t: LawCurve(t, 0.0, args.max_slope_deg) for t in terrains}
+    result = {"out": str(args.out), "n_rows": n, "seed": args.seed,
+              "truth": {t: terrain_thresholds(truth[t], mae[t]).to_dict() for t in terrains}}
+    if args.learning_curve:
+        schedule = sorted({int(round(v)) for v in np.geomspace(10, args.n, 12)})
+        curves = online_learning_curve(samples, truth, mae, schedule,
+                                       {"window": args.window, "random_state": args.seed})
+        plot_learning_curve(curves, args.learning_curve)
+        result["learning_curve"] = curves
+        result["plot"] = str(args.learning_curve)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{n} samples ({args.n} per terrain, slopes 0 to {args.max_slope_deg:g} deg, seed {args.seed}) -> {args.out}")
+    print("true thresholds of the simulator's laws (slope_deg / slip at low|medium and medium|high):")
+    for t in terrains:
+        d = result["truth"][t]
+        fmt_b = lambda b: ("not reached" if b["slope_deg"] is None else f"{b['slope_deg']:.2f} deg / {b['slip']:.3f}")  # noqa: E731
+        print(f"  {t:<8} MAE {d['mae_deg']:.2f}: {fmt_b(d['low_medium'])}, {fmt_b(d['medium_high'])}")
+    if args.learning_curve:
+        print(f"online curves (window {args.window}): n, RMSE, threshold errors (deg) -> {args.learning_curve}")
+        for t, r in result["learning_curve"].items():
+            cells = [f"{k}: {e:.3f} ({a:.2f}, {b:.2f})" for k, e, (a, b) in zip(r["n"], r["rmse"], r["threshold_error_deg"])]
+            print(f"  {t:<8} " + "; ".join(cells))
+    return 0
+
 
 def _slope(args) -> int:
     from replay.datasets.slip import measure_log_slope_ahead, write_rows_csv
@@ -127,17 +193,7 @@ def _fit(args) -> int:
         raise ValueError(f"--min-samples must be >= 3 and --folds >= 2; got {args.min_samples}, {args.folds}")
     samples = read_slip_csv(args.csv)
     terrains = samples.terrains
-    mae = {}
-    default = None
-    for name, value in args.mae:
-        if name is None:
-            default = value
-        elif name not in terrains:
-            raise ValueError(f"--mae {name}={value:g}: terrain {name!r} is not in {args.csv} (terrains: {', '.join(terrains)})")
-        else:
-            mae[name] = value
-    if default is not None:
-        mae = {t: mae.get(t, default) for t in terrains}
+    mae = _mae_dict(args.mae, terrains, args.csv)
     counts = {t: int(samples.of(t)[0].size) for t in terrains}
     skipped = {t: n for t, n in counts.items() if n < args.min_samples}
     keep = [t for t in terrains if t not in skipped]
@@ -194,4 +250,4 @@ def _extract(args) -> int:
 
 
 def run(args) -> int:
-    return {"fit": _fit, "extract": _extract, "slope": _slope}[args.slip_command](args)
+    return {"fit": _fit, "extract": _extract, "slope": _slope, "simulate": _simulate}[args.slip_command](args)

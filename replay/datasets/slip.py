@@ -20,7 +20,7 @@ import numpy as np
 from classifiers.persistence import atomic_path
 
 __all__ = ["SlipSamples", "read_slip_csv", "write_slip_csv", "measure_log_slip", "measure_log_slope_ahead", "roi_truth",
-           "write_rows_csv",
+           "write_rows_csv", "LawCurve", "simulate_slip_samples", "write_samples_csv",
            "SLIP_COLUMNS", "EXTRACT_COLUMNS"]
 
 SLIP_COLUMNS = ("terrain", "slope_deg", "slip")
@@ -295,3 +295,52 @@ def measure_log_slope_ahead(log_path, ahead_m: float = 1.0, width_m: float = 0.8
             summary["mae_deg"][name] = float(np.mean(err))
             summary["n"][name] = len(err)
     return rows, summary
+
+
+class LawCurve:
+    """A simulator slip law as a curve (``predict``, ``slope_range_deg_``): the truth for figures."""
+
+    def __init__(self, terrain: str, lo_deg: float = 0.0, hi_deg: float = 22.0):
+        from replay.sim.slip import slip_mean
+
+        self.terrain = terrain
+        self._law = slip_mean
+        self.slope_range_deg_ = (float(lo_deg), float(hi_deg))
+
+    def predict(self, slope_deg):
+        x = np.clip(np.asarray(slope_deg, dtype=np.float64), *self.slope_range_deg_)
+        return self._law(self.terrain, x)
+
+
+def simulate_slip_samples(terrains, n_per_terrain: int = 300, max_slope_deg: float = 22.0, seed: int = 0) -> SlipSamples:
+    """Samples of the simulator's slip laws at slopes drawn uniformly in [0, max] (the slip paper's test bed).
+
+    Each terrain gets ``n_per_terrain`` samples, in random order: slope ``U(0, max_slope_deg)``,
+    slip = the law's mean plus the terrain's white noise (``replay.sim.slip.SLIP_NOISE_SD``),
+    clipped to [0, 0.95] as the simulator clips it. The same arguments give the same samples.
+    """
+    from replay.sim.slip import MAX_SLIP, SLIP_NOISE_SD, slip_mean
+    from replay.sim.world import TERRAIN_NAMES
+
+    bad = [t for t in terrains if t not in TERRAIN_NAMES]
+    if bad or not terrains:
+        raise ValueError(f"terrains must be names from {', '.join(TERRAIN_NAMES)}; got {list(terrains)}")
+    if n_per_terrain < 1 or not (0 < max_slope_deg <= 45):
+        raise ValueError(f"n_per_terrain must be >= 1 and max_slope_deg in (0, 45]; got {n_per_terrain}, {max_slope_deg}")
+    rng = np.random.default_rng(seed)
+    names, xs, ts = [], [], []
+    for name in terrains:
+        x = rng.uniform(0.0, max_slope_deg, n_per_terrain)
+        t = np.clip(slip_mean(name, x) + rng.normal(0.0, SLIP_NOISE_SD[name], x.size), 0.0, MAX_SLIP)
+        names += [name] * x.size
+        xs.append(x)
+        ts.append(t)
+    order = rng.permutation(len(names))
+    return SlipSamples(np.array(names, dtype=str)[order], np.concatenate(xs)[order], np.concatenate(ts)[order])
+
+
+def write_samples_csv(path, samples: SlipSamples) -> int:
+    """Write :class:`SlipSamples` as a ``terrain,slope_deg,slip`` CSV atomically."""
+    rows = [{"terrain": a, "slope_deg": float(b), "slip": float(c)}
+            for a, b, c in zip(samples.terrain.tolist(), samples.slope_deg, samples.slip)]
+    return write_rows_csv(path, rows, SLIP_COLUMNS)

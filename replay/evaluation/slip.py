@@ -12,7 +12,7 @@ import numpy as np
 
 from replay.evaluation.metrics import save_figure_png
 
-__all__ = ["threshold_table", "terrain_report", "plot_slip_risk"]
+__all__ = ["threshold_table", "terrain_report", "plot_slip_risk", "online_learning_curve", "plot_learning_curve"]
 
 
 def _fmt(v, digits=2):
@@ -86,4 +86,69 @@ def plot_slip_risk(predictor, samples, path, title: str | None = None):
     axes[0][0].legend(loc="upper left", fontsize=7)
     if title:
         fig.suptitle(title)
+    return save_figure_png(plt, fig, path)
+
+
+def online_learning_curve(samples, truth: dict, mae_deg: dict, schedule, curve_params=None) -> dict:
+    """Stream samples in order into one online curve per terrain; after n samples of a terrain
+    (for n in ``schedule``) score its mean against the truth and its shifted thresholds.
+
+    ``truth`` maps terrain -> a curve with ``predict`` and ``slope_range_deg_`` (e.g.
+    :class:`replay.datasets.slip.LawCurve`). Returns per terrain: ``n``, ``rmse`` (mean curve
+    against the truth on a 0.1-degree grid over the truth's range), ``threshold_error_deg``
+    (|phi'_fitted - phi'_true| of the two boundaries; NaN while a boundary is not reached).
+    """
+    from classifiers.slip_curve import SlipCurve
+    from classifiers.slip_risk import terrain_thresholds
+
+    schedule = sorted(set(int(n) for n in schedule))
+    out = {}
+    for terrain in sorted(truth):
+        x, t = samples.of(terrain)
+        law = truth[terrain]
+        lo, hi = law.slope_range_deg_
+        grid = np.arange(lo, hi + 1e-9, 0.1)
+        true_mean = law.predict(grid)
+        true_th = terrain_thresholds(law, mae_deg.get(terrain, 0.0))
+        curve = SlipCurve(**(curve_params or {}))
+        rows = {"n": [], "rmse": [], "threshold_error_deg": []}
+        done = 0
+        for n in schedule:
+            if n > x.size:
+                break
+            curve.update(x[done:n], t[done:n])
+            done = n
+            if not curve.is_fitted:
+                continue
+            th = terrain_thresholds(curve, mae_deg.get(terrain, 0.0))
+            rows["n"].append(n)
+            rows["rmse"].append(float(np.sqrt(np.mean((curve.predict(grid) - true_mean) ** 2))))
+            rows["threshold_error_deg"].append([float(abs(a - b)) if math.isfinite(a) and math.isfinite(b) else math.nan
+                                                for a, b in zip(th.slope_deg, true_th.slope_deg)])
+        out[terrain] = rows
+    return out
+
+
+def plot_learning_curve(result: dict, path):
+    """Two panels against the number of samples: curve RMSE, and threshold error (degrees)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9.5, 3.6), dpi=120)
+    for terrain, r in result.items():
+        (line,) = a.plot(r["n"], r["rmse"], marker="o", ms=3, label=terrain)
+        err = np.array(r["threshold_error_deg"], dtype=float).reshape(-1, 2)
+        b.plot(r["n"], err[:, 0], marker="o", ms=3, color=line.get_color(), label=f"{terrain} low/medium")
+        b.plot(r["n"], err[:, 1], marker="s", ms=3, ls="--", color=line.get_color(), label=f"{terrain} medium/high")
+    for ax in (a, b):
+        ax.set_xscale("log")
+        ax.set_xlabel("samples learned (per terrain)")
+        ax.grid(alpha=0.3)
+    a.set_ylabel("RMSE of the mean curve vs the law")
+    b.set_ylabel("|threshold slope - true| (deg)")
+    b.axhline(0.5, color="0.4", ls=":", lw=1)
+    a.legend(fontsize=7)
+    b.legend(fontsize=6, ncol=2)
     return save_figure_png(plt, fig, path)

@@ -162,3 +162,56 @@ def test_state_is_arrays_and_json_and_resumes_exactly(predictor):
         SlipPredictor.from_state({"kind": "x"})
     with pytest.raises(ValueError, match="unknown parameter"):
         SlipPredictor(curve_params={"bogus": 1}).update("sand", 1.0, 0.1)
+
+
+def test_agent_slip_measures_labels_refits_and_resumes():
+    from agent.events import Tilt, WheelEncoders
+    from agent.slip import AgentSlip
+
+    class Pose:
+        speed_m_s = 0.1 * 0.3 * (1 - 0.4)
+
+    def run(agent, t0, t1):
+        for k in range(int(t0 * 25), int(t1 * 25)):
+            t = k / 25.0
+            agent.observe(Tilt(t, math.radians(6.0), 0.0), None)
+            agent.observe(WheelEncoders(t, (0.3, 0.3)), Pose())
+
+    a = AgentSlip(0.1, threshold=0.9)
+    a.set_label(np.array([0.05, 0.95]), ["sand", "rock"])
+    run(a, 0, 45)
+    a.set_label(np.array([0.5, 0.5]), ["sand", "rock"])  # not confident: no sample
+    run(a, 45, 60)
+    assert [s.terrain for s in a.samples_] == ["rock"] * 4
+    assert all(s.slip == pytest.approx(0.4) and s.slope_deg == pytest.approx(6.0) for s in a.samples_)
+    assert a.predictor.curve("rock").n_seen_ == 4
+    header, arrays = encode_state(a.get_state())
+    b = AgentSlip.from_state(decode_state(header, arrays))
+    a.set_label(np.array([0.0, 1.0]), ["sand", "rock"])
+    b.set_label(np.array([0.0, 1.0]), ["sand", "rock"])
+    run(a, 60, 150)
+    run(b, 60, 150)
+    assert [(s.t_end_s, s.slip) for s in a.samples_] == [(s.t_end_s, s.slip) for s in b.samples_]
+    assert a.predictor.curve("rock").is_fitted
+    np.testing.assert_array_equal(a.predictor.predict("rock", [6.0]).mean, b.predictor.predict("rock", [6.0]).mean)
+
+
+def test_predict_patches_gives_slope_slip_and_risk_per_patch(predictor):
+    from agent.slip import AgentSlip
+
+    a = AgentSlip(0.1, threshold=0.9, predictor=predictor)
+    depth = plane_depth(CAM, 8.0, pitch_deg=0.0)
+    T = np.eye(4)
+    pc = CAM.points_camera(depth).reshape(-1, 3)
+    pw = pc @ CAM.T_body_camera[:3, :3].T + CAM.T_body_camera[:3, 3]
+    ok = np.isfinite(pw).all(axis=1)
+    cells_px = np.full(pw.shape[0], -1)
+    keys = np.floor(pw[ok, :2] / 0.2).astype(np.int64)
+    cells, inv = np.unique(keys, axis=0, return_inverse=True)
+    cells_px[np.flatnonzero(ok)] = inv.ravel()
+    proba = np.tile([[1.0, 0.0]], (len(cells), 1))
+    out = a.predict_patches(depth, CAM, T, cells_px.reshape(depth.shape), cells, proba, ["sand", "rock"])
+    inner = np.isfinite(out.slope_deg)
+    assert inner.mean() > 0.5 and np.allclose(out.slope_deg[inner], 8.0, atol=0.5)
+    assert set(out.risk_names()[inner]) <= {"medium"}  # sand at 8 deg: between 4.4 and 10.2 deg
+    assert np.all(out.risk[~inner] == -1) and np.allclose(out.p_high[inner], out.proba[inner, 2])

@@ -56,3 +56,27 @@ def test_subsampled_scoring_of_large_clouds_gives_the_same_slope():
     sub = fit_plane_ransac(pts, seed=0, max_points=2000)
     assert sub.slope_deg == pytest.approx(full.slope_deg, abs=0.05)
     assert sub.inliers.size == pts.shape[0]
+
+
+def test_local_plane_slopes_match_a_per_cell_least_squares_fit():
+    from classifiers.slope import local_plane_slopes
+
+    rng = np.random.default_rng(6)
+    ii, jj = np.meshgrid(np.arange(12), np.arange(-5, 6), indexing="ij")
+    cells = np.column_stack([ii.ravel(), jj.ravel()])
+    keep = rng.random(len(cells)) > 0.2  # holes in what the camera saw
+    cells = cells[keep]
+    xy = (cells + 0.5) * 0.2
+    z = np.tan(np.radians(9.0)) * xy[:, 0] + 0.05 * xy[:, 1] + 0.02 * np.sin(3 * xy[:, 0]) + rng.normal(0, 0.003, len(xy))
+    centroids = np.column_stack([xy, z])
+    centroids[3] = np.nan
+    heading = np.radians(20.0)
+    got = local_plane_slopes(cells, centroids, heading, half_width_cells=2, min_cells=6)
+    for p in range(len(cells)):
+        near = (np.abs(cells - cells[p]) <= 2).all(axis=1) & np.isfinite(centroids).all(axis=1)
+        if near.sum() < 6:
+            assert np.isnan(got[p])
+            continue
+        a, b, _ = least_squares_plane(centroids[near])
+        assert got[p] == pytest.approx(np.degrees(np.arctan(a * np.cos(heading) + b * np.sin(heading))), abs=1e-6)
+    assert local_plane_slopes(np.zeros((0, 2)), np.zeros((0, 3)), 0.0).shape == (0,)

@@ -141,3 +141,20 @@ def test_extract_with_the_vibration_supervisor(tiny_log, tmp_path, capsys):
     assert "terrain from the vibration supervisor" in text
     terrains = {row.split(",")[2] for row in out.read_text().splitlines()[1:]}
     assert terrains and terrains <= {"sand", "rock"}
+
+
+def test_simulate_writes_samples_true_thresholds_and_a_learning_curve(tmp_path, capsys):
+    out, png = tmp_path / "laws.csv", tmp_path / "lc.png"
+    args = ["slip", "simulate", "--out", str(out), "--terrains", "sand", "--n", "60", "--mae", "sand=0.75", "--json"]
+    assert main(args + ["--learning-curve", str(png)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["n_rows"] == 60 and png.read_bytes()[:4] == b"\x89PNG"
+    sand = res["truth"]["sand"]
+    assert sand["low_medium"]["slope_deg"] == pytest.approx((0.3 - 0.03) / 0.052 - 0.75, abs=0.01)
+    lc = res["learning_curve"]["sand"]
+    assert lc["n"][-1] == 60 and lc["rmse"][-1] < 0.05
+    first = out.read_bytes()
+    assert main(args) == 0 and out.read_bytes() == first  # same seed, same bytes
+    capsys.readouterr()
+    assert main(["slip", "simulate", "--out", str(out), "--terrains", "gravel"]) == 1
+    assert "terrains must be names from" in capsys.readouterr().err
