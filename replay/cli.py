@@ -17,7 +17,7 @@ import os
 import signal
 import sys
 
-COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench", "slip", "replay", "pose"]
+COMMAND_MODULES = ["demo", "simulate", "log", "vibration", "visual", "importing", "bench", "slip", "replay", "pose", "report"]
 
 
 class Interrupted(BaseException):

@@ -4,7 +4,8 @@ Each (data set, terrain present in its test frames) pair gives one value of each
 the end point of its ROC curve (no patch left unclassified). The table reports their mean, the
 mean's 95 % confidence interval and the standard deviation. The paper does not say how its
 interval was computed; we use Student's t with n - 1 degrees of freedom (the normal
-approximation is too narrow for the 10-20 pairs of a study), and say so in the table.
+approximation is too narrow for the 10-20 pairs of a study), clipped to the metric's range,
+and say so in the table.
 """
 
 from __future__ import annotations
@@ -34,8 +35,12 @@ class MetricSummary:
         return {"mean": self.mean, "ci95": [self.ci_low, self.ci_high], "std": self.std, "n": self.n}
 
 
-def summarise(values, confidence: float = 0.95) -> MetricSummary:
-    """Summary of the finite values (None and NaN are left out and not counted)."""
+def summarise(values, confidence: float = 0.95, bounds: tuple[float, float] | None = None) -> MetricSummary:
+    """Summary of the finite values (None and NaN are left out and not counted).
+
+    ``bounds`` clips the interval to the metric's possible range (0-100 % for %TP, 0-1 for the
+    ratio), which a t interval over a few widely spread values can leave.
+    """
     v = np.array([x for x in values if x is not None], dtype=np.float64)
     v = v[np.isfinite(v)]
     n = int(v.size)
@@ -46,7 +51,10 @@ def summarise(values, confidence: float = 0.95) -> MetricSummary:
         return MetricSummary(mean, None, None, None, 1)
     std = float(v.std(ddof=1))
     half = float(stats.t.ppf(0.5 + confidence / 2, n - 1)) * std / math.sqrt(n)
-    return MetricSummary(mean, mean - half, mean + half, std, n)
+    lo, hi = mean - half, mean + half
+    if bounds is not None:
+        lo, hi = max(lo, bounds[0]), min(hi, bounds[1])
+    return MetricSummary(mean, lo, hi, std, n)
 
 
 def end_points(datasets: dict, terrain_names) -> list[dict]:
@@ -67,8 +75,8 @@ def table1(classifiers: dict, terrain_names) -> dict:
     for column, datasets in classifiers.items():
         rows = end_points(datasets, terrain_names)
         out[column] = {
-            "tp_pct": summarise(r["tp_pct"] for r in rows).to_dict(),
-            "precision_ratio": summarise(r["precision_ratio"] for r in rows).to_dict(),
+            "tp_pct": summarise((r["tp_pct"] for r in rows), bounds=(0.0, 100.0)).to_dict(),
+            "precision_ratio": summarise((r["precision_ratio"] for r in rows), bounds=(0.0, 1.0)).to_dict(),
             "never_predicted": sum(r["precision_ratio"] is None for r in rows),
             "rows": rows,
         }
@@ -104,5 +112,5 @@ def table1_markdown(table: dict) -> str:
     row("St. dev. of %TP/(%TP+%FP)", "precision_ratio", "std", False)
     n = ", ".join(f"{c}: {table[c]['tp_pct']['n']}" for c in cols)
     lines.append("")
-    lines.append(f"Pairs of (data set, terrain) per column: {n}. Intervals: Student t, n - 1 degrees of freedom.")
+    lines.append(f"Pairs of (data set, terrain) per column: {n}. Intervals: Student t, n - 1 degrees of freedom, clipped to the metric's range.")
     return "\n".join(lines) + "\n"

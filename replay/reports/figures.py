@@ -175,22 +175,35 @@ def plot_traverse_map(path_xy, patch_xy, predicted, truth, terrain_names, path, 
     pxy = np.asarray(patch_xy, float).reshape(-1, 2)
     pred = np.asarray(predicted, int)
     tru = np.asarray(truth, int)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), dpi=100, sharex=True, sharey=True)
-    size = 6
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), dpi=100)
+    from matplotlib.colors import to_rgb
+
+    grids = {}
+    if pxy.size:
+        lo = pxy.min(axis=0) - cell_m / 2
+        ij = np.floor((pxy - lo) / cell_m).astype(int)
+        shape = (ij[:, 1].max() + 1, ij[:, 0].max() + 1)
+        extent = (lo[0], lo[0] + shape[1] * cell_m, lo[1], lo[1] + shape[0] * cell_m)
+        class_rgb = np.array([to_rgb(colours[t]) for t in terrain_names] + [to_rgb("#bbbbbb")])
+        verdict_rgb = np.array([to_rgb("#2e8b3a"), to_rgb("#c0392b"), to_rgb("#bbbbbb")])
+        ok = (pred == tru) & (tru >= 0)
+        verdict = np.where(tru < 0, 2, np.where(ok, 0, 1))
+        for mode, rgb in (("class", class_rgb[np.where((pred >= 0) & (pred < len(terrain_names)), pred, -1)]),
+                          ("correct", verdict_rgb[verdict])):
+            img = np.ones(shape + (4,))
+            img[..., 3] = 0.0
+            img[ij[:, 1], ij[:, 0], :3] = rgb
+            img[ij[:, 1], ij[:, 0], 3] = 1.0
+            grids[mode] = img
     for ax, mode in zip(axes, ("class", "correct")):
-        if pxy.size:
-            if mode == "class":
-                cols = [colours[terrain_names[p]] if 0 <= p < len(terrain_names) else "#bbbbbb" for p in pred]
-            else:
-                ok = (pred == tru) & (tru >= 0)
-                cols = np.where(tru < 0, "#bbbbbb", np.where(ok, "#2e8b3a", "#c0392b"))
-            ax.scatter(pxy[:, 0], pxy[:, 1], c=list(cols), s=size, marker="s", linewidths=0)
+        if mode in grids:
+            ax.imshow(grids[mode], origin="lower", extent=extent, interpolation="nearest")
         xy = np.asarray(path_xy, float).reshape(-1, 2)
         ax.plot(xy[:, 0], xy[:, 1], color="black", lw=1.2)
         if true_path_xy is not None:
             t = np.asarray(true_path_xy, float).reshape(-1, 2)
             ax.plot(t[:, 0], t[:, 1], color="black", lw=0.8, ls="--")
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal")
         ax.set_xlabel("x (m, world)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("y (m, world)")
@@ -200,7 +213,7 @@ def plot_traverse_map(path_xy, patch_xy, predicted, truth, terrain_names, path, 
     handles.append(Line2D([], [], color="black", lw=1.2, label="tracked path"))
     if true_path_xy is not None:
         handles.append(Line2D([], [], color="black", lw=0.8, ls="--", label="true path"))
-    axes[0].legend(handles=handles, fontsize=7, loc="best")
+    axes[0].legend(handles=handles, fontsize=7, loc="upper left", framealpha=0.9)
     fig.suptitle(title, fontsize=10)
     return save_figure_png(plt, fig, path)
 

@@ -1,0 +1,373 @@
+"""``tortoise report``: the self-supervised paper's evaluation (Figs. 6-10, Table I) from run folders.
+
+Given run folders of one or several data sets (each the replay of one log: self-supervised at
+one or more supervisor thresholds, and hand-trained classifiers applied with ``--no-learning``),
+it writes into one folder:
+
+- ``index.html``: a page that opens offline (figures beside it, no scripts, nothing remote);
+- ``metrics.json``: every number of the page;
+- ``table1.md``: Table I as Markdown;
+- ``figures/``: the PNGs (ROC per terrain per data set and column, per mode, pooled; threshold
+  sweeps; accuracy against distance driven; belief pictures of test frames; top-down maps).
+
+Columns come from the runs' settings, or from ``roles`` (what a study knows: "self-supervised",
+"hand-trained (same traverse)", "hand-trained (prior data set)").
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from replay.evaluation.patch_roc import patch_roc
+from replay.evaluation.table1 import table1, table1_markdown
+from replay.reports import figures as fig
+from replay.reports.evaluate_runs import (RunRole, adaptation_curve, describe_run, pooled_patches, run_scores,
+                                          test_frames)
+from replay.reports.html import Page
+from replay.runs.folder import RunFolder
+
+__all__ = ["write_report", "NOMINAL_THRESHOLD"]
+
+NOMINAL_THRESHOLD = 0.95
+
+
+def _json_ready(x):
+    if isinstance(x, dict):
+        return {str(k): _json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_ready(x.tolist())
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if np.isfinite(v) else None
+    if hasattr(x, "to_dict"):
+        return _json_ready(x.to_dict())
+    return x
+
+
+def _open_runs(paths, roles):
+    runs = []
+    for i, p in enumerate(paths):
+        run = RunFolder(p)
+        role = roles[i] if roles is not None else describe_run(run)
+        runs.append((run, role))
+    classes = runs[0][0].classes if runs else []
+    for run, _ in runs:
+        if run.classes != classes:
+            raise ValueError(f"{run.path}: classes {run.classes} differ from {runs[0][0].path}'s {classes}")
+    return runs, classes
+
+
+def _main_runs(runs) -> dict:
+    """{dataset: {column: run}}: per data set one run per column (self-supervised at the nominal
+    threshold, or the only threshold present)."""
+    table: dict = {}
+    for run, role in runs:
+        cols = table.setdefault(role.dataset, {})
+        if role.column == "self-supervised":
+            prev = cols.get(role.column)
+            if prev is None or (abs(role.threshold - NOMINAL_THRESHOLD) <
+                                abs(prev[1].threshold - NOMINAL_THRESHOLD)):
+                cols[role.column] = (run, role)
+        elif role.column in cols:
+            raise ValueError(f"{run.path}: data set {role.dataset} has two runs for column {role.column!r}")
+        else:
+            cols[role.column] = (run, role)
+    return table
+
+
+def _frames_for(dataset_runs: dict, n_test_frames: int, skip_fraction: float) -> list[int]:
+    ref = dataset_runs.get("self-supervised", next(iter(dataset_runs.values())))[0]
+    frames = test_frames(ref, n_test_frames, skip_fraction)
+    for run, _ in dataset_runs.values():
+        have = {int(r["frame"]) for r in run.frames()}
+        missing = [f for f in frames if f not in have]
+        if missing:
+            raise ValueError(f"{run.path}: lacks test frame {missing[0]} of {ref.path}; runs of one data set must "
+                             "replay the same log")
+    return frames
+
+
+def _new_folder(out: Path, overwrite: bool) -> Path:
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"{out}: already exists (use --overwrite to replace it)")
+    work = out.with_name(f".{out.name}.partial")
+    if work.exists():
+        shutil.rmtree(work)
+    (work / "figures").mkdir(parents=True)
+    return work
+
+
+def _install(work: Path, out: Path) -> None:
+    if out.exists():
+        old = out.with_name(f".{out.name}.old")
+        if old.exists():
+            shutil.rmtree(old)
+        os.replace(out, old)
+        os.replace(work, out)
+        shutil.rmtree(old)
+    else:
+        os.replace(work, out)
+
+
+def _log_frame_images(run: RunFolder, frame: int):
+    """(camera image, label image) of a frame from the replayed log, or None if the log is gone."""
+    from replay.log.reader import TraverseLog
+
+    try:
+        log = TraverseLog.open(run.settings["log"])
+        return np.asarray(log.frame(frame).colour_rgb), log.labels(frame)
+    except (OSError, ValueError):
+        return None
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_frames: int = 20,
+                 skip_fraction: float = 0.3, belief_frames: int = 3, overwrite: bool = False,
+                 title: str = "Tortoise evaluation report", notes: list[str] | None = None,
+                 extra: dict | None = None, progress: bool = False) -> dict:
+    """Evaluate the run folders and write the report into ``out``; return the metrics."""
+    if not run_paths:
+        raise ValueError("no run folders given")
+    if roles is not None and len(roles) != len(run_paths):
+        raise ValueError(f"roles must have one entry per run ({len(run_paths)}); got {len(roles)}")
+    if not 8 <= n_test_frames <= 25:
+        raise ValueError(f"n_test_frames must be in 8..25 (the paper's range); got {n_test_frames}")
+    out = Path(out)
+    runs, classes = _open_runs(run_paths, roles)
+    main = _main_runs(runs)
+    work = _new_folder(out, overwrite)
+    try:
+        metrics = _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes,
+                         extra, progress)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    _install(work, out)
+    return metrics
+
+
+def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes, extra,
+           progress) -> dict:
+    from tqdm import tqdm
+
+    figdir = work / "figures"
+    page = Page(title, work)
+    metrics: dict = {"classes": classes, "n_test_frames": n_test_frames, "skip_fraction": skip_fraction,
+                     "datasets": {}, "threshold_sweep": {}, "nominal_threshold": NOMINAL_THRESHOLD}
+    columns = sorted({c for cols in main.values() for c in cols}, key=lambda c: (c != "self-supervised", c))
+    table_inputs = {c: {} for c in columns}
+    pooled = {c: ([], []) for c in columns}
+    sections = []
+    bar = tqdm(total=len(runs), desc="report", unit="run", disable=not progress)
+    for dataset in sorted(main):
+        cols = main[dataset]
+        frames = _frames_for(cols, n_test_frames, skip_fraction)
+        dm = {"test_frames": frames, "columns": {}}
+        figs = []
+        for column in columns:
+            if column not in cols:
+                continue
+            run, role = cols[column]
+            scores = run_scores(run, frames)
+            truth, proba = pooled_patches(run, frames)
+            table_inputs[column][dataset] = (truth, proba)
+            pooled[column][0].append(truth)
+            pooled[column][1].append(proba)
+            dm["columns"][column] = {"run": str(run.path), "threshold": role.threshold,
+                                     "summary": {k: run.summary.get(k) for k in ("frames", "frames_with_model",
+                                                                                 "retrains", "labelled_patches",
+                                                                                 "pose_error")
+                                                 if k in run.summary},
+                                     "modes": scores["modes"]}
+            if "pose_error" in dm["columns"][column]["summary"]:
+                dm["columns"][column]["summary"]["pose_error"] = {
+                    k: v for k, v in run.summary["pose_error"].items() if k != "series_xy_m"}
+            slug = f"{dataset}_{column.replace(' ', '_').replace('(', '').replace(')', '')}"
+            curves = scores["modes"]["fused"]["curves"]
+            figs.append((fig.plot_roc(curves, classes, figdir / f"roc_{slug}.png",
+                                      f"{dataset}: {column}, fused"), f"{dataset}, {column}: ROC per terrain (fused)"))
+            for mode, ms in scores["modes"].items():
+                if mode == "fused" or not ms["curves"]:
+                    continue
+                figs.append((fig.plot_roc(ms["curves"], classes, figdir / f"roc_{slug}_{mode}.png",
+                                          f"{dataset}: {column}, {mode} alone"),
+                             f"{dataset}, {column}: ROC per terrain, {mode} mode alone"))
+            bar.update(1)
+        sections.append((dataset, dm, figs))
+        metrics["datasets"][dataset] = dm
+
+    # Table I and pooled ROC
+    t1 = table1({c: v for c, v in table_inputs.items() if v}, classes)
+    metrics["table1"] = t1
+    table_md = table1_markdown(t1)
+    pooled_figs = []
+    metrics["pooled"] = {}
+    for column in columns:
+        ys, ps = pooled[column]
+        if not ys:
+            continue
+        curves = patch_roc(np.concatenate(ys), np.concatenate(ps), classes)
+        metrics["pooled"][column] = {t: c for t, c in curves.items()}
+        slug = column.replace(" ", "_").replace("(", "").replace(")", "")
+        pooled_figs.append((fig.plot_roc(curves, classes, figdir / f"roc_pooled_{slug}.png",
+                                         f"all data sets: {column}"), f"all data sets pooled: {column}"))
+    pooled_figs.append((fig.plot_table1(t1, figdir / "table1.png"), "Table I: means with 95 % intervals"))
+
+    # threshold sweep (Figs. 8-10)
+    sweep_figs = []
+    by_dataset: dict = {}
+    for run, role in runs:
+        if role.column == "self-supervised":
+            by_dataset.setdefault(role.dataset, {})[role.threshold] = run
+    for dataset, thr_runs in sorted(by_dataset.items()):
+        if len(thr_runs) < 2:
+            continue
+        frames = metrics["datasets"][dataset]["test_frames"]
+        per_thr = {}
+        for thr, run in sorted(thr_runs.items()):
+            truth, proba = pooled_patches(run, frames)
+            per_thr[thr] = {"curves": patch_roc(truth, proba, classes), "summary": {
+                "labelled_patches": run.summary.get("labelled_patches"), "retrains": run.summary.get("retrains")}}
+        metrics["threshold_sweep"][dataset] = per_thr
+        for terrain in classes:
+            curves = {thr: v["curves"].get(terrain) for thr, v in per_thr.items()}
+            if all(c is None for c in curves.values()):
+                continue
+            sweep_figs.append((fig.plot_threshold_sweep(curves, terrain, figdir / f"sweep_{dataset}_{terrain}.png",
+                                                        f"{dataset}: {terrain}, by supervisor threshold"),
+                               f"{dataset}: {terrain} ROC for each supervisor threshold"))
+
+    # online adaptation and pictures
+    adapt_figs, belief_figs, map_figs = [], [], []
+    metrics["adaptation"] = {}
+    for dataset, dm, _ in sections:
+        series = {}
+        for column, (run, _) in main[dataset].items():
+            d, acc = adaptation_curve(run)
+            series[column] = (d, acc)
+            metrics["adaptation"].setdefault(dataset, {})[column] = {"distance_m": d, "accuracy": acc}
+        adapt_figs.append((fig.plot_adaptation(series, figdir / f"adaptation_{dataset}.png",
+                                               f"{dataset}: accuracy on each labelled frame"),
+                           f"{dataset}: patch accuracy on each labelled frame against distance driven"))
+        if "self-supervised" not in main[dataset]:
+            continue
+        run = main[dataset]["self-supervised"][0]
+        frames = dm["test_frames"]
+        for f in [frames[i] for i in np.unique(np.linspace(0, len(frames) - 1, min(belief_frames, len(frames))).astype(int))] if belief_frames else []:
+            pred_map = run.image(f)
+            imgs = _log_frame_images(run, f) if pred_map is not None else None
+            if imgs is None or imgs[1] is None:
+                continue
+            belief_figs.append((fig.plot_belief(imgs[0], pred_map, imgs[1], classes,
+                                                figdir / f"belief_{dataset}_{f:06d}.png",
+                                                f"{dataset}, frame {f}: self-supervised"),
+                                f"{dataset}, frame {f}: predicted class per patch (left) and truth (right)"))
+        xy, pred, truth = _map_patches(run)
+        tr = run.trajectory()
+        tt = run.true_trajectory()
+        map_figs.append((fig.plot_traverse_map(
+            np.c_[tr["x_m"], tr["y_m"]], xy, pred, truth, classes, figdir / f"map_{dataset}.png",
+            f"{dataset}: self-supervised, last belief per patch",
+            true_path_xy=None if tt is None else np.c_[tt["x_m"], tt["y_m"]]),
+            f"{dataset}: top-down map of the traverse (tracked path solid, true path dashed)"))
+    bar.close()
+    if extra:
+        metrics.update(extra)
+
+    # the page
+    page.paragraph(f"{len(runs)} runs over {len(main)} data sets; terrains: {', '.join(classes)}. "
+                   f"Test frames per data set: up to {n_test_frames} evenly spaced labelled frames after the first "
+                   f"{skip_fraction:.0%} of them (where hand-trained classifiers take their training frames). A patch's "
+                   "truth is the majority label of its pixels; a patch is 'unclassified' below the confidence threshold "
+                   "that traces each ROC curve.")
+    for n in notes or []:
+        page.paragraph(n, note=True)
+    page.heading("Table I")
+    rows = []
+    for label, key, what in (("Mean % true pos. [95 % conf. int.]", "tp_pct", "mean"),
+                             ("St. dev. of % true pos.", "tp_pct", "std"),
+                             ("Mean %TP/(%TP+%FP) [95 % conf. int.]", "precision_ratio", "mean"),
+                             ("St. dev. of %TP/(%TP+%FP)", "precision_ratio", "std"),
+                             ("(data set, terrain) pairs", "tp_pct", "n")):
+        cells = [label]
+        for c in t1:
+            s = t1[c][key]
+            pct = key == "tp_pct"
+            f = (lambda v: "-" if v is None else (f"{v:.1f} %" if pct else f"{v:.2f}"))
+            if what == "mean":
+                lo, hi = s["ci95"]
+                cells.append(f"{f(s['mean'])} [{f(lo)} - {f(hi)}]" if lo is not None else f(s["mean"]))
+            elif what == "std":
+                cells.append(f(s["std"]))
+            else:
+                cells.append(str(s["n"]))
+        rows.append(cells)
+    page.table(rows, [""] + list(t1))
+    page.paragraph("The paper (Brooks & Iagnemma, Table I, real data): self-supervised 65.0 % [43.5 - 86.5], "
+                   "manual 76.6 % [60.7 - 92.5], manual on the prior data set 55.2 % [35.3 - 75.1]; "
+                   "%TP/(%TP+%FP) 0.87, 0.91 and 0.68. Intervals here: Student t.", note=True)
+    page.figures(pooled_figs)
+    page.heading("Per data set")
+    for dataset, dm, figs in sections:
+        page.heading(dataset, level=3)
+        rows = []
+        for column, cm in dm["columns"].items():
+            fused = cm["modes"]["fused"]
+            per_mode = ", ".join(f"{m} {_pct(v['accuracy'])}" for m, v in cm["modes"].items() if m != "fused")
+            rows.append([column, fused["patches"], _pct(fused["accuracy"]), _pct(fused["coverage"]), per_mode or "-"])
+        page.table(rows, ["column", "test patches", "accuracy (fused)", "predicted", "each mode alone"])
+        page.figures(figs)
+    if sweep_figs:
+        page.heading("Supervisor threshold sweep")
+        page.paragraph("Self-supervised runs of the same data set with different vibration-confidence thresholds "
+                       "(the paper's Figs. 8-10).")
+        page.figures(sweep_figs)
+    page.heading("Online adaptation")
+    page.figures(adapt_figs)
+    if belief_figs or map_figs:
+        page.heading("Seeing the belief")
+        page.figures(belief_figs + map_figs)
+    extra_sections = (extra or {}).get("report_sections", [])
+    for sec in extra_sections:
+        page.heading(sec["title"])
+        for p in sec.get("paragraphs", []):
+            page.paragraph(p)
+        if sec.get("table"):
+            page.table(sec["table"]["rows"], sec["table"]["header"])
+        if sec.get("figures"):
+            page.figures([(work / f, c) for f, c in sec["figures"]])
+
+    clean = _json_ready(metrics)
+    (work / "metrics.json").write_text(json.dumps(clean, indent=1, sort_keys=True) + "\n")
+    (work / "table1.md").write_text(f"# Table I\n\n{table_md}")
+    (work / "index.html").write_text(page.render())
+    return clean
+
+
+def _map_patches(run: RunFolder):
+    """The last belief about every patch the run saw: world x/y, predicted class, truth (-1 none)."""
+    last: dict = {}
+    for r in run.frames():
+        t = run.frame(int(r["frame"]))
+        ok = np.isfinite(t["proba"]).all(axis=1)
+        pred = np.where(ok, np.nan_to_num(t["proba"]).argmax(axis=1), -1)
+        truth = t["truth"] if "truth" in t else np.full(pred.shape, -1)
+        for pid, x, y, p, tr in zip(t["patch_id"], t["x_m"], t["y_m"], pred, truth):
+            if p >= 0:
+                last[int(pid)] = (float(x), float(y), int(p), int(tr))
+    if not last:
+        return np.zeros((0, 2)), np.zeros(0, int), np.zeros(0, int)
+    v = np.array([last[k] for k in sorted(last)])
+    return v[:, :2], v[:, 2].astype(int), v[:, 3].astype(int)
