@@ -17,16 +17,16 @@ without depending on scikit-learn's private classes. The tests compare it agains
 ``HistGradientBoostingClassifier.predict_proba`` (:meth:`SuperpixelGBDT.predict_proba_reference`,
 available in the process that fitted the model) to 1e-12.
 
-Model files: one ``.npz`` (``np.load(..., allow_pickle=False)``: no object arrays, so a file
-cannot run code) holding the tree arrays and a ``header`` entry, UTF-8 JSON bytes with the format,
-kind, library version, parameters, classes and training information.
+Model files are the project's (:mod:`classifiers.persistence`): one ``.npz`` of numpy arrays
+(the tree arrays) plus a JSON header (format, version, kind, library version, parameters, classes,
+training information), loaded with ``allow_pickle=False``, so a shared file cannot run code;
+:meth:`SuperpixelGBDT.from_state` also refuses tree arrays that would index out of range or loop.
 """
 
 from __future__ import annotations
 
 import json
 import numbers
-import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,15 +36,14 @@ from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 
 from classifiers.jit import jit
-from classifiers.persistence import ModelFileError, atomic_path, library_version
+from classifiers.persistence import FORMAT, ModelFileError, load_state, save_state
 from classifiers.superpixels import (DEFAULT_GLCM_DISTANCES_PX, DEFAULT_GLCM_LEVELS, check_modes, default_modes,
                                      feature_names, pixels_to_patches, slic_segments, superpixel_features,
                                      superpixel_labels, superpixels_to_pixels)
 
-__all__ = ["SuperpixelGBDT", "SuperpixelPrediction", "MODEL_FORMAT", "tree_arrays", "predict_raw_from_trees",
-           "predict_raw_from_trees_reference", "save_npz_model", "load_npz_model", "is_model_file"]
+__all__ = ["SuperpixelGBDT", "SuperpixelPrediction", "NotFittedError", "tree_arrays", "predict_raw_from_trees",
+           "predict_raw_from_trees_reference", "is_model_file"]
 
-MODEL_FORMAT = "tortoise-npz-model/1"
 _KIND = "SuperpixelGBDT"
 _STATE_VERSION = 1
 _TREE_FIELDS = {  # name in the file -> dtype
@@ -522,14 +521,11 @@ class SuperpixelGBDT(ClassifierMixin, BaseEstimator):
 
     def save(self, path) -> None:
         """Write one ``.npz`` (tree arrays + JSON header), atomically; loadable without pickle."""
-        state = self.get_state()
-        header = {"format": MODEL_FORMAT, "kind": _KIND, "library_version": library_version(), **state["header"]}
-        save_npz_model(path, header, state["arrays"])
+        save_state(path, _KIND, self.get_state())
 
     @classmethod
     def load(cls, path) -> "SuperpixelGBDT":
-        header, arrays = load_npz_model(path, _KIND)
-        return cls.from_state({"header": header, "arrays": arrays}, where=str(path))
+        return cls.from_state(load_state(path, _KIND), where=str(path))
 
 
 def _has_colour(image) -> bool:
@@ -542,31 +538,12 @@ def _has_colour(image) -> bool:
 
 
 # --------------------------------------------------------------------------------------------
-# npz + JSON model files
+# Model files
 # --------------------------------------------------------------------------------------------
 
 
-def save_npz_model(path, header: dict, arrays: dict) -> None:
-    """Write ``arrays`` and ``header`` (JSON, stored as uint8 bytes under ``header``) to one .npz."""
-    if "header" in arrays:
-        raise ValueError("an array may not be called 'header'")
-    blob = np.frombuffer(json.dumps(header, sort_keys=True).encode("utf-8"), dtype=np.uint8)
-    entries = {"header": blob, **{k: np.asarray(v) for k, v in sorted(arrays.items())}}
-    for name, a in entries.items():
-        if a.dtype.hasobject:
-            raise ValueError(f"array {name!r} holds Python objects; model files hold numbers only")
-    with atomic_path(path, suffix=".npz") as tmp:
-        # np.savez's layout, with a fixed time stamp per entry: the same model gives the same bytes
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, a in entries.items():
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-                info.compress_type = zipfile.ZIP_DEFLATED
-                with zf.open(info, "w", force_zip64=True) as f:
-                    np.lib.format.write_array(f, np.ascontiguousarray(a), allow_pickle=False)
-
-
 def is_model_file(path) -> bool:
-    """Whether ``path`` is an npz model file of :class:`SuperpixelGBDT` (header read, nothing run)."""
+    """Whether ``path`` is a model file of :class:`SuperpixelGBDT` (only its JSON header is read)."""
     path = Path(path)
     if not path.is_file() or not zipfile.is_zipfile(path):
         return False
@@ -575,48 +552,8 @@ def is_model_file(path) -> bool:
             if "header.npy" not in zf.namelist():
                 return False
             with zf.open("header.npy") as f:
-                blob = np.lib.format.read_array(f, allow_pickle=False)
-        return json.loads(blob.tobytes().decode("utf-8")).get("kind") == _KIND
-    except Exception:  # any unreadable header: not ours (load_npz_model gives the precise error)
+                raw = np.lib.format.read_array(f, allow_pickle=False)
+        header = json.loads(str(raw[()]))
+        return isinstance(header, dict) and header.get("format") == FORMAT and header.get("kind") == _KIND
+    except Exception:  # an unreadable header is not ours (load gives the precise error)
         return False
-
-
-def load_npz_model(path, kind: str) -> tuple[dict, dict]:
-    """(header, arrays) of a model file written by :func:`save_npz_model`, without pickle.
-
-    One-line :class:`ModelFileError` for a missing, corrupt or foreign file, another kind, a
-    newer format, or an object array (which only a pickle could hold: refused, never run).
-    Warns when the library version differs.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(f"{path}: no such model file")
-    if not zipfile.is_zipfile(path):
-        raise ModelFileError(f"{path}: not a {kind} model (.npz) file; models saved by older versions as pickles "
-                             f"must be retrained")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            arrays = {name: npz[name] for name in npz.files}
-    except ValueError as exc:  # object arrays need pickle: refused
-        raise ModelFileError(f"{path}: holds data that needs pickle to load ({exc}); refused") from None
-    except Exception as exc:
-        raise ModelFileError(f"{path}: not a readable model file ({exc.__class__.__name__}: {exc})") from None
-    blob = arrays.pop("header", None)
-    if blob is None or blob.dtype != np.uint8 or blob.ndim != 1:
-        raise ModelFileError(f"{path}: no JSON header; not a Tortoise model file")
-    try:
-        header = json.loads(blob.tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ModelFileError(f"{path}: header is not JSON ({exc})") from None
-    if not isinstance(header, dict):
-        raise ModelFileError(f"{path}: header must be a JSON object")
-    fmt = header.get("format")
-    if fmt != MODEL_FORMAT:
-        raise ModelFileError(f"{path}: format {fmt!r} is not {MODEL_FORMAT!r} (a newer tortoise-terrain wrote it?)")
-    if header.get("kind") != kind:
-        raise ModelFileError(f"{path}: holds a {header.get('kind')!r} model; expected {kind!r}")
-    saved = header.get("library_version")
-    if saved != library_version():
-        warnings.warn(f"{path}: saved by tortoise-terrain {saved}, loading with {library_version()}", UserWarning,
-                      stacklevel=3)
-    return header, arrays

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from sklearn.base import clone
 
-from classifiers.persistence import ModelFileError
-from classifiers.superpixel_gbdt import (NotFittedError, SuperpixelGBDT, predict_raw_from_trees,
-                                         predict_raw_from_trees_reference, save_npz_model)
+from classifiers.persistence import ModelFileError, load_state, read_state_file, save_state
+from classifiers.superpixel_gbdt import (NotFittedError, SuperpixelGBDT, is_model_file, predict_raw_from_trees,
+                                         predict_raw_from_trees_reference)
 
 
 def _data(k=3, n=600, seed=0):
@@ -40,10 +40,11 @@ def test_tree_array_predictions_equal_scikit_learn(k):
     np.testing.assert_array_equal(raw, predict_raw_from_trees_reference(X, model.trees_, model.max_tree_depth_))
 
 
-def test_save_load_gives_identical_probabilities_and_bytes(tmp_path):
+def test_save_load_gives_identical_probabilities(tmp_path):
     model, X = _model()
     model.training_info_ = {"source": "test"}
     model.save(tmp_path / "a.npz")
+    assert is_model_file(tmp_path / "a.npz")
     loaded = SuperpixelGBDT.load(tmp_path / "a.npz")
     np.testing.assert_array_equal(loaded.predict_proba(X), model.predict_proba(X))
     assert list(loaded.classes_) == ["c0", "c1", "c2"] and loaded.training_info_ == {"source": "test"}
@@ -51,9 +52,13 @@ def test_save_load_gives_identical_probabilities_and_bytes(tmp_path):
     again, _ = _model()
     again.training_info_ = {"source": "test"}
     again.save(tmp_path / "b.npz")
-    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()  # same seed, same bytes
-    with np.load(tmp_path / "a.npz", allow_pickle=False) as npz:  # plain numpy arrays
-        assert json.loads(npz["header"].tobytes())["kind"] == "SuperpixelGBDT"
+    ha, sa = read_state_file(tmp_path / "a.npz", "SuperpixelGBDT")
+    hb, sb = read_state_file(tmp_path / "b.npz", "SuperpixelGBDT")
+    assert sa["header"] == sb["header"] and ha == hb  # same seed, same model
+    for name in sa["arrays"]:
+        np.testing.assert_array_equal(sa["arrays"][name], sb["arrays"][name])
+    with np.load(tmp_path / "a.npz", allow_pickle=False) as npz:  # plain numpy arrays and a JSON header
+        assert json.loads(str(npz["header"][()]))["kind"] == "SuperpixelGBDT"
 
 
 class _Payload:
@@ -70,34 +75,31 @@ def test_a_crafted_model_file_cannot_execute_code(tmp_path):
     marker = tmp_path / "pwned"
     crafted = tmp_path / "crafted.npz"
     with zipfile.ZipFile(tmp_path / "good.npz") as src, zipfile.ZipFile(crafted, "w") as dst:
-        for name in src.namelist():
+        names = src.namelist()
+        for name in names:
             data = src.read(name)
-            if name == "node_value.npy":
+            if name == names[-1]:  # one tree array replaced by a pickled object
                 buf = io.BytesIO()
                 np.save(buf, np.array([_Payload(marker)], dtype=object), allow_pickle=True)
                 data = buf.getvalue()
             dst.writestr(name, data)
-    with pytest.raises(ModelFileError, match="needs pickle"):
+    with pytest.raises(ModelFileError, match="crafted.npz"):
         SuperpixelGBDT.load(crafted)
     assert not marker.exists()
     pickled = tmp_path / "old.npz"
     import pickle
 
     pickled.write_bytes(pickle.dumps(_Payload(marker)))
-    with pytest.raises(ModelFileError, match="not a SuperpixelGBDT model"):
+    with pytest.raises(ModelFileError, match="old pickled model"):
         SuperpixelGBDT.load(pickled)
-    assert not marker.exists()
-    with pytest.raises(ValueError, match="Python objects"):
-        save_npz_model(tmp_path / "x.npz", {}, {"a": np.array([None], dtype=object)})
+    assert not marker.exists() and not is_model_file(pickled)
 
 
 def _rewrite(path, out, header_update=None, arrays_update=None):
-    with np.load(path, allow_pickle=False) as npz:
-        arrays = {k: npz[k] for k in npz.files}
-    header = json.loads(arrays.pop("header").tobytes())
-    header.update(header_update or {})
-    arrays.update(arrays_update or {})
-    save_npz_model(out, header, arrays)
+    state = load_state(path, "SuperpixelGBDT")
+    state["header"].update(header_update or {})
+    state["arrays"].update(arrays_update or {})
+    save_state(out, "SuperpixelGBDT", state)
     return out
 
 
@@ -105,10 +107,12 @@ def test_damaged_or_foreign_files_are_one_clear_error(tmp_path):
     model, _ = _model()
     good = tmp_path / "good.npz"
     model.save(good)
-    with pytest.raises(ModelFileError, match="format 'tortoise-npz-model/9'"):
-        SuperpixelGBDT.load(_rewrite(good, tmp_path / "newer.npz", {"format": "tortoise-npz-model/9"}))
+    with pytest.raises(ModelFileError, match="state_version 9 is not supported"):
+        SuperpixelGBDT.load(_rewrite(good, tmp_path / "newer.npz", {"state_version": 9}))
+    save_state(tmp_path / "kind.npz", "VisualClassifier", load_state(good, "SuperpixelGBDT"))
     with pytest.raises(ModelFileError, match="holds a 'VisualClassifier' model"):
-        SuperpixelGBDT.load(_rewrite(good, tmp_path / "kind.npz", {"kind": "VisualClassifier"}))
+        SuperpixelGBDT.load(tmp_path / "kind.npz")
+    assert not is_model_file(tmp_path / "kind.npz")
     left = model.trees_["node_left"].copy()
     inner = np.flatnonzero(model.trees_["node_is_leaf"] == 0)[0]
     left[inner] = inner  # a loop

@@ -68,14 +68,18 @@ def test_train_choose_evaluate_predict(tmp_path, capsys):
     assert not [p for p in os.listdir(pred) if p.startswith(".")]
 
 
-def test_same_seed_same_model_bytes(tmp_path):
+def test_same_seed_same_model(tmp_path):
     images, labels = write(tmp_path, n=3)
     args = ["visual", "train", "--method", "superpixel-gbdt", "--images", str(images), "--labels", str(labels),
             "--classes", CLASSES, "--n-segments", "12", *FAST, "--seed", "2"]
     assert main(args + ["--out", str(tmp_path / "a.npz")]) == 0
     assert main(args + ["--out", str(tmp_path / "b.npz")]) == 0
-    a = (tmp_path / "a.npz").read_bytes()
-    assert a == (tmp_path / "b.npz").read_bytes() and a[:2] == b"PK"  # a zip of .npy arrays, not a pickle
+    from classifiers.persistence import read_state_file
+
+    ha, sa = read_state_file(tmp_path / "a.npz", "SuperpixelGBDT")  # a zip of .npy arrays + JSON, not a pickle
+    hb, sb = read_state_file(tmp_path / "b.npz", "SuperpixelGBDT")
+    assert ha == hb and sa["header"] == sb["header"] and sa["arrays"].keys() == sb["arrays"].keys()
+    assert all(np.array_equal(sa["arrays"][k], sb["arrays"][k]) for k in sa["arrays"])
 
 
 def test_grayscale_images_get_glcm_and_intensity_and_refuse_lab(tmp_path, capsys):
