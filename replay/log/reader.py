@@ -447,17 +447,25 @@ class TraverseLog:
             )
         return lab
 
-    def _frame_events(self, start_s, end_s) -> Iterator[StereoFrame]:
+    def _frame_events(self, start_s, end_s, only=None) -> Iterator[StereoFrame]:
         for rec in self.frames:
+            if only is not None and rec.index not in only:
+                continue
             if (start_s is None or rec.t_s >= start_s) and (end_s is None or rec.t_s < end_s):
                 yield self.frame(rec.index)
 
     # -- everything, in time order ---------------------------------------------------------
     def events(self, vibration_chunk_s: float = 1.0, start_s: float | None = None,
-               end_s: float | None = None) -> Iterator[SensorEvent]:
-        """All sensor events in time order (ties: telemetry, fixes, vibration, frames)."""
+               end_s: float | None = None, frames=None, vibration: bool = True) -> Iterator[SensorEvent]:
+        """All sensor events in time order (ties: telemetry, fixes, vibration, frames).
+
+        ``frames`` (frame indices) keeps only those stereo frames, and ``vibration=False`` leaves
+        the vibration out: a fixed classifier applied to a few test frames needs neither the
+        other images nor the sound, only the pose sensors between them.
+        """
         if vibration_chunk_s <= 0:
             raise ValueError(f"vibration_chunk_s must be positive; got {vibration_chunk_s}")
+        only = None if frames is None else {int(i) for i in frames}
 
         def window(events):
             for e in events:
@@ -475,8 +483,8 @@ class TraverseLog:
         streams = [
             keyed("telemetry", window(self._telemetry_events())),
             keyed("fixes", window(self._fix_events())),
-            keyed("vibration", self._vibration_events(vibration_chunk_s, start_s, end_s)),
-            keyed("frames", self._frame_events(start_s, end_s)),
+            keyed("vibration", self._vibration_events(vibration_chunk_s, start_s, end_s) if vibration else iter(())),
+            keyed("frames", self._frame_events(start_s, end_s, only)),
         ]
         for _, _, _, e in heapq.merge(*streams):
             yield e
