@@ -250,8 +250,7 @@ def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int 
         key = tuple((k, repr(params.get(k, model.get_params()[k]))) for k in FEATURE_PARAMS)
         if key not in cache:
             m = clone(model).set_params(**{k: v for k, v in params.items() if k in FEATURE_PARAMS})
-            cache.clear()  # one feature setting in memory at a time (grid order groups them)
-            cache[key] = make_samples(m)
+            cache[key] = make_samples(m)  # a few MB per setting: kept for the final fit
         return cache[key]
 
     def subsample(s, limit):
