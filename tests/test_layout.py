@@ -147,3 +147,15 @@ def test_the_checker_finds_every_kind_of_broken_rule(tmp_path):
     ):
         assert expected in found, f"{expected!r} not found in:\n{found}"
     assert "replay/cli.py" not in found  # replay may import agent (relative import resolved)
+
+
+def test_tests_share_helpers_through_conftest_not_through_other_test_modules():
+    findings = []
+    for path in sorted((ROOT / "tests").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                if name.startswith("tests.") and name.rpartition(".")[2].startswith("test_"):
+                    findings.append(f"{path.relative_to(ROOT)}:{node.lineno}: imports the test module {name}")
+    assert findings == [], "\n".join(findings) + "\nmove the shared helper into a conftest.py"

@@ -55,4 +55,5 @@ def test_the_command_retains_freed_memory(monkeypatch):
     assert calls == []  # --help exits while parsing
     assert cli.main(["bench", "--list"]) == 0
     assert calls == [1]
-    assert retain_freed_memory() in (True, False)
+    # the settings are accepted wherever glibc's mallopt exists, and reported as not applied elsewhere
+    assert retain_freed_memory() is _has_glibc_mallopt()

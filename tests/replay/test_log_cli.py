@@ -3,7 +3,7 @@
 import json
 
 from replay.cli import main
-from tests.replay.log.test_log_format import write_log
+from tests.replay.conftest import write_log
 
 
 def test_info_and_check(tmp_path, capsys):

@@ -169,10 +169,10 @@ def test_borealtc_loads_as_is():
 
 def test_simulated_log_gives_labelled_windows(tmp_path):
     """A (tiny) traverse from the simulator: windows labelled from its ground truth."""
-    traverse = pytest.importorskip("replay.sim.traverse")
-    path = traverse.simulate_traverse(tmp_path / "sim", length_m=0.6, terrains=["sand", "rock"], seed=3,
-                                      image_size=(32, 24), frame_period_s=20.0, speed_m_s=0.1,
-                                      vibration_fs_hz=8000.0)
+    from replay.sim.traverse import simulate_traverse  # our own simulator: broken is a failure, not a skip
+
+    path = simulate_traverse(tmp_path / "sim", length_m=0.6, terrains=["sand", "rock"], seed=3,
+                             image_size=(32, 24), frame_period_s=20.0, speed_m_s=0.1, vibration_fs_hz=8000.0)
     (src,) = sources_from_path(path)
     assert src.fs_hz == 8000.0 and src.channels == ("mic",)
     clf = VibrationClassifier(fs_hz=src.fs_hz, channels=src.channels)

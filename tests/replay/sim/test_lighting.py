@@ -45,6 +45,14 @@ def test_sun_is_warm_sky_is_blue_and_shadows_fall_behind_rocks(small_scene):
     sun = lighting_preset("sun")
     shadow = cast_shadows(world.height_m, world.resolution_m, sun_direction(sun))
     assert 0.005 < np.mean(shadow < 0.5) < 0.5
-    # a shadowed cell has higher ground toward the sun
+    # a shadowed cell has higher ground toward the sun (walked cell by cell, up to the 3 m reach)
+    s = sun_direction(sun)
+    ux, uy = s[:2] / np.hypot(s[0], s[1])
+    r, c = np.nonzero(shadow < 0.5)
+    k = np.arange(1, int(round(3.0 / world.resolution_m)) + 1)
+    rr, cc = np.rint(r[:, None] + k * uy).astype(int), np.rint(c[:, None] + k * ux).astype(int)
+    inside = (rr >= 0) & (rr < shadow.shape[0]) & (cc >= 0) & (cc < shadow.shape[1])
+    ahead = np.where(inside, world.height_m[rr.clip(0, shadow.shape[0] - 1), cc.clip(0, shadow.shape[1] - 1)], -np.inf)
+    assert np.all(ahead.max(axis=1) > world.height_m[r, c])
     overhead = cast_shadows(world.height_m, world.resolution_m, np.array([0.0, 0.0, 1.0]))
     assert np.all(overhead == 1.0)
