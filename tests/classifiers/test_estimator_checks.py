@@ -9,14 +9,17 @@ inputs untouched and adds only learned attributes ending in ``_`` (or private on
 seed gives the same output bit for bit; a second ``fit`` forgets the first; saved models (and
 ``get_state``) are numpy arrays + JSON and load back to the same predictions without pickle.
 
-A learner exported without a case in ``CASES`` fails :func:`test_every_exported_learner_has_a_case`:
+A learner (a class with ``fit``) not exported, or without a case in ``CASES``, fails
+:func:`test_every_learner_is_exported_and_has_a_case`:
 add a case (a small data set, how to fit, what to predict) when adding a learner.
 """
 
 from __future__ import annotations
 
 import copy
+import importlib
 import inspect
+import pkgutil
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -177,11 +180,16 @@ def name(request):
 # -- the checks --------------------------------------------------------------------------------
 
 
-def test_every_exported_learner_has_a_case():
-    for export in classifiers.__all__:
-        obj = getattr(classifiers, export)
-        if inspect.isclass(obj) and hasattr(obj, "fit"):
-            assert export in classifiers.ESTIMATORS, f"{export} has fit but is not in classifiers.ESTIMATORS"
+def test_every_learner_is_exported_and_has_a_case():
+    """Every class of the package with ``fit`` is exported in ``classifiers.ESTIMATORS``, so
+    that a new learner cannot skip these checks."""
+    for info in pkgutil.iter_modules(classifiers.__path__):
+        module = importlib.import_module(f"classifiers.{info.name}")
+        for cls_name, cls in vars(module).items():
+            if inspect.isclass(cls) and cls.__module__ == module.__name__ and callable(getattr(cls, "fit", None)):
+                assert cls_name in classifiers.ESTIMATORS, f"classifiers.{info.name}.{cls_name} has fit: export it " \
+                                                           "in classifiers.ESTIMATORS (classifiers/__init__.py)"
+                assert getattr(classifiers, cls_name) is cls
     assert set(classifiers.ESTIMATORS) <= set(CASES), f"no case for {set(classifiers.ESTIMATORS) - set(CASES)}"
 
 
