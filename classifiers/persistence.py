@@ -25,14 +25,14 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import warnings
 import zipfile
-from contextlib import contextmanager
 from importlib import metadata
 from pathlib import Path
 
 import numpy as np
+
+from classifiers.atomic_files import atomic_path, current_umask  # re-exported: callers import them from here
 
 __all__ = [
     "atomic_path",
@@ -66,32 +66,6 @@ def library_version() -> str:
         return metadata.version("tortoise-terrain")
     except metadata.PackageNotFoundError:  # running from a source tree
         return "0+unknown"
-
-
-def current_umask() -> int:
-    """The process's file-mode creation mask (read without changing it for good)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-@contextmanager
-def atomic_path(path: str | os.PathLike, suffix: str | None = None):
-    """Yield a temporary path beside ``path``; rename it onto ``path`` if the block succeeds."""
-    path = Path(path)
-    if path.is_dir():
-        raise IsADirectoryError(f"{path}: is a folder; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or path.suffix or ".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp)
-    os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes owner-only files; give the usual mode
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 # --------------------------------------------------------------------------------------------

@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import shutil
-import tempfile
 import zipfile
+from contextlib import ExitStack
 from pathlib import Path
 
 import cv2
@@ -21,7 +19,7 @@ import numpy as np
 import soundfile as sf
 
 from agent.rover import CameraModel, RoverGeometry
-from classifiers.persistence import current_umask
+from classifiers.atomic_files import atomic_dir, recover
 from replay.log.manifest import MANIFEST_NAME, manifest_dict
 
 __all__ = ["LogWriter", "check_destination", "TELEMETRY_BASE_COLUMNS", "FIX_COLUMNS", "GROUND_TRUTH_COLUMNS"]
@@ -49,8 +47,13 @@ def _rows(*columns) -> np.ndarray:
 
 
 def check_destination(out_dir, overwrite: bool) -> None:
-    """Refuse to write a log onto an existing path unless asked, and never onto a non-log."""
+    """Refuse to write a log onto an existing path unless asked, and never onto a non-log.
+
+    Leftovers of an interrupted earlier write are tidied first: a log that a replace killed
+    between its two renames had set aside is put back (:func:`classifiers.atomic_files.recover`).
+    """
     out_dir = Path(out_dir)
+    recover(out_dir)
     if not out_dir.exists():
         return
     if not overwrite:
@@ -120,8 +123,8 @@ class LogWriter:
             from agent.stereo import sgbm_params
 
             sgbm_params(self.stereo)
-        self.out_dir.parent.mkdir(parents=True, exist_ok=True)
-        self._tmp = Path(tempfile.mkdtemp(prefix=f".{self.out_dir.name}.", suffix=".partial", dir=self.out_dir.parent))
+        self._stack = ExitStack()
+        self._tmp = self._stack.enter_context(atomic_dir(self.out_dir, replace=True))
         try:
             (self._tmp / "frames").mkdir()
             self._vib = sf.SoundFile(
@@ -130,21 +133,32 @@ class LogWriter:
             )
             self._open_csv("telemetry.csv", telemetry_columns(self.rover))
             self._open_csv("fixes.csv", FIX_COLUMNS)
-        except BaseException:
+        except BaseException as exc:
             for f in self._files.values():
                 f.close()
-            shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
-            raise
+            if not self._stack.__exit__(type(exc), exc, exc.__traceback__):
+                raise
         return self
 
     def __exit__(self, exc_type, exc, tb):
         try:
-            self._vib.close()
-            for f in self._files.values():
-                f.close()
-            if exc_type is not None:
-                return False
+            self._finish(exc_type)
+        except BaseException as error:  # finishing failed (a full disk...): the temporary goes
+            self._tmp = None
+            if not self._stack.__exit__(type(error), error, error.__traceback__):
+                raise
+            return False
+        self._tmp = None
+        self._stack.__exit__(exc_type, exc, tb)  # success: renamed into place; an exception: removed
+        return False
+
+    def _finish(self, exc_type) -> None:
+        """Close the streams; on success write the manifest last (a log without one is no log)."""
+        self._vib.close()
+        for f in self._files.values():
+            f.close()
+        if exc_type is None:
             if "frames.csv" not in self._files:
                 self._open_csv("frames.csv", DEPTH_FRAME_COLUMNS).close()
             m = manifest_dict(
@@ -157,19 +171,6 @@ class LogWriter:
             if self._n_vib == 0:  # libsndfile cannot write an empty FLAC: a log without vibration has no file
                 (self._tmp / "vibration.flac").unlink(missing_ok=True)
             (self._tmp / MANIFEST_NAME).write_text(json.dumps(m, indent=2, sort_keys=True) + "\n")
-            os.chmod(self._tmp, 0o777 & ~current_umask())  # mkdtemp makes an owner-only folder; give the usual mode
-            if self.out_dir.exists():
-                old = self.out_dir.with_name(f".{self.out_dir.name}.old-{os.getpid()}")
-                os.replace(self.out_dir, old)
-                os.replace(self._tmp, self.out_dir)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                os.replace(self._tmp, self.out_dir)
-            self._tmp = None
-        finally:
-            if self._tmp is not None:
-                shutil.rmtree(self._tmp, ignore_errors=True)
-        return False
 
     # -- streams ---------------------------------------------------------------------------
     def _open_csv(self, name: str, columns):

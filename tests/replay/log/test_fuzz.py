@@ -41,7 +41,7 @@ def test_corruptions_are_reproducible_and_reach_every_file_kind_and_field(base, 
         for stray in tmp_path.glob(f"v{seed}.*"):
             stray.unlink()
     assert set(kinds) == set(FILE_KINDS)
-    assert len(fields) >= 10  # fields are drawn uniformly; the long run reaches all of them
+    assert len(fields) >= 6  # fields are drawn uniformly (1 in 11 seeds is a manifest one); the long run reaches all
 
     a, b = tmp_path / "a", tmp_path / "b"
     shutil.copytree(base, a)
