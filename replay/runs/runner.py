@@ -150,10 +150,6 @@ def _frame_files(pred: FramePrediction, labels, k: int):
         arrays.update({"slope_deg": pred.slip.slope_deg.astype(np.float32), "slip_mean": pred.slip.mean.astype(np.float32),
                        "slip_std": pred.slip.std.astype(np.float32), "slip_risk": pred.slip.risk.astype(np.int8),
                        "slip_p_high": pred.slip.p_high.astype(np.float32)})
-    if pred.slip is not None:  # slope ahead, predicted slip and risk per patch (docs/slip.md)
-        arrays.update({"slope_deg": pred.slip.slope_deg.astype(np.float32), "slip_mean": pred.slip.mean.astype(np.float32),
-                       "slip_std": pred.slip.std.astype(np.float32), "slip_risk": pred.slip.risk.astype(np.int8),
-                       "slip_p_high": pred.slip.p_high.astype(np.float32)})
     for m, p in sorted(pred.mode_proba.items()):
         arrays[f"proba_{m}"] = p.astype(np.float32)
     if labels is not None:
@@ -185,12 +181,19 @@ def _summary(agent: TerrainAgent, rec: _Recorder, log) -> dict:
         "training_samples": {m: {c: int(n) for c, n in zip(rec.classes, v)} for m, v in agent.buffer.counts().items()},
         "series": rec.series,
     }
-    true_cls = [r[-1] for r in rec.labels if r[8] and r[-1] >= 0]
-    if true_cls:
-        accepted = [r for r in rec.labels if r[8] and r[-1] >= 0]
+    accepted = [r for r in rec.labels if r[8] and r[-2] >= 0]
+    if accepted:
+        # the supervisor against the terrain under the wheel (where it really was), and the label
+        # against the terrain of the patch it went to (where the tracked pose put the wheel)
         out["labelling_accuracy"] = {"accepted_patches_with_truth": len(accepted),
-                                     "correct": int(sum(r[5] == r[-1] for r in accepted)),
-                                     "fraction_correct": float(np.mean([r[5] == r[-1] for r in accepted]))}
+                                     "correct": int(sum(r[5] == r[-2] for r in accepted)),
+                                     "fraction_correct": float(np.mean([r[5] == r[-2] for r in accepted]))}
+        placed = [r for r in accepted if r[-1] >= 0]
+        if placed:
+            out["labelling_accuracy"].update({
+                "patch_correct": int(sum(r[5] == r[-1] for r in placed)),
+                "patch_fraction_correct": float(np.mean([r[5] == r[-1] for r in placed])),
+                "right_under_wheel_wrong_patch": int(sum(r[5] == r[-2] and r[5] != r[-1] for r in placed))})
     if rec.true_trajectory:
         tr = np.array([r[2:8] for r in rec.trajectory], dtype=np.float64)
         tt = np.array([r[2:8] for r in rec.true_trajectory], dtype=np.float64)
@@ -232,6 +235,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
     identity = {"log": log_id, "settings": json.dumps({k: v for k, v in settings_dict.items() if k not in ("log", "vibration_model", "visual_model")}, sort_keys=True)}
     k = len(log.terrain_names)
     gt = log.ground_truth()
+    terrain_map = log.terrain_map()
 
     if resume is not None:
         resume = Path(resume)
@@ -303,11 +307,11 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
             timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t2 - t1
             if agent.learning:
                 for lab in agent.pop_labels():
-                    rec.labels.append(_label_row(lab, gt, rec.modes))
+                    rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
             continue
         timing["frames"] += t2 - t1
         for lab in agent.pop_labels():
-            rec.labels.append(_label_row(lab, gt, rec.modes))
+            rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
         _record_frame(work, pred, log, rec, agent, settings, gt, k)
         timing["writing"] += clock() - t2
         n_this_run += 1
@@ -350,14 +354,32 @@ def _frame_number(path: Path):
     return int(digits) if digits.isdigit() else None
 
 
-def _label_row(lab, gt, modes):
+def _cell_true_class(terrain_map, cell, cell_m: float, k: int) -> int:
+    """Majority ground-truth terrain of a world cell in the log's terrain map (-1 without one)."""
+    if terrain_map is None:
+        return -1
+    cm, (ox, oy), res = terrain_map["class_map"], terrain_map["origin_xy_m"], float(terrain_map["resolution_m"])
+    n = max(1, int(round(cell_m / res)))
+    u = (np.arange(n) + 0.5) / n * cell_m
+    xs, ys = np.meshgrid(cell[0] * cell_m + u, cell[1] * cell_m + u)
+    c = np.rint((xs - ox) / res).astype(np.int64)
+    r = np.rint((ys - oy) / res).astype(np.int64)
+    inside = (c >= 0) & (c < cm.shape[1]) & (r >= 0) & (r < cm.shape[0])
+    if not inside.any():
+        return -1
+    values = cm[r[inside], c[inside]].astype(np.int64)
+    values = values[values < k]
+    return int(np.bincount(values, minlength=k).argmax()) if values.size else -1
+
+
+def _label_row(lab, gt, modes, terrain_map=None, cell_m: float = 0.2):
     true_cls = -1
     if gt is not None and gt["t_s"].size:
         i = int(np.clip(np.searchsorted(gt["t_s"], lab.t_s), 0, gt["t_s"].size - 1))
         true_cls = int(gt["terrain"][i])
     return ([lab.t_s, lab.patch_id, lab.cell[0], lab.cell[1], lab.n_windows, lab.class_index, lab.confidence,
              lab.remembered, lab.accepted] + [int(lab.n_samples.get(m, 0)) for m in modes]
-            + [float(p) for p in lab.proba] + [true_cls])
+            + [float(p) for p in lab.proba] + [true_cls, _cell_true_class(terrain_map, lab.cell, cell_m, len(lab.proba))])
 
 
 def _record_frame(work, pred, log, rec, agent, settings, gt, k):
@@ -399,7 +421,7 @@ def _write_tables(work, rec: _Recorder, log) -> None:
         write_csv(work / "true_trajectory.csv", TRAJECTORY_COLUMNS, rec.true_trajectory)
     write_csv(work / "labels.csv", ("t_s", "patch_id", "cell_i", "cell_j", "n_windows", "class", "confidence",
                                     "remembered", "accepted") + tuple(f"n_samples_{m}" for m in rec.modes)
-              + tuple(f"p_{c}" for c in rec.classes) + ("true_class",), rec.labels)
+              + tuple(f"p_{c}" for c in rec.classes) + ("true_class", "patch_true_class"), rec.labels)
 
 
 def _checkpoint(work, agent, rec, pred, identity) -> None:
