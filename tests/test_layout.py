@@ -159,3 +159,29 @@ def test_tests_share_helpers_through_conftest_not_through_other_test_modules():
                 if name.startswith("tests.") and name.rpartition(".")[2].startswith("test_"):
                     findings.append(f"{path.relative_to(ROOT)}:{node.lineno}: imports the test module {name}")
     assert findings == [], "\n".join(findings) + "\nmove the shared helper into a conftest.py"
+
+
+def _is_jit(decorator) -> bool:
+    target = decorator.func if isinstance(decorator, ast.Call) else decorator
+    return (isinstance(target, ast.Name) and target.id in ("jit", "njit")) or (
+        isinstance(target, ast.Attribute) and target.attr in ("jit", "njit"))
+
+
+def test_compiled_kernels_call_only_kernels_of_their_own_file():
+    """numba's cache (one per source file) does not notice an edit to a kernel of another file
+    that a cached kernel calls: kernels that call each other live in one module."""
+    kernels, imported, trees = {}, {}, {}
+    for name, path in _modules(ROOT).items():
+        trees[name] = tree = ast.parse(path.read_text(), filename=str(path))
+        kernels[name] = {n.name for n in tree.body if isinstance(n, ast.FunctionDef) and any(map(_is_jit, n.decorator_list))}
+        imported[name] = {(a.asname or a.name): (n.module, a.name) for n in ast.walk(tree)
+                          if isinstance(n, ast.ImportFrom) and n.module for a in n.names}
+    findings = []
+    for name, tree in trees.items():
+        for fn in (n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name in kernels[name]):
+            for call in (c for c in ast.walk(fn) if isinstance(c, ast.Call) and isinstance(c.func, ast.Name)):
+                module, original = imported[name].get(call.func.id, (None, None))
+                if module in kernels and original in kernels[module]:
+                    findings.append(f"{name}.{fn.name} calls the kernel {module}.{original}")
+    assert sum(map(len, kernels.values())) > 20  # the kernels were found
+    assert findings == [], "\n".join(findings) + "\nmove kernels that call each other into one module"
