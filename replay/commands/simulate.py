@@ -38,9 +38,12 @@ def add_arguments(parser):
     parser.add_argument("--length-scale", type=float, default=1.0,
                         help="shorten every path of --preset by this factor (for quick trials)")
     parser.add_argument("--image-size", default="640x480", help="camera image size WIDTHxHEIGHT")
-    parser.add_argument("--camera", choices=["auto", "fixed"], default="auto",
+    parser.add_argument("--camera", choices=["auto", "fixed"], default="fixed",
                         help="camera processing: auto (auto exposure + grey-world auto white balance, as a real "
                              "rover camera) or fixed (the sky's nominal exposure and a fixed 5500 K balance)")
+    parser.add_argument("--stereo", choices=["depth", "pair"], default="depth",
+                        help="depth: colour + simulated stereo z-depth; pair: render the right camera too and write "
+                             "rectified pairs (depth by OpenCV SGBM when the log is read, with its real failures)")
     parser.add_argument("--auto-exposure", choices=["on", "off"], default=None,
                         help="switch the auto exposure alone (default: as --camera says)")
     parser.add_argument("--auto-white-balance", choices=["on", "off"], default=None,
@@ -65,6 +68,7 @@ def _summary(path: Path) -> dict:
         "path_kind": prov["parameters"].get("path", {}).get("kind", "straight"),
         "lighting": prov["parameters"]["lighting"]["name"],
         "camera": prov["parameters"].get("camera_response", {}).get("mode", "fixed"),
+        "stereo": prov["parameters"].get("stereo", "depth"),
         "seed": prov["seed"],
         "duration_s": round(s["duration_s"], 2),
         "frames": s["n_frames"],
@@ -75,9 +79,8 @@ def _summary(path: Path) -> dict:
 
 def run(args) -> int:
     from replay.sim import simulate_preset, simulate_traverse
-    from replay.sim.image_size import parse_image_size
-
     from replay.sim.camera import camera_response
+    from replay.sim.image_size import parse_image_size
 
     size = parse_image_size(args.image_size)
     onoff = lambda v: None if v is None else v == "on"  # noqa: E731
@@ -85,7 +88,7 @@ def run(args) -> int:
                                auto_white_balance=onoff(args.auto_white_balance))
     common = dict(image_size=size, frame_period_s=args.frame_period_s, speed_m_s=args.speed_m_s,
                   vibration_fs_hz=args.vibration_hz, overwrite=args.overwrite, progress=not args.json,
-                  camera=response)
+                  camera=response, stereo=args.stereo)
     out = Path(args.out)
     if args.preset:
         if args.path:

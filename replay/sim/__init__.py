@@ -6,6 +6,9 @@ Function API (documented in ``docs/simulator.md``)::
     path = simulate_traverse("out/log", length_m=1.5, terrains=["sand", "rock"], lighting="sun",
                              seed=0, image_size=(160, 120))
     paths = simulate_preset("wingaersheek", "out/series", seed=0)
+    sim = SimulatedTraverse(length_m=1000, terrains=["sand", "rock", "grass"], seed=0, path="curved")
+    for event in sim.events():      # agent.events, as TraverseLog(path).events() would read them
+        ...
 
 Modules, one job each: ``fields`` (smooth random fields), ``world`` (heightmap + terrain map),
 ``textures`` (albedo and detail), ``lighting`` (sky/sun, shadows), ``render`` (ray-cast colour,
@@ -16,7 +19,7 @@ depth, labels), ``rangenoise`` (stereo noise, outliers, holes), ``slip`` (slip-v
 """
 
 from replay.sim.presets import PRESETS, simulate_preset
-from replay.sim.traverse import SIM_VERSION, simulate_traverse
+from replay.sim.traverse import SIM_VERSION, SimulatedTraverse, simulate_traverse
 from replay.sim.world import TERRAIN_NAMES
 
-__all__ = ["simulate_traverse", "simulate_preset", "PRESETS", "SIM_VERSION", "TERRAIN_NAMES"]
+__all__ = ["simulate_traverse", "SimulatedTraverse", "simulate_preset", "PRESETS", "SIM_VERSION", "TERRAIN_NAMES"]

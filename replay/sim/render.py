@@ -8,7 +8,8 @@ edges; linear elsewhere); colour and labels are then looked up per pixel at the 
 textures stay sharp. All of it is vectorised numpy over rays; the active set shrinks as rays hit.
 
 Colour = albedo x detail texture x baked irradiance (see ``lighting``), with haze toward the
-sky colour, vignetting, exposure, gamma and sensor noise. Pixels whose ray leaves the world or
+sky colour and vignetting, then the camera's auto exposure and white balance (``camera``; or a
+fixed setting), clipping, gamma and sensor noise. Pixels whose ray leaves the world or
 passes ``max_range_m`` see the sky and get label 255.
 """
 
@@ -73,7 +74,7 @@ class Renderer:
 
     def __init__(self, world, albedo_rgb: np.ndarray, irradiance_rgb: np.ndarray, textures: DetailTextures,
                  lighting: Lighting, camera: CameraModel, *, cast_stride: int = 2, max_range_m: float = 20.0,
-                 noise_seed: int = 0, warm_factor: float = 0.7):
+                 noise_seed: int = 0, warm_factor: float = 0.7, response=None):
         self.world = world
         self.camera = camera
         self.lighting = lighting
@@ -102,7 +103,12 @@ class Renderer:
         bank_rng = np.random.default_rng(np.random.SeedSequence(noise_seed))
         self._noise_bank = (bank_rng.standard_normal((H + 32, W + 32, 1), dtype=np.float32) * np.float32(1.6)
                             + bank_rng.standard_normal((H + 32, W + 32, 3), dtype=np.float32) * np.float32(0.8))
-        self._gain = (self._vignette * np.float32(lighting.exposure)).astype(np.float32)
+        from replay.sim.camera import ExposureState, camera_response
+
+        self.response = response if response is not None else camera_response("fixed")
+        self.exposure = ExposureState(self.response, lighting.exposure, (H, W))
+        self._prev_right = None
+        self._gain = self._vignette.astype(np.float32)
         self._rays_full32 = self._rays_full.reshape(-1, 3).astype(np.float32)
         self._gamma_lut = (np.linspace(0, 1, 4096, dtype=np.float64) ** (1 / 2.2) * 255.0).astype(np.float32)
 
@@ -241,21 +247,48 @@ class Renderer:
         return out
 
     # --- shading ----------------------------------------------------------------------------
-    def render(self, T_world_body: np.ndarray, rng: np.random.Generator) -> RenderedFrame:
+    def reset(self) -> None:
+        """Forget the previous frames (warm starts, the camera's loops): the next frame starts a traverse."""
+        from replay.sim.camera import ExposureState
+
+        self._prev = None
+        self._prev_right = None
+        self.exposure = ExposureState(self.response, self.lighting.exposure, (self.camera.height_px, self.camera.width_px))
+
+    def render_right(self, T_world_body: np.ndarray, rng: np.random.Generator) -> RenderedFrame:
+        """The right camera of the stereo pair (``camera.baseline_m`` to the right of the left one, rows
+        aligned: a rectified pair), exposed with the setting the left frame just used."""
+        if not self.camera.baseline_m:
+            raise ValueError("render_right: the camera has no stereo baseline (camera.baseline_m)")
+        return self.render(T_world_body, rng, right=True)
+
+    def render(self, T_world_body: np.ndarray, rng: np.random.Generator, t_s: float | None = None, *,
+               right: bool = False) -> RenderedFrame:
+        """One frame seen from the body pose ``T_world_body`` at time ``t_s`` (for the camera's
+        exposure and white-balance loops; None: as if the camera had settled)."""
         cam = self.camera
         H, W = cam.height_px, cam.width_px
-        T_wc = T_world_body @ cam.T_body_camera
+        T_bc = cam.T_body_camera
+        if right:
+            shift = np.eye(4)
+            shift[0, 3] = float(cam.baseline_m)  # along the camera's x axis (to the right)
+            T_bc = T_bc @ shift
+        T_wc = T_world_body @ T_bc
         R, o = T_wc[:3, :3], T_wc[:3, 3]
         dirs_cast = _rotate(self._rays_cast.reshape(-1, 3), R)
         warm = None
-        if self._prev is not None:
-            T_prev, r_prev = self._prev
+        prev = self._prev_right if right else self._prev
+        if prev is not None:
+            T_prev, r_prev = prev
             moved = np.linalg.norm(T_prev[:3, 3] - T_wc[:3, 3])
             turned = np.degrees(np.arccos(np.clip((np.trace(T_prev[:3, :3].T @ R) - 1) / 2, -1, 1)))
             if moved < 0.3 and turned < 4.0:
                 warm = self.warm_factor * r_prev.ravel()
         r_cast = self.cast(o, dirs_cast, warm).reshape(self._rays_cast.shape[:2])
-        self._prev = (T_wc, r_cast) if self.warm_factor > 0 else None
+        if right:
+            self._prev_right = (T_wc, r_cast) if self.warm_factor > 0 else None
+        else:
+            self._prev = (T_wc, r_cast) if self.warm_factor > 0 else None
         rng_full = self._upsample_range(r_cast)
         rflat = rng_full.ravel()
         ok = np.nonzero(np.isfinite(rflat))[0]
@@ -289,8 +322,9 @@ class Renderer:
             img[miss] = self._sky_rgb[None, :] * (1.0 - 0.35 * np.clip(sky_dz, 0, 1))[:, None]
         img[ok] = radiance
         img = img.reshape(H, W, 3)
-        img *= self._gain[..., None]
-        np.clip(img, 0, 1, out=img)
+        img *= self._gain[..., None]  # vignetting (optics), then the camera's exposure and balance
+        np.maximum(img, np.float32(0.0), out=img)
+        img = self.exposure.apply(img) if right else self.exposure.expose(img, t_s)
         img = self._gamma_lut[(img * np.float32(4095)).astype(np.intp)]
         dy, dx = rng.integers(0, 32, size=2)
         img += self._noise_bank[dy:dy + H, dx:dx + W]

@@ -24,6 +24,7 @@ def tiny_logs(tmp_path_factory):
 @pytest.fixture(scope="session")
 def small_scene():
     """A small world with all three terrains, its lighting bakes and renderers (no files)."""
+    from replay.sim.camera import camera_response
     from replay.sim.lighting import lighting_preset, shade_world
     from replay.sim.render import Renderer, make_camera
     from replay.sim.textures import albedo_grid, material_library
@@ -37,5 +38,15 @@ def small_scene():
     for name in ("overcast", "sun"):
         light = lighting_preset(name)
         irr = shade_world(world.height_m, world.normals(), world.resolution_m, light)
-        renderers[name] = Renderer(world, albedo, irr, material_library(), light, camera, cast_stride=1, max_range_m=12.0)
+        # the fixed camera: these tests look at the world and the light, not at the camera's loops
+        renderers[name] = Renderer(world, albedo, irr, material_library(), light, camera, cast_stride=1, max_range_m=12.0,
+                                   response=camera_response("fixed"))
     return world, camera, renderers
+
+
+@pytest.fixture(scope="session")
+def tiny_pair_logs(tmp_path_factory):
+    """Two curved-path, stereo-pair logs with seed 5 (to compare bytes and to stream)."""
+    root = tmp_path_factory.mktemp("sim_pair")
+    kw = dict(TINY, path="curved", stereo="pair", camera="auto", seed=5)
+    return simulate_traverse(root / "a", **kw), simulate_traverse(root / "b", **kw)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
+
 from replay.log.reader import TraverseLog
 
 
@@ -65,3 +67,17 @@ def test_ground_truth_terrain_is_the_map_under_the_vibration_wheel(tiny_logs):
     under = tm["class_map"][((y - y0) / res).round().astype(int), ((x - x0) / res).round().astype(int)]
     assert (under == gt["terrain"]).mean() > 0.9
     assert set(gt["terrain"].astype(int)) == {0, 1}  # sand and rock, as asked
+
+
+def test_curved_stereo_pair_logs_are_reproducible_and_read_back(tiny_pair_logs):
+    a, b = tiny_pair_logs
+    fa, fb = _files(a), _files(b)
+    assert fa.keys() == fb.keys() and [k for k in fa if fa[k] != fb[k]] == []
+    assert {"frames/000000_left.png", "frames/000000_right.png", "frames/000000_labels.png"} <= fa.keys()
+    log = TraverseLog.open(a)
+    assert log.is_stereo and log.camera.baseline_m == 0.09
+    params = log.manifest["provenance"]["parameters"]
+    assert params["stereo"] == "pair" and params["path"]["kind"] == "curved"
+    assert params["camera_response"]["mode"] == "auto"
+    depth = log.frame(log.frames[-1].index).depth_m  # computed by SGBM from the pair
+    assert np.isfinite(depth).mean() > 0.2

@@ -1,0 +1,65 @@
+"""Streaming: the simulator's events equal, field for field, those read back from its written log."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+import numpy as np
+import pytest
+
+from replay.log.reader import TraverseLog
+from replay.sim import SimulatedTraverse
+from tests.replay.sim.conftest import TINY
+
+
+def _same(a, b) -> bool:
+    if type(a) is not type(b):
+        return False
+    for f in fields(a):
+        u, v = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(u, np.ndarray):
+            if u.dtype != v.dtype or u.shape != v.shape or not np.array_equal(u, v, equal_nan=True):
+                return False
+        elif u != v:
+            return False
+    return True
+
+
+def _check_stream(log_path, sim, chunk_s):
+    log = TraverseLog(log_path)
+    read = list(log.events(vibration_chunk_s=chunk_s))
+    labels = {}
+    streamed = list(sim.events(vibration_chunk_s=chunk_s, on_labels=labels.__setitem__))
+    assert len(read) == len(streamed) > 100
+    bad = [i for i, (a, b) in enumerate(zip(read, streamed)) if not _same(a, b)]
+    assert bad == []
+    # the ground truth and the terrain map, as the reader returns them
+    gt_log, gt_sim = log.ground_truth(), sim.ground_truth()
+    assert gt_log.keys() == gt_sim.keys() and all(np.array_equal(gt_log[k], gt_sim[k]) for k in gt_log)
+    tm_log, tm_sim = log.terrain_map(), sim.terrain_map()
+    assert all(np.array_equal(tm_log[k], tm_sim[k]) for k in tm_log)
+    assert sorted(labels) == [r.index for r in log.frames]
+    assert all(np.array_equal(labels[r.index], log.labels(r.index)) for r in log.frames)
+    return streamed
+
+
+def test_streamed_events_equal_the_written_logs(tiny_logs):
+    a, _, _ = tiny_logs
+    sim = SimulatedTraverse(seed=7, **TINY)
+    streamed = _check_stream(a, sim, 0.7)
+    # a second pass is the same again (each pass renders afresh from the seed)
+    again = list(sim.events(vibration_chunk_s=0.7))
+    assert all(_same(x, y) for x, y in zip(streamed, again))
+    assert sim.manifest["provenance"] == TraverseLog(a).manifest["provenance"]
+
+
+def test_streamed_stereo_pairs_equal_the_written_log(tiny_pair_logs):
+    a, _ = tiny_pair_logs
+    sim = SimulatedTraverse(seed=5, path="curved", stereo="pair", camera="auto", **TINY)
+    _check_stream(a, sim, 1.0)
+
+
+def test_bad_chunk_length():
+    sim = SimulatedTraverse(seed=1, **dict(TINY, length_m=0.5))
+    with pytest.raises(ValueError, match="vibration_chunk_s must be positive"):
+        next(sim.events(vibration_chunk_s=0))
