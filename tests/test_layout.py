@@ -15,6 +15,7 @@ every rule, so that a checker which finds nothing cannot pass for a clean layout
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 LAYERS = ("classifiers", "memory", "agent", "replay")
@@ -29,6 +30,11 @@ def _modules(root: Path) -> dict[str, Path]:
             parts = path.relative_to(root).with_suffix("").parts
             mods[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     return mods
+
+
+@functools.lru_cache(maxsize=None)
+def _parse(path: Path) -> ast.Module:
+    return ast.parse(path.read_text(), filename=str(path))
 
 
 def _owner(target: str, mods) -> str | None:
@@ -48,7 +54,7 @@ def layout_findings(root: Path) -> list[str]:
     findings, edges = [], {}
     for name, path in mods.items():
         where = path.relative_to(root)
-        tree = ast.parse(path.read_text(), filename=str(path))
+        tree = _parse(path)
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]
         aliases = {}  # local name -> our module it is bound to (for m._private)
         out = set()
@@ -172,7 +178,7 @@ def test_compiled_kernels_call_only_kernels_of_their_own_file():
     that a cached kernel calls: kernels that call each other live in one module."""
     kernels, imported, trees = {}, {}, {}
     for name, path in _modules(ROOT).items():
-        trees[name] = tree = ast.parse(path.read_text(), filename=str(path))
+        trees[name] = tree = _parse(path)
         kernels[name] = {n.name for n in tree.body if isinstance(n, ast.FunctionDef) and any(map(_is_jit, n.decorator_list))}
         imported[name] = {(a.asname or a.name): (n.module, a.name) for n in ast.walk(tree)
                           if isinstance(n, ast.ImportFrom) and n.module for a in n.names}
