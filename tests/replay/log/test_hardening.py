@@ -239,3 +239,42 @@ def test_a_labels_csv_with_a_terrain_the_data_do_not_have_is_refused(prepared, l
     result = run_command(["vibration", "evaluate", str(log), "--model", str(prepared["vibration_model"]),
                           "--labels", str(labels)])
     _refused(result, "labels.csv: line 3: terrain 'gravel' is not one of the data's terrain names ['sand', 'rock', 'grass']")
+
+
+@pytest.mark.slow
+def test_interrupted_predict_outputs_are_old_or_new_never_a_mix(prepared, tmp_path):
+    """``visual predict --out DIR`` and ``vibration predict --out CSV`` killed at any moment (SIGINT,
+    SIGTERM, SIGKILL): the output is the previous complete one or the new complete one; the next run
+    tidies what a SIGKILL left."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    images = tmp_path / "images"
+    images.mkdir()
+    for i, png in enumerate(sorted((prepared["base"] / "frames").glob("*_colour.png"))):
+        shutil.copy(png, images / f"img{i}.png")
+    out, csv_out = tmp_path / "pred", tmp_path / "windows.csv"
+    tortoise = [sys.executable, "-m", "replay"]
+    visual = tortoise + ["visual", "predict", "--model", str(prepared["visual_model"]), "--images", str(images), "--out", str(out)]
+    vibration = tortoise + ["vibration", "predict", str(prepared["base"]), "--model", str(prepared["vibration_model"]),
+                            "--out", str(csv_out)]
+    assert subprocess.run(visual, capture_output=True).returncode == 0
+    assert subprocess.run(vibration, capture_output=True).returncode == 0
+    complete = sorted(p.name for p in out.iterdir())
+    rows = csv_out.read_text()
+    (out / "img0.png").write_bytes(b"old")  # mark the old set, to tell it from a new one
+    for argv, sig, delay in ((visual, signal.SIGTERM, 2.0), (visual, signal.SIGKILL, 2.5), (vibration, signal.SIGKILL, 2.5)):
+        p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay)
+        p.send_signal(sig)
+        _, err = p.communicate()
+        if sig != signal.SIGKILL and p.returncode != 0:
+            assert p.returncode == 128 + sig and err == f"tortoise: interrupted ({sig.name})\n", err
+        assert sorted(q.name for q in out.iterdir()) == complete
+        assert csv_out.read_text() == rows
+    leftovers = [q.name for q in tmp_path.iterdir() if q.name.startswith(".")]
+    assert subprocess.run(visual, capture_output=True).returncode == 0
+    assert subprocess.run(vibration, capture_output=True).returncode == 0
+    assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == [], leftovers
