@@ -166,7 +166,9 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     page = Page(title, work)
     metrics: dict = {"classes": classes, "n_test_frames": n_test_frames, "skip_fraction": skip_fraction,
                      "datasets": {}, "threshold_sweep": {}, "nominal_threshold": NOMINAL_THRESHOLD}
-    columns = sorted({c for cols in main.values() for c in cols}, key=lambda c: (c != "self-supervised", c))
+    order = ["self-supervised", "self-supervised, online", "hand-trained, same traverse", "hand-trained, prior data set"]
+    columns = sorted({c for cols in main.values() for c in cols},
+                     key=lambda c: (order.index(c) if c in order else len(order), c))
     table_inputs = {c: {} for c in columns}
     pooled = {c: ([], []) for c in columns}
     sections = []
@@ -185,7 +187,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             table_inputs[column][dataset] = (truth, proba)
             pooled[column][0].append(truth)
             pooled[column][1].append(proba)
-            dm["columns"][column] = {"run": str(run.path), "threshold": role.threshold,
+            dm["columns"][column] = {"run": os.path.relpath(run.path, work), "threshold": role.threshold,
                                      "summary": {k: run.summary.get(k) for k in ("frames", "frames_with_model",
                                                                                  "retrains", "labelled_patches",
                                                                                  "pose_error")

@@ -1,0 +1,315 @@
+"""The self-supervised paper's whole experiment on a simulated series of traverses (Sec. III-IV).
+
+For every data set (log) of the series:
+
+- the vibration supervisor is trained on the logs of the *other days* (the paper trains it on
+  the data sets not being tested);
+- the agent replays the log self-supervised at the nominal threshold (0.95) and, on the sweep
+  data sets, at every threshold of the sweep (Figs. 8-10);
+- a visual classifier is trained by hand on labelled frames from the start of the same traverse,
+  and another on the previous data set (Table I's three columns);
+- every classifier is scored on the same test frames: evenly spaced labelled frames after the
+  hand-trained classifier's training frames. The self-supervised classifier is scored twice:
+  as it stands after the traverse (its final model applied to the test frames, as Table I does)
+  and online (its belief when it saw each test frame).
+
+Stages run through :class:`replay.study.parallel.Runner` (in this process, on a local Dask
+cluster, or on an existing one); results are gathered in task order, so the report's
+``metrics.json`` is byte-identical however the study was scheduled.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from replay.study.parallel import Runner, Task
+
+__all__ = ["StudySettings", "run_study", "FrameSubsetLog", "test_frame_indices", "hand_training_frames"]
+
+NOMINAL = 0.95
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """Everything that determines a study's results (written to ``OUT/study.json``)."""
+
+    preset: str = "wingaersheek"
+    seed: int = 0
+    length_scale: float = 1.0
+    image_size: tuple = (640, 480)
+    thresholds: tuple = (0.75, 0.9, 0.95, 0.975, 0.995)
+    sweep_datasets: tuple | None = None  # None: the series' third data set, as in the paper's Fig. 8
+    manual_fraction: float = 0.3
+    manual_frames: int = 10
+    n_test_frames: int = 20
+    simulate: dict = field(default_factory=dict)  # extra simulator keyword arguments (e.g. camera)
+
+    def __post_init__(self):
+        if not 0.0 < self.manual_fraction < 1.0:
+            raise ValueError(f"manual_fraction must be between 0 and 1; got {self.manual_fraction}")
+        if self.manual_frames < 1:
+            raise ValueError(f"manual_frames must be >= 1; got {self.manual_frames}")
+        if not 8 <= self.n_test_frames <= 25:
+            raise ValueError(f"n_test_frames must be in 8..25 (the paper's range); got {self.n_test_frames}")
+        if NOMINAL not in self.thresholds:
+            raise ValueError(f"thresholds must include the nominal {NOMINAL}; got {list(self.thresholds)}")
+        if any(not 0.0 < t < 1.0 for t in self.thresholds):
+            raise ValueError(f"thresholds must be in (0, 1); got {list(self.thresholds)}")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["image_size"] = list(self.image_size)
+        d["thresholds"] = list(self.thresholds)
+        d["sweep_datasets"] = None if self.sweep_datasets is None else list(self.sweep_datasets)
+        return d
+
+
+class FrameSubsetLog:
+    """A traverse log seen through a subset of its stereo frames and without its vibration.
+
+    Everything else (pose sensors, camera, labels, truth) is the log's own, so a fixed classifier
+    replayed through it is scored on exactly those frames at the cost of those frames alone.
+    """
+
+    def __init__(self, log, frames):
+        self._log = log
+        self._only = sorted({int(f) for f in frames})
+        keep = set(self._only)
+        self.frames = [r for r in log.frames if r.index in keep]
+        if len(self.frames) != len(keep):
+            raise ValueError(f"{log.path}: has no frame(s) {sorted(keep - {r.index for r in log.frames})}")
+
+    def __getattr__(self, name):
+        return getattr(self._log, name)
+
+    def events(self, vibration_chunk_s: float = 1.0, start_s=None, end_s=None):
+        return self._log.events(vibration_chunk_s=vibration_chunk_s, start_s=start_s, end_s=end_s,
+                                frames=self._only, vibration=False)
+
+
+def test_frame_indices(labelled: list[int], n_frames: int, skip_fraction: float) -> list[int]:
+    """Evenly spaced labelled frames after the first ``skip_fraction`` of them."""
+    rest = labelled[int(round(skip_fraction * len(labelled))):]
+    if len(rest) <= n_frames:
+        return list(rest)
+    pick = np.unique(np.round(np.linspace(0, len(rest) - 1, n_frames)).astype(int))
+    return [rest[i] for i in pick]
+
+
+def hand_training_frames(labelled: list[int], n_frames: int, fraction: float | None) -> list[int]:
+    """Evenly spaced frames among the first ``fraction`` of the labelled ones (all of them if None)."""
+    pool = labelled if fraction is None else labelled[:max(1, int(round(fraction * len(labelled))))]
+    if len(pool) <= n_frames:
+        return list(pool)
+    pick = np.unique(np.round(np.linspace(0, len(pool) - 1, n_frames)).astype(int))
+    return [pool[i] for i in pick]
+
+
+# -- tasks (module-level functions, so that Dask can ship them to workers) ---------------------
+
+def _simulate(out_logs: str, preset: str, seed: int, length_scale: float, image_size, extra: dict) -> list[str]:
+    from replay.sim import simulate_preset
+
+    return [str(p) for p in simulate_preset(preset, out_logs, seed=seed, length_scale=length_scale,
+                                            image_size=tuple(image_size), overwrite=True, progress=False, **extra)]
+
+
+def _supervisor(logs, out, seed):
+    from replay.study.training import train_supervisor
+
+    return train_supervisor(logs, out, seed=seed)
+
+
+def _hand(log, frames, out, seed):
+    from replay.study.training import train_visual_by_hand
+
+    return train_visual_by_hand(log, frames, out, seed=seed)
+
+
+def _replay(log_path, out, *, threshold=None, supervisor=None, visual_model=None, frames=None, images=False,
+            seed=0) -> dict:
+    from agent.config import AgentConfig
+    from classifiers.vibration import VibrationClassifier
+    from classifiers.visual import VisualClassifier
+    from replay.log.reader import TraverseLog
+    from replay.runs.runner import ReplaySettings, replay_log
+
+    log = TraverseLog.open(log_path)
+    learning = visual_model is None
+    config = AgentConfig(seed=seed) if threshold is None else AgentConfig(seed=seed, supervisor_threshold=threshold)
+    settings = ReplaySettings(log=str(log_path), vibration_model=None if supervisor is None else str(supervisor),
+                              config=config, visual_model=None if visual_model is None else str(visual_model),
+                              learning=learning, images=images)
+    sup = VibrationClassifier.load(supervisor) if supervisor is not None else None
+    vis = VisualClassifier.load(visual_model) if visual_model is not None else None
+    source = log if frames is None else FrameSubsetLog(log, frames)
+    replay_log(source, sup, settings, out, visual_model=vis, overwrite=True)
+    return {"run": str(out)}
+
+
+# -- the study ---------------------------------------------------------------------------------
+
+def _plan_names(settings: StudySettings):
+    from replay.sim.presets import PRESETS
+
+    if settings.preset not in PRESETS:
+        raise ValueError(f"unknown preset {settings.preset!r}; expected one of {', '.join(PRESETS)}")
+    series = PRESETS[settings.preset]
+    names = [s[0] for s in series]
+    days = {s[0]: s[3] for s in series}
+    sweep = settings.sweep_datasets
+    if sweep is None:
+        sweep = (names[min(2, len(names) - 1)],)
+    unknown = [s for s in sweep if s not in names]
+    if unknown:
+        raise ValueError(f"sweep data set(s) {unknown} not in the {settings.preset} series ({', '.join(names)})")
+    return names, days, tuple(sweep)
+
+
+def _same_logs(out_logs: Path, names, settings: StudySettings) -> bool:
+    """Whether OUT/logs holds the series simulated with exactly these settings."""
+    wanted = {"name": settings.preset, "seed": settings.seed, "length_scale": float(settings.length_scale)}
+    for n in names:
+        m = out_logs / n / "manifest.json"
+        if not m.is_file():
+            return False
+        try:
+            prov = json.loads(m.read_text()).get("provenance", {})
+        except ValueError:
+            return False
+        pre = prov.get("preset", {}) or {}
+        params = prov.get("parameters", {}) or {}
+        if {k: pre.get(k) for k in wanted} != wanted or list(params.get("image_size", [])) != list(settings.image_size):
+            return False
+    return True
+
+
+def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool = False, progress: bool = True) -> dict:
+    """Run the study into ``out`` (logs/, models/, runs/, report/, study.json); return the report's metrics."""
+    from replay.reports.evaluate_runs import RunRole
+    from replay.reports.report import write_report
+    from replay.study.training import labelled_frames
+
+    out = Path(out)
+    names, days, sweep = _plan_names(settings)
+    out.mkdir(parents=True, exist_ok=True)
+    logs_dir, models, runs = out / "logs", out / "models", out / "runs"
+    models.mkdir(exist_ok=True)
+    runs.mkdir(exist_ok=True)
+    log_of = {n: str(logs_dir / n) for n in names}
+
+    # 1. the series
+    if overwrite or not _same_logs(logs_dir, names, settings):
+        runner.run([Task("simulate", _simulate, (str(logs_dir), settings.preset, settings.seed, settings.length_scale,
+                                                 list(settings.image_size), dict(settings.simulate)))],
+                   "simulate series")
+    labelled = {n: labelled_frames(log_of[n]) for n in names}
+    tests = {n: test_frame_indices(labelled[n], settings.n_test_frames, settings.manual_fraction) for n in names}
+    for n in names:
+        if len(tests[n]) < 1:
+            raise ValueError(f"{log_of[n]}: too few labelled frames for test frames; use a larger length scale")
+
+    # 2. supervisors (one per left-out day) and hand-trained classifiers
+    tasks, sup_of = [], {}
+    for day in sorted(set(days.values())):
+        others = [log_of[n] for n in names if days[n] != day]
+        path = models / f"supervisor_without_day{day}.model"
+        tasks.append(Task(f"supervisor without day {day}", _supervisor, (others, str(path), settings.seed)))
+        for n in names:
+            if days[n] == day:
+                sup_of[n] = path
+    hand_same, hand_prior = {}, {}
+    for i, n in enumerate(names):
+        hand_same[n] = models / f"hand_{n}.model"
+        frames = hand_training_frames(labelled[n], settings.manual_frames, settings.manual_fraction)
+        tasks.append(Task(f"hand-trained on {n}", _hand, (log_of[n], frames, str(hand_same[n]), settings.seed)))
+        if i > 0:
+            prev = names[i - 1]
+            hand_prior[n] = models / f"hand_{prev}_for_{n}.model"
+            frames = hand_training_frames(labelled[prev], settings.manual_frames, None)
+            tasks.append(Task(f"hand-trained on {prev}", _hand, (log_of[prev], frames, str(hand_prior[n]),
+                                                                settings.seed)))
+    training = runner.run(tasks, "train classifiers")
+
+    # 3. online self-supervised replays
+    tasks, online = [], {}
+    for n in names:
+        for thr in settings.thresholds if n in sweep else (NOMINAL,):
+            path = runs / n / f"online_{thr:g}"
+            online[(n, thr)] = path
+            tasks.append(Task(f"{n} online {thr:g}", _replay, (log_of[n], str(path)),
+                              {"threshold": thr, "supervisor": str(sup_of[n]), "seed": settings.seed}))
+    runner.run(tasks, "self-supervised replays")
+
+    # 4. fixed classifiers on the test frames: self-supervised after the traverse, hand-trained
+    tasks, roles, run_paths = [], [], []
+    for n in names:
+        if (n, NOMINAL) in online:
+            run_paths.append(str(online[(n, NOMINAL)]))
+            roles.append(RunRole(n, "self-supervised, online", None))
+        for thr in settings.thresholds if n in sweep else (NOMINAL,):
+            model = online[(n, thr)] / "visual_model.npz"
+            path = runs / n / f"after_traverse_{thr:g}"
+            run_paths.append(str(path))
+            roles.append(RunRole(n, "self-supervised", thr))
+            tasks.append(Task(f"{n} after traverse {thr:g}", _replay_after, (log_of[n], str(path), str(model),
+                                                                          tests[n], settings.seed, str(sup_of[n]))))
+        for column, models_of in (("hand-trained, same traverse", hand_same),
+                                  ("hand-trained, prior data set", hand_prior)):
+            if n not in models_of:
+                continue
+            path = runs / n / ("hand_same" if models_of is hand_same else "hand_prior")
+            run_paths.append(str(path))
+            roles.append(RunRole(n, column, None))
+            tasks.append(Task(f"{n} {column}", _replay, (log_of[n], str(path)),
+                              {"visual_model": str(models_of[n]), "frames": tests[n], "images": True,
+                               "seed": settings.seed}))
+    runner.run(tasks, "fixed classifiers on test frames")
+
+    # 5. the report
+    study = {"format": "tortoise-study", "format_version": 1, "settings": settings.to_dict(),
+             "datasets": names, "sweep_datasets": list(sweep), "test_frames": tests,
+             "training": [_relative(t, out) for t in training]}
+    (out / "study.json").write_text(json.dumps(study, indent=1, sort_keys=True) + "\n")
+    notes = [
+        f"Simulated '{settings.preset}' series (seed {settings.seed}, length scale {settings.length_scale:g}, "
+        f"{settings.image_size[0]}x{settings.image_size[1]} images). The supervisor of each data set is trained on the "
+        "other days' logs. 'self-supervised': the final model of the self-supervised replay applied to the test "
+        "frames; 'self-supervised, online': the agent's belief when it saw each test frame. Hand-trained classifiers: "
+        f"{settings.manual_frames} labelled frames from the first {settings.manual_fraction:.0%} of the same traverse, "
+        "or from the whole previous data set.",
+    ]
+    return write_report(run_paths, out / "report", roles=roles, n_test_frames=settings.n_test_frames,
+                        skip_fraction=settings.manual_fraction, overwrite=True, notes=notes,
+                        title=f"Tortoise study: {settings.preset} series", progress=progress,
+                        extra={"study": study})
+
+
+def _replay_after(log_path, out, model, frames, seed, supervisor):
+    """The self-supervised classifier as it stands after the traverse, on the test frames.
+
+    When the traverse ended without a visual model (the supervisor never labelled a patch
+    confidently), the test frames are replayed by an agent that has heard nothing: every patch is
+    unclassified, which is what the rover would have had.
+    """
+    if Path(model).is_file():
+        return _replay(log_path, out, visual_model=model, frames=frames, images=True, seed=seed)
+    return _replay(log_path, out, supervisor=supervisor, frames=frames, images=True, seed=seed)
+
+
+def _relative(x, root: Path):
+    if isinstance(x, dict):
+        return {k: _relative(v, root) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_relative(v, root) for v in x]
+    if isinstance(x, str) and os.path.isabs(x):
+        try:
+            return os.path.relpath(x, root)
+        except ValueError:
+            return x
+    return x
