@@ -81,11 +81,32 @@ def find_images(images_dir, labels_dir=None, require_labels: bool = True) -> lis
     return items
 
 
+MAX_IMAGE_PIXELS = 2**30  # OpenCV's own limit (CV_IO_MAX_IMAGE_PIXELS): larger PNGs are refused from their header
+
+
+def _imread(path, what: str) -> np.ndarray:
+    """``cv2.imread(path, IMREAD_UNCHANGED)`` with one-line errors: a PNG whose header claims more
+    than :data:`MAX_IMAGE_PIXELS` (a decompression bomb) is refused from its header, and
+    libpng's own stderr messages go into the error instead of the terminal."""
+    from replay.log.png import imread_quietly, png_info
+
+    path = Path(path)
+    with open(path, "rb") as f:
+        is_png = f.read(8) == b"\x89PNG\r\n\x1a\n"
+    if is_png:
+        info = png_info(path)
+        if info.width_px * info.height_px > MAX_IMAGE_PIXELS:
+            raise ValueError(f"{path}: {what} claims {info.width_px}x{info.height_px} pixels, more than "
+                             f"{MAX_IMAGE_PIXELS} (a corrupt or malicious file?)")
+    image, messages = imread_quietly(path, cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise ValueError(f"{path}: not a readable {what}{' (' + messages + ')' if messages else ''}")
+    return image
+
+
 def read_image(path) -> tuple[np.ndarray, bool]:
     """(H, W, 3) uint8 RGB and whether it is grayscale (one channel, or three equal ones)."""
-    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if raw is None:
-        raise ValueError(f"{path}: not a readable image")
+    raw = _imread(path, "image")
     if raw.dtype == np.uint16:
         raw = (raw // 257).astype(np.uint8)
     if raw.dtype != np.uint8:
@@ -100,9 +121,7 @@ def read_image(path) -> tuple[np.ndarray, bool]:
 
 def read_labels(path, n_classes: int, ignore: int = 255, shape=None) -> np.ndarray:
     """(H, W) uint8 class indices 0..n_classes-1, 255 where unlabelled (``ignore``)."""
-    lab = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if lab is None:
-        raise ValueError(f"{path}: not a readable label image")
+    lab = _imread(path, "label image")
     if lab.ndim == 3:
         if not (np.array_equal(lab[..., 0], lab[..., 1]) and np.array_equal(lab[..., 0], lab[..., 2])):
             raise ValueError(f"{path}: label image must have one channel (class index per pixel); got {lab.shape[2]} different channels")

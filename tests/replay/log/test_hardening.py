@@ -278,3 +278,29 @@ def test_interrupted_predict_outputs_are_old_or_new_never_a_mix(prepared, tmp_pa
     assert subprocess.run(visual, capture_output=True).returncode == 0
     assert subprocess.run(vibration, capture_output=True).returncode == 0
     assert [q.name for q in tmp_path.iterdir() if q.name.startswith(".")] == [], leftovers
+
+
+@pytest.mark.parametrize("damage, message", [
+    (lambda p: p.write_bytes(bomb_png(200000, 100000)), "claims 200000x100000 pixels"),
+    (lambda p: p.write_bytes(p.read_bytes()[:70]), "not a readable image"),
+    (lambda p: p.write_bytes(b""), "not a readable image"),
+    (lambda p: p.write_bytes(b"\x89PNG\r\n\x1a\n" + bytes(40)), "not a readable PNG"),
+    (lambda p: p.write_bytes(bytes(range(256)) * 4), "not a readable image"),
+])
+def test_images_folders_with_corrupt_images_are_refused_in_one_line(prepared, tmp_path, damage, message):
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for i, png in enumerate(sorted((prepared["base"] / "frames").glob("*_colour.png"))):
+        shutil.copy(png, images / f"img{i}.png")
+        shutil.copy(str(png).replace("_colour", "_labels"), labels / f"img{i}.png")
+    damage(images / "img1.png")
+    model = str(prepared["visual_model"])
+    for argv in (["visual", "predict", "--model", model, "--images", str(images), "--out", str(tmp_path / "out")],
+                 ["visual", "evaluate", "--model", model, "--images", str(images), "--labels", str(labels)],
+                 ["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", "sand,rock,grass",
+                  "--out", str(tmp_path / "m.npz")]):
+        result = run_command(argv)
+        _refused(result, "img1.png")
+        assert message in result["stderr"]
+    assert not (tmp_path / "out").exists() and not (tmp_path / "m.npz").exists()
