@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from classifiers.svm import NotFittedError
 from classifiers.vibration import UNKNOWN, UnknownClassError, VibrationClassifier, grouped_folds
 
 FS = 2000.0
