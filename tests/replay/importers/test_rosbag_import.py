@@ -405,12 +405,12 @@ def test_vibration_from_high_rate_imu(tmp_path):
 
 
 def test_resampler_handles_jittered_stamps():
-    from replay.importers.rosbag import _Resampler
+    from replay.importers.pairing import Resampler
 
     rng = np.random.default_rng(0)
     fs = 200.0
     t = np.sort(np.arange(2000) / fs + rng.uniform(-1e-3, 1e-3, 2000))
-    r = _Resampler(float(t[0]), fs, "/imu", max_gap_s=0.1)
+    r = Resampler(float(t[0]), fs, "/imu", max_gap_s=0.1)
     parts = [p for p in (r.add(ti, [3.0 * ti - 1.0]) for ti in t) if p is not None]
     parts.append(r.finish())
     y = np.concatenate(parts)[:, 0]
@@ -876,10 +876,10 @@ def test_split_ros1_recording_imports_as_one(tmp_path):
 
 
 def test_pairing_picks_the_nearest_partner_and_holds_little():
-    from replay.importers.rosbag import _Pairing
+    from replay.importers.pairing import FramePairing
 
     ms = 1_000_000
-    p = _Pairing(tolerance_ns=17 * ms, max_pending=8)
+    p = FramePairing(tolerance_ns=17 * ms, max_pending=8)
     out = []
     # partner at 30 Hz, colour at 2 Hz, interleaved in record order
     colour_t = [500 * ms * k + 7 * ms for k in range(6)]
