@@ -108,6 +108,54 @@ def add_arguments(parser):
     p.add_argument("--window", type=int, default=1000, help="online curves keep this many newest samples (the agent's default)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
+    p = sub.add_parser("evaluate", **fmt, help="run the learning agent on a log: predicted slip risk against the slip measured later",
+                       description="Run the self-supervised agent over LOG (it measures its slip, refits the curves online "
+                       "and predicts the risk of every patch ahead); for every slip sample it measured, compare the risk it "
+                       "had predicted for that ground (seen at least --min-range-m ahead) with the measured slip's class "
+                       "(common thresholds 0.3 / 0.6): accuracy and confusion per terrain, and the curves it ended with.")
+    p.add_argument("log", metavar="LOG", help="traverse log folder")
+    p.add_argument("--vibration-model", required=True, metavar="MODEL", help="the supervisor (tortoise vibration train)")
+    p.add_argument("--threshold", type=float, default=None, help="supervisor confidence gate; None: the agent's default")
+    p.add_argument("--min-range-m", type=_positive, default=1.0, help="a prediction counts if made while the patch was this far ahead")
+    p.add_argument("--prior", metavar="CSV", help="slip samples from earlier traverses (slip extract) to start the curves from")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _evaluate(args) -> int:
+    from agent.config import AgentConfig
+    from classifiers.vibration import VibrationClassifier
+    from replay.evaluation.slip import risk_against_measured, run_agent_slip
+    from replay.log.reader import TraverseLog
+
+    log = TraverseLog.open(args.log)
+    model = VibrationClassifier.load(args.vibration_model)
+    config = AgentConfig() if args.threshold is None else AgentConfig(supervisor_threshold=args.threshold)
+    prior = None
+    if args.prior:
+        from replay.datasets.slip import read_slip_csv
+
+        prior = read_slip_csv(args.prior)
+    run = run_agent_slip(log, model, config, prior=prior, progress=sys.stderr.isatty())
+    scores = risk_against_measured(run, cell_m=config.cell_m, min_range_m=args.min_range_m)
+    pred = run["agent"].slip.predictor
+    curves = {t: {**pred.thresholds(t).to_dict(), "curve": pred.curve(t).curve_params()} for t in pred.terrains_}
+    counts = {}
+    for s in run["samples"]:
+        counts[s.terrain] = counts.get(s.terrain, 0) + 1
+    result = {"log": str(args.log), "prior": args.prior, "frames": len(run["frames"]), "measured_samples": dict(sorted(counts.items())),
+              "risk": scores, "curves": curves}
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{len(run['frames'])} frames, {len(run['samples'])} slip samples measured ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})")
+    for terrain, r in scores.items():
+        acc = "n/a" if r["accuracy"] is None else f"{100 * r['accuracy']:.1f} %"
+        print(f"  {terrain}: {r['scored']} scored ({r['no_prediction']} without a prediction), accuracy {acc}")
+        print("    confusion (rows measured low/medium/high, columns predicted): " + str(r["confusion"]))
+    for t, c in curves.items():
+        print(f"  curve {t}: n = {c['curve']['n_samples']}, thresholds {c['low_medium']['slope_deg']} / {c['medium_high']['slope_deg']} deg")
+    return 0
+
 
 def _mae_dict(pairs, terrains, where):
     from agent.slip import DEFAULT_MAE_DEG
@@ -250,4 +298,4 @@ def _extract(args) -> int:
 
 
 def run(args) -> int:
-    return {"fit": _fit, "extract": _extract, "slope": _slope, "simulate": _simulate}[args.slip_command](args)
+    return {"fit": _fit, "extract": _extract, "slope": _slope, "simulate": _simulate, "evaluate": _evaluate}[args.slip_command](args)

@@ -12,7 +12,8 @@ import numpy as np
 
 from replay.evaluation.metrics import save_figure_png
 
-__all__ = ["threshold_table", "terrain_report", "plot_slip_risk", "online_learning_curve", "plot_learning_curve"]
+__all__ = ["threshold_table", "terrain_report", "plot_slip_risk", "online_learning_curve", "plot_learning_curve",
+           "run_agent_slip", "risk_against_measured"]
 
 
 def _fmt(v, digits=2):
@@ -152,3 +153,96 @@ def plot_learning_curve(result: dict, path):
     a.legend(fontsize=7)
     b.legend(fontsize=6, ncol=2)
     return save_figure_png(plt, fig, path)
+
+
+def run_agent_slip(log, supervisor, config=None, prior=None, progress: bool = False) -> dict:
+    """Run the learning :class:`agent.terrain_agent.TerrainAgent` over a log and keep what the
+    slip evaluation needs: each frame's per-patch slip outputs, the tracked body path at every
+    encoder reading, and the slip samples the agent measured. ``log`` is an open TraverseLog;
+    ``prior`` (:class:`replay.datasets.slip.SlipSamples`, e.g. measured on earlier traverses)
+    starts the curves, which the agent then keeps refitting online."""
+    from agent.config import AgentConfig
+    from agent.events import WheelEncoders
+    from agent.terrain_agent import TerrainAgent
+
+    agent = TerrainAgent(log.rover, log.camera, log.terrain_names, supervisor, config or AgentConfig())
+    if prior is not None:
+        agent.slip.predictor.fit(prior.terrain, prior.slope_deg, prior.slip)
+    frames, track = [], []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(log.frames), desc="agent", unit="frame", leave=False)
+    for event in log.events():
+        pred = agent.observe(event)
+        if isinstance(event, WheelEncoders):
+            p = agent.pose.pose()
+            track.append((event.t, p.x_m, p.y_m))
+        if pred is None:
+            continue
+        if bar is not None:
+            bar.update(1)
+        s = pred.slip
+        frames.append({"t_s": pred.t_s, "cells": np.array(pred.cells), "range_m": np.array(pred.range_m),
+                       "risk": np.array(s.risk), "p_high": np.array(s.p_high), "mean": np.array(s.mean),
+                       "slope_deg": np.array(s.slope_deg)})
+    if bar is not None:
+        bar.close()
+    return {"agent": agent, "frames": frames, "track": np.array(track, dtype=np.float64).reshape(-1, 3),
+            "samples": list(agent.slip.samples_)}
+
+
+def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1.0,
+                          common_slip=(0.3, 0.6)) -> dict:
+    """Predicted risk of the ground the rover then drove over, against the slip it measured there.
+
+    For every measured sample (window ``[t0, t1]``): the cells the tracked body origin crossed
+    during the window; for each, the agent's latest prediction made before ``t0`` while the cell
+    was at least ``min_range_m`` ahead (seen, not yet reached). The sample's predicted risk is the
+    most frequent known class among those cells (ties: the higher risk), its P(high) their mean;
+    its measured risk the class of the measured slip by the common thresholds (0.3, 0.6).
+    Per terrain of the sample: count, accuracy and the 3x3 confusion (rows measured, columns
+    predicted), plus samples with no prediction (no curve yet, or never seen ahead).
+    """
+    from classifiers.slip_risk import RISK_CLASSES
+
+    track = run["track"]
+    frames = run["frames"]
+    frame_t = np.array([f["t_s"] for f in frames])
+    per = {}
+    for s in run["samples"]:
+        m = (track[:, 0] >= s.t_start_s) & (track[:, 0] <= s.t_end_s)
+        cells = {tuple(c) for c in np.floor(track[m, 1:] / cell_m).astype(np.int64).tolist()}
+        last = int(np.searchsorted(frame_t, s.t_start_s)) - 1
+        found = {}
+        for fi in range(last, -1, -1):
+            if len(found) == len(cells):
+                break
+            f = frames[fi]
+            keys = [tuple(c) for c in f["cells"].tolist()]
+            for k, key in enumerate(keys):
+                if key in cells and key not in found and f["range_m"][k] >= min_range_m and f["risk"][k] >= 0:
+                    found[key] = (int(f["risk"][k]), float(f["p_high"][k]))
+        r = per.setdefault(s.terrain, {"n": 0, "no_prediction": 0, "confusion": np.zeros((3, 3), dtype=np.int64),
+                                       "p_high_measured_high": [], "p_high_measured_other": []})
+        r["n"] += 1
+        measured = int(np.searchsorted(np.asarray(common_slip), s.slip, side="right"))
+        if not found:
+            r["no_prediction"] += 1
+            continue
+        votes = np.bincount([v[0] for v in found.values()], minlength=3)
+        predicted = int(np.flatnonzero(votes == votes.max())[-1])
+        r["confusion"][measured, predicted] += 1
+        p_high = float(np.mean([v[1] for v in found.values()]))
+        (r["p_high_measured_high"] if measured == 2 else r["p_high_measured_other"]).append(p_high)
+    out = {}
+    for terrain, r in sorted(per.items()):
+        c = r["confusion"]
+        scored = int(c.sum())
+        out[terrain] = {"n_samples": r["n"], "no_prediction": r["no_prediction"], "scored": scored,
+                        "accuracy": float(np.trace(c) / scored) if scored else None,
+                        "confusion": c.tolist(), "classes": list(RISK_CLASSES),
+                        "mean_p_high_when_measured_high": float(np.mean(r["p_high_measured_high"])) if r["p_high_measured_high"] else None,
+                        "mean_p_high_otherwise": float(np.mean(r["p_high_measured_other"])) if r["p_high_measured_other"] else None}
+    return out

@@ -130,7 +130,7 @@ def test_slope_reports_mae_per_terrain(tiny_log, tmp_path, capsys):
     assert "for slip fit: --mae" in capsys.readouterr().out
 
 
-def test_extract_with_the_vibration_supervisor(tiny_log, tmp_path, capsys):
+def test_extract_and_evaluate_with_the_vibration_supervisor(tiny_log, sim_csv, tmp_path, capsys):
     model = tmp_path / "vib.model"
     assert main(["vibration", "train", str(tiny_log), "--C-grid", "1", "--coef0-grid", "1", "--out", str(model)]) == 0
     capsys.readouterr()
@@ -141,6 +141,14 @@ def test_extract_with_the_vibration_supervisor(tiny_log, tmp_path, capsys):
     assert "terrain from the vibration supervisor" in text
     terrains = {row.split(",")[2] for row in out.read_text().splitlines()[1:]}
     assert terrains and terrains <= {"sand", "rock"}
+    # the learning agent, its curves started from prior samples, scored against the slip it then measured
+    assert main(["slip", "evaluate", str(tiny_log), "--vibration-model", str(model), "--threshold", "0.5",
+                 "--prior", str(sim_csv), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["frames"] >= 3 and set(res["curves"]) == {"sand", "rock"}
+    assert res["curves"]["rock"]["curve"]["n_samples"] >= 150  # the prior's samples, plus any measured
+    for r in res["risk"].values():
+        assert r["scored"] + r["no_prediction"] == r["n_samples"] and np.sum(r["confusion"]) == r["scored"]
 
 
 def test_simulate_writes_samples_true_thresholds_and_a_learning_curve(tmp_path, capsys):
