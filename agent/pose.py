@@ -30,7 +30,7 @@ the choice of an EKF and the measured error.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
@@ -43,23 +43,30 @@ __all__ = ["PoseConfig", "PoseTracker", "Pose", "STATE_NAMES", "POSE_STATE_VERSI
 STATE_NAMES = (
     "x_m", "y_m", "z_m", "yaw_rad", "pitch_rad", "roll_rad",
     "wheel_speed_m_s", "slip", "yaw_rate_rad_s", "gyro_bias_rad_s",
+    "fix_offset_x_m", "fix_offset_y_m", "fix_offset_z_m",
 )
 """Names of the entries of ``PoseTracker.x`` (and of the rows/columns of ``P``), in order."""
 
 POSE_STATE_VERSION = 1
 """Version of the dict ``PoseTracker.get_state`` returns; ``from_state`` refuses other versions."""
 
-_IX, _IY, _IZ, _IYAW, _IPITCH, _IROLL, _IU, _IS, _IWZ, _IBG = range(len(STATE_NAMES))
+_IX, _IY, _IZ, _IYAW, _IPITCH, _IROLL, _IU, _IS, _IWZ, _IBG, _IOX, _IOY, _IOZ = range(len(STATE_NAMES))
 _N = len(STATE_NAMES)
 _SENSORS = ("tilt", "wheel_encoders", "heading_rate", "position_fix")
 _SIGNED = ("initial_yaw_rad", "initial_slip")
 _NON_NEGATIVE = ("position_noise_m", "yaw_noise_rad", "tilt_noise_rad", "wheel_speed_noise_m_s", "slip_noise",
-                 "yaw_rate_noise_rad_s", "gyro_bias_noise_rad_s", "fix_gate_chi2")
+                 "yaw_rate_noise_rad_s", "gyro_bias_noise_rad_s", "fix_drift_noise_m", "fix_gate_chi2",
+                 "initial_fix_offset_std_m")
+
+
+def _setting(default, doc: str):
+    return field(default=default, metadata={"doc": doc})
 
 
 @dataclass(frozen=True)
 class PoseConfig:
-    """Every noise setting of the pose filter (SI units; ``to_dict``/``from_dict`` for config files).
+    """Every noise setting of the pose filter (SI units; ``to_dict``/``from_dict`` for config files;
+    each field's description is in its ``metadata["doc"]``).
 
     Process noise is given as random-walk densities: a state with density q gains variance
     q^2 * dt over dt seconds. Measurement noise is one standard deviation per reading.
@@ -68,50 +75,44 @@ class PoseConfig:
     """
 
     # -- process noise (per sqrt(second)) ---------------------------------------------------
-    position_noise_m: float = 0.001
-    """Model error of the position integration (m/sqrt(s)), e.g. sideways skid."""
-    yaw_noise_rad: float = 0.0005
-    """Model error of the heading integration (rad/sqrt(s))."""
-    tilt_noise_rad: float = 0.05
-    """How fast pitch and roll may change (rad/sqrt(s)); crossing a rock changes them in seconds."""
-    wheel_speed_noise_m_s: float = 0.002
-    """How fast the wheel rim speed u = r omega may change (m/s/sqrt(s)); the speed controller."""
-    slip_noise: float = 0.02
-    """How fast the slip ratio may change (1/sqrt(s)); slip varies over tens of cm of ground."""
-    yaw_rate_noise_rad_s: float = 0.002
-    """How fast the true yaw rate may change (rad/s/sqrt(s)); steering."""
-    gyro_bias_noise_rad_s: float = 1e-5
-    """Drift of the heading-rate gyro's bias (rad/s/sqrt(s))."""
+    position_noise_m: float = _setting(0.001, "model error of the position integration, e.g. sideways skid (m/sqrt(s))")
+    yaw_noise_rad: float = _setting(0.0005, "model error of the heading integration (rad/sqrt(s))")
+    tilt_noise_rad: float = _setting(
+        0.05, "how fast pitch and roll may change (rad/sqrt(s)); crossing a rock changes them within seconds")
+    wheel_speed_noise_m_s: float = _setting(
+        0.002, "how fast the wheel rim speed u = r omega may change (m/s/sqrt(s)); the speed controller's doing")
+    slip_noise: float = _setting(0.02, "how fast the slip ratio may change (1/sqrt(s)); slip varies over tens of cm")
+    yaw_rate_noise_rad_s: float = _setting(0.002, "how fast the true yaw rate may change (rad/s/sqrt(s)); steering")
+    gyro_bias_noise_rad_s: float = _setting(1e-5, "drift of the heading-rate gyro's bias (rad/s/sqrt(s))")
+    fix_drift_noise_m: float = _setting(
+        0.003, "drift of the position fixes' offset from the true position (m/sqrt(s)); visual odometry "
+               "drifts like a random walk (0: fixes have white noise only)")
     # -- measurement noise (one standard deviation) -----------------------------------------
-    tilt_sigma_rad: float = 0.003
-    """Tilt sensor pitch and roll noise (rad)."""
-    heading_rate_sigma_rad_s: float = 0.001
-    """Heading-rate gyro noise (rad/s)."""
-    wheel_rate_sigma_rad_s: float = 0.012
-    """Noise of the mean wheel angular rate (rad/s); the simulator's encoders are quantised
-    to 2 pi / 4096 * 25 = 0.038 rad/s, whose uniform error has std 0.011 rad/s."""
-    fix_sigma_scale: float = 1.0
-    """Position fixes are trusted with std ``fix_sigma_scale * PositionFix.sigma_m`` per axis."""
-    fix_gate_chi2: float = 0.0
-    """Reject a fix whose squared Mahalanobis distance exceeds this (3 degrees of freedom; 0 = keep all)."""
-    use_position_fixes: bool = True
-    """False: ignore position fixes (dead reckoning from wheels, gyro and tilt only)."""
+    tilt_sigma_rad: float = _setting(0.003, "tilt sensor pitch and roll noise (rad)")
+    heading_rate_sigma_rad_s: float = _setting(0.001, "heading-rate gyro noise (rad/s)")
+    wheel_rate_sigma_rad_s: float = _setting(
+        0.012, "noise of the mean wheel angular rate (rad/s); the simulator's encoders are quantised to "
+               "2 pi / 4096 * 25 = 0.038 rad/s, a uniform error of std 0.011 rad/s")
+    fix_sigma_scale: float = _setting(1.0, "position fixes are trusted with std fix_sigma_scale * PositionFix.sigma_m per axis")
+    fix_gate_chi2: float = _setting(
+        0.0, "reject a fix whose squared Mahalanobis distance exceeds this (3 degrees of freedom; 0: keep every fix)")
+    use_position_fixes: bool = _setting(True, "false: ignore position fixes (dead reckoning from wheels, gyro and tilt)")
     # -- initial state ----------------------------------------------------------------------
-    initial_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    """Start position; the world frame is the rover's start pose (``agent/rover.py``)."""
-    initial_yaw_rad: float = 0.0
-    initial_slip: float = 0.0
-    """Slip assumed until fixes say otherwise (dead reckoning keeps it)."""
-    initial_position_std_m: float = 0.05
-    initial_yaw_std_rad: float = 0.005
-    initial_tilt_std_rad: float = 0.1
-    initial_wheel_speed_std_m_s: float = 0.1
-    initial_slip_std: float = 0.1
-    initial_yaw_rate_std_rad_s: float = 0.01
-    initial_gyro_bias_std_rad_s: float = 0.001
+    initial_position_m: tuple[float, float, float] = _setting(
+        (0.0, 0.0, 0.0), "start position (m); the world frame is the rover's start pose (agent/rover.py)")
+    initial_yaw_rad: float = _setting(0.0, "start heading (rad)")
+    initial_slip: float = _setting(0.0, "slip assumed until fixes say otherwise (dead reckoning keeps it)")
+    initial_position_std_m: float = _setting(0.05, "std of the start position, per axis (m)")
+    initial_yaw_std_rad: float = _setting(0.005, "std of the start heading (rad)")
+    initial_tilt_std_rad: float = _setting(0.1, "std of the start pitch and roll (rad)")
+    initial_wheel_speed_std_m_s: float = _setting(0.1, "std of the start wheel rim speed (m/s)")
+    initial_slip_std: float = _setting(0.1, "std of the start slip")
+    initial_yaw_rate_std_rad_s: float = _setting(0.01, "std of the start yaw rate (rad/s)")
+    initial_gyro_bias_std_rad_s: float = _setting(0.001, "std of the gyro bias at the start (rad/s)")
+    initial_fix_offset_std_m: float = _setting(
+        0.0, "std of the fixes' offset at the start, per axis (m); 0: fixes start in the world frame", )
     # -- integration ------------------------------------------------------------------------
-    max_predict_step_s: float = 0.25
-    """A longer prediction is integrated in steps of at most this many seconds."""
+    max_predict_step_s: float = _setting(0.25, "a longer prediction is integrated in steps of at most this (s)")
 
     def __post_init__(self):
         for f in fields(self):
@@ -298,6 +299,9 @@ class PoseTracker:
             self._wheel_row = ((_IU,), (1.0 / self._r,), c.wheel_rate_sigma_rad_s**2)
         else:
             self._wheel_row = ([_IU, _IWZ], (1.0 / self._r, -mean_y / self._r), c.wheel_rate_sigma_rad_s**2)
+        self._H_fix = np.zeros((3, _N))
+        for i in range(3):
+            self._H_fix[i, i] = self._H_fix[i, _IOX + i] = 1.0
         q = np.zeros(_N)
         q[[_IX, _IY, _IZ]] = c.position_noise_m**2
         q[_IYAW] = c.yaw_noise_rad**2
@@ -306,6 +310,7 @@ class PoseTracker:
         q[_IS] = c.slip_noise**2
         q[_IWZ] = c.yaw_rate_noise_rad_s**2
         q[_IBG] = c.gyro_bias_noise_rad_s**2
+        q[[_IOX, _IOY, _IOZ]] = c.fix_drift_noise_m**2
         self._q_density = q
         self._q_dt, self._Q = None, None
 
@@ -322,6 +327,7 @@ class PoseTracker:
         sd[_IS] = c.initial_slip_std
         sd[_IWZ] = c.initial_yaw_rate_std_rad_s
         sd[_IBG] = c.initial_gyro_bias_std_rad_s
+        sd[[_IOX, _IOY, _IOZ]] = c.initial_fix_offset_std_m
         self.ekf.x = x0
         self.ekf.P = np.diag(sd**2)
         self.t_s: float | None = None
@@ -412,13 +418,14 @@ class PoseTracker:
             var = (self.config.fix_sigma_scale * sigma) ** 2
             gate = self.config.fix_gate_chi2
             if gate > 0:
-                y = np.array(xyz) - ekf.x[:3]
-                S = ekf.P[:3, :3] + np.eye(3) * var
+                H = self._H_fix
+                y = np.array(xyz) - H @ ekf.x
+                S = H @ ekf.P @ H.T + np.eye(3) * var
                 if float(y @ np.linalg.solve(S, y)) > gate:
                     self.n_fixes_rejected += 1
                     return
-            for i, zi in enumerate(xyz):  # independent axes: three scalar updates = one 3-D update
-                ekf.update_scalar(zi, (i,), (1.0,), var)
+            for i, zi in enumerate(xyz):  # a fix sees position + its drifting offset; axes independent:
+                ekf.update_scalar(zi, [i, _IOX + i], (1.0, 1.0), var)  # three scalar updates = one 3-D update
         self._last_t[kind] = t
         self.n_updates[kind] += 1
 

@@ -142,15 +142,16 @@ def test_bad_events_and_time_order_give_one_clear_error():
 def test_scalar_updates_match_filterpys_general_update():
     """The fast row-by-row update gives filterpy's ExtendedKalmanFilter.update posterior."""
     rng = np.random.default_rng(3)
-    A = rng.normal(size=(10, 10))
-    P0 = A @ A.T + np.eye(10)
-    x0 = rng.normal(size=10)
+    n = len(STATE_NAMES)
+    A = rng.normal(size=(n, n))
+    P0 = A @ A.T + np.eye(n)
+    x0 = rng.normal(size=n)
     tracker = PoseTracker(TORTOISE)
     tracker.ekf.x, tracker.ekf.P = x0.copy(), P0.copy()
     tracker.update(HeadingRate(0.0, 0.2))
-    ref = ExtendedKalmanFilter(dim_x=10, dim_z=1)
+    ref = ExtendedKalmanFilter(dim_x=n, dim_z=1)
     ref.x, ref.P = x0.copy(), P0.copy()
-    H = np.zeros((1, 10))
+    H = np.zeros((1, n))
     H[0, STATE_NAMES.index("yaw_rate_rad_s")] = H[0, STATE_NAMES.index("gyro_bias_rad_s")] = 1.0
     ref.update(np.array([0.2]), lambda _x: H, lambda x: H @ x, R=np.array([[0.001**2]]))
     np.testing.assert_allclose(tracker.x, ref.x, rtol=1e-9, atol=1e-12)
