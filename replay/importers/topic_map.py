@@ -305,14 +305,30 @@ def _parse_rover(src: str, d, n_joints: int | None) -> RoverGeometry:
 
 
 def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
-    """Validate a topic map given as a dict (as loaded from YAML)."""
+    """Validate a topic map given as a dict (as loaded from YAML), one section at a time."""
     src = source
     if not isinstance(d, dict):
         raise TopicMapError(f"{src}: must hold a YAML mapping of keys (colour, imu, ...); got {type(d).__name__}")
     _check_keys(src, "", d, _TOP_KEYS)
     if "format" in d and d["format"] != FORMAT:
         raise _err(src, "format", f"must be {FORMAT!r} when given", d["format"])
+    kw: dict = {"source": src, **_parse_general(src, d)}
+    kw.update(_parse_camera_section(src, d))
+    kw.update(_parse_imu(src, d))
+    kw.update(_parse_vibration(src, d, kw.get("imu")))
+    kw.update(_parse_fixes(src, d))
+    kw.update(_parse_joint_states(src, d))
+    kw["rover"] = _parse_rover(src, d.get("rover"), len(kw["joint_states"].joints) if kw.get("joint_states") else None)
+    _check_telemetry_columns(src, kw)
+    kw["provenance"] = _parse_provenance(src, d)
+    if kw.get("imu") is None and kw.get("joint_states") is None and kw.get("vibration") is None and kw.get("colour") is None \
+            and kw.get("fixes") is None:
+        raise TopicMapError(f"{src}: maps no topic; give at least one of colour, imu, vibration, odometry/pose, joint_states")
+    return TopicMap(**kw)
 
+
+def _parse_general(src: str, d: dict) -> dict:
+    """terrain_names, stamps, typestore, telemetry_hz and telemetry_fill."""
     names = d.get("terrain_names")
     if (not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names)
             or len(set(names)) != len(names)):
@@ -337,10 +353,13 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
     _check_keys(src, "telemetry_fill", fill, fill_keys)
     fill = {k: _number(src, f"telemetry_fill.{k}", v) for k, v in fill.items()}
 
-    kw: dict = dict(source=src, terrain_names=tuple(names), stamps=stamps, typestore=typestore.lower(),
-                    telemetry_hz=telemetry_hz, telemetry_fill=fill)
+    return dict(terrain_names=tuple(names), stamps=stamps, typestore=typestore.lower(), telemetry_hz=telemetry_hz,
+                telemetry_fill=fill)
 
-    # -- camera topics
+
+def _parse_camera_section(src: str, d: dict) -> dict:
+    """The image topics (colour, depth or right, camera infos), frames, camera and stereo."""
+    kw: dict = {}
     for role, opts in (("colour", set()), ("depth", {"scale_m"}), ("right", set()),
                        ("camera_info", set()), ("right_camera_info", set())):
         if d.get(role) is not None:
@@ -384,7 +403,11 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
             raise TopicMapError(f"{src}: key 'stereo': {exc}") from None
         kw["stereo"] = dict(d["stereo"])
 
-    # -- IMU
+    return kw
+
+
+def _parse_imu(src: str, d: dict) -> dict:
+    """The IMU topic, its roles and mounting."""
     if d.get("imu") is not None:
         topic, o = _entry(src, "imu", d["imu"], {"roles", "R_body_imu"})
         roles = o.get("roles", ["tilt", "heading"])
@@ -399,14 +422,18 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
         if (not isinstance(roles, list) or not roles or any(r not in IMU_ROLES for r in roles)
                 or len(set(roles)) != len(roles)):
             raise _err(src, "imu.roles", f"must be a non-empty list of distinct roles from {list(IMU_ROLES)}", roles)
-        kw["imu"] = ImuSpec(topic, tuple(roles), R)
+        return {"imu": ImuSpec(topic, tuple(roles), R)}
 
-    # -- vibration
+    return {}
+
+
+def _parse_vibration(src: str, d: dict, imu: ImuSpec | None) -> dict:
+    """The vibration topic (audio or IMU axes) and its format."""
     vib = d.get("vibration")
-    if vib is None and kw.get("imu") and "vibration" in kw["imu"].roles:
+    if vib is None and imu and "vibration" in imu.roles:
         raise TopicMapError(f"{src}: key 'imu.roles' has 'vibration': give key 'vibration' with its sample_rate_hz and axes")
-    if isinstance(vib, dict) and "topic" not in vib and kw.get("imu") and "vibration" in kw["imu"].roles:
-        vib = {**vib, "topic": kw["imu"].topic}
+    if isinstance(vib, dict) and "topic" not in vib and imu and "vibration" in imu.roles:
+        vib = {**vib, "topic": imu.topic}
     if vib is not None:
         topic, o = _entry(src, "vibration", vib, {"sample_rate_hz", "channels", "sample_format", "channel_names", "axes",
                                                    "scale", "max_gap_s", "info_topic"})
@@ -431,10 +458,14 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
             raise _err(src, "vibration.channel_names", "must be a list of distinct names", names_v)
         scale = _number(src, "vibration.scale", o.get("scale"), positive=True, allow_none=True)
         gap = _number(src, "vibration.max_gap_s", o.get("max_gap_s", 0.25), positive=True)
-        kw["vibration"] = VibrationSpec(topic, fs, channels, fmt, tuple(names_v) if names_v else None,
-                                        tuple(axes), scale, gap, info_topic)
+        return {"vibration": VibrationSpec(topic, fs, channels, fmt, tuple(names_v) if names_v else None,
+                                           tuple(axes), scale, gap, info_topic)}
+    return {}
 
-    # -- position fixes
+
+def _parse_fixes(src: str, d: dict) -> dict:
+    """The position-fix topic (odometry or pose) and the fixes' frame and default sigma."""
+    kw: dict = {}
     if d.get("odometry") is not None and d.get("pose") is not None:
         raise TopicMapError(f"{src}: keys 'odometry' and 'pose' are alternatives (one source of position fixes); give one")
     for kind in ("odometry", "pose"):
@@ -452,8 +483,11 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
     kw["fixes_frame"] = frame
     kw["fix_sigma_m"] = _number(src, "fixes.sigma_m", fx.get("sigma_m", 0.05), positive=True)
 
-    # -- wheel encoders
-    n_joints = None
+    return kw
+
+
+def _parse_joint_states(src: str, d: dict) -> dict:
+    """The wheel-encoder topic: joint names in wheel order, signs, velocity or position."""
     if d.get("joint_states") is not None:
         js = d["joint_states"]
         if not isinstance(js, dict):
@@ -469,11 +503,13 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
         source = o.get("source", "auto")
         if source not in ("auto", "velocity", "position"):
             raise _err(src, "joint_states.source", "must be 'auto', 'velocity' or 'position'", source)
-        kw["joint_states"] = JointStateSpec(topic, tuple(joints), tuple(signs), source)
-        n_joints = len(joints)
-    kw["rover"] = _parse_rover(src, d.get("rover"), n_joints)
+        return {"joint_states": JointStateSpec(topic, tuple(joints), tuple(signs), source)}
+    return {}
 
-    # telemetry.csv has every column: each must come from a topic or an explicit fill value
+
+def _check_telemetry_columns(src: str, kw: dict) -> None:
+    """telemetry.csv has every column: each must come from a topic or an explicit fill value."""
+    fill = kw["telemetry_fill"]
     imu_roles = kw["imu"].roles if kw.get("imu") else ()
     if "tilt" in imu_roles or "heading" in imu_roles or kw.get("joint_states"):
         missing = []
@@ -488,14 +524,13 @@ def parse_topic_map(d, source: str = "<topic map>") -> TopicMap:
                 f"{src}: telemetry needs every column of telemetry.csv; missing: " + "; ".join(missing)
             )
 
+
+def _parse_provenance(src: str, d: dict) -> dict:
+    """Free notes copied into the log's manifest."""
     prov = d.get("provenance") or {}
     if not isinstance(prov, dict):
         raise _err(src, "provenance", "must be a mapping (free notes copied into the log's manifest)", prov)
-    kw["provenance"] = dict(prov)
-    if kw.get("imu") is None and kw.get("joint_states") is None and kw.get("vibration") is None and kw.get("colour") is None \
-            and kw.get("fixes") is None:
-        raise TopicMapError(f"{src}: maps no topic; give at least one of colour, imu, vibration, odometry/pose, joint_states")
-    return TopicMap(**kw)
+    return dict(prov)
 
 
 def load_topic_map(path) -> TopicMap:
