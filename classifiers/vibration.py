@@ -31,7 +31,7 @@ import numbers
 
 import numpy as np
 
-from classifiers.persistence import load_state, save_state
+from classifiers.persistence import ModelFileError, load_state, save_state
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.vibration_features import (
     PAPER_BAND_HZ,
@@ -550,4 +550,9 @@ class VibrationClassifier:
 
     @classmethod
     def load(cls, path) -> "VibrationClassifier":
-        return cls.from_state(load_state(path, _KIND))
+        state = load_state(path, _KIND)
+        try:
+            return cls.from_state(state)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:  # a hand-edited or foreign state
+            what = f"missing entry {exc}" if isinstance(exc, KeyError) else f"{exc.__class__.__name__}: {exc}"
+            raise ModelFileError(f"{path}: not a valid {_KIND} model ({what})") from None

@@ -39,7 +39,7 @@ from classifiers.images import gray_intensity
 from classifiers.patch_context import (context_statistics, lbp_n_codes, lbp_patch_histograms, patch_adjacency,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
-from classifiers.persistence import load_state, save_state
+from classifiers.persistence import ModelFileError, load_state, save_state
 from classifiers.pixel_svm import PixelSVM, compilable
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
@@ -517,4 +517,9 @@ class VisualClassifier:
 
     @classmethod
     def load(cls, path) -> "VisualClassifier":
-        return cls.from_state(load_state(path, _KIND))
+        state = load_state(path, _KIND)
+        try:
+            return cls.from_state(state)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:  # a hand-edited or foreign state
+            what = f"missing entry {exc}" if isinstance(exc, KeyError) else f"{exc.__class__.__name__}: {exc}"
+            raise ModelFileError(f"{path}: not a valid {_KIND} model ({what})") from None

@@ -304,3 +304,19 @@ def test_images_folders_with_corrupt_images_are_refused_in_one_line(prepared, tm
         _refused(result, "img1.png")
         assert message in result["stderr"]
     assert not (tmp_path / "out").exists() and not (tmp_path / "m.npz").exists()
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda s: s["params"].update(bogus=1), "unexpected keyword argument 'bogus'"),
+    (lambda s: s["params"].pop("channels", None) or s["params"].pop("modes", None), "missing entry"),
+])
+def test_a_model_whose_state_was_edited_is_one_line(prepared, log, tmp_path, edit, message):
+    from classifiers.persistence import load_state, save_state
+
+    for kind, key, argv in (("VibrationClassifier", "vibration_model", ["vibration", "evaluate", str(log), "--model"]),
+                            ("VisualClassifier", "visual_model", ["visual", "evaluate", "--log", str(log), "--model"])):
+        state = load_state(prepared[key], kind)
+        edit(state)
+        bad = tmp_path / f"{kind}.model"
+        save_state(bad, kind, state)
+        _refused(run_command(argv + [str(bad)]), message)
