@@ -75,13 +75,13 @@ class PoseConfig:
     """
 
     # -- process noise (per sqrt(second)) ---------------------------------------------------
-    position_noise_m: float = _setting(0.001, "model error of the position integration, e.g. sideways skid (m/sqrt(s))")
+    position_noise_m: float = _setting(0.003, "model error of the position integration, e.g. sideways skid (m/sqrt(s))")
     yaw_noise_rad: float = _setting(0.0005, "model error of the heading integration (rad/sqrt(s))")
     tilt_noise_rad: float = _setting(
         0.05, "how fast pitch and roll may change (rad/sqrt(s)); crossing a rock changes them within seconds")
     wheel_speed_noise_m_s: float = _setting(
         0.002, "how fast the wheel rim speed u = r omega may change (m/s/sqrt(s)); the speed controller's doing")
-    slip_noise: float = _setting(0.02, "how fast the slip ratio may change (1/sqrt(s)); slip varies over tens of cm")
+    slip_noise: float = _setting(0.04, "how fast the slip ratio may change (1/sqrt(s)); slip varies over tens of cm")
     yaw_rate_noise_rad_s: float = _setting(0.002, "how fast the true yaw rate may change (rad/s/sqrt(s)); steering")
     gyro_bias_noise_rad_s: float = _setting(1e-5, "drift of the heading-rate gyro's bias (rad/s/sqrt(s))")
     fix_drift_noise_m: float = _setting(
@@ -442,27 +442,26 @@ class PoseTracker:
     # -- results ---------------------------------------------------------------------------
     def pose(self) -> Pose:
         """The current estimate with standard deviations."""
-        x, P = self.ekf.x, self.ekf.P
-        u, s = float(x[_IU]), float(x[_IS])
-        g = np.array([1.0 - s, -u])  # d v / d (u, s)
-        idx = [_IU, _IS]
-        var_v = float(g @ P[np.ix_(idx, idx)] @ g)
-        sd = np.sqrt(np.maximum(np.diag(P), 0.0))
+        P = self.ekf.P
+        x = self.ekf.x.tolist()
+        var = P.diagonal().tolist()
+        sd = [math.sqrt(v) if v > 0.0 else 0.0 for v in var]
+        u, s = x[_IU], x[_IS]
+        # v = u (1 - s): var(v) = (1 - s)^2 var(u) - 2 (1 - s) u cov(u, s) + u^2 var(s)
+        var_v = (1.0 - s) ** 2 * var[_IU] - 2.0 * (1.0 - s) * u * float(P[_IU, _IS]) + u * u * var[_IS]
         return Pose(
             t_s=math.nan if self.t_s is None else float(self.t_s),
-            x_m=float(x[_IX]), y_m=float(x[_IY]), z_m=float(x[_IZ]),
-            roll_rad=float(x[_IROLL]), pitch_rad=float(x[_IPITCH]), yaw_rad=float(x[_IYAW]),
-            speed_m_s=u * (1.0 - s), yaw_rate_rad_s=float(x[_IWZ]), wheel_speed_m_s=u, slip=s,
-            x_std_m=float(sd[_IX]), y_std_m=float(sd[_IY]), z_std_m=float(sd[_IZ]),
-            roll_std_rad=float(sd[_IROLL]), pitch_std_rad=float(sd[_IPITCH]), yaw_std_rad=float(sd[_IYAW]),
-            speed_std_m_s=math.sqrt(max(var_v, 0.0)), slip_std=float(sd[_IS]),
+            x_m=x[_IX], y_m=x[_IY], z_m=x[_IZ], roll_rad=x[_IROLL], pitch_rad=x[_IPITCH], yaw_rad=x[_IYAW],
+            speed_m_s=u * (1.0 - s), yaw_rate_rad_s=x[_IWZ], wheel_speed_m_s=u, slip=s,
+            x_std_m=sd[_IX], y_std_m=sd[_IY], z_std_m=sd[_IZ],
+            roll_std_rad=sd[_IROLL], pitch_std_rad=sd[_IPITCH], yaw_std_rad=sd[_IYAW],
+            speed_std_m_s=math.sqrt(max(var_v, 0.0)), slip_std=sd[_IS],
         )
 
     def T_world_body(self) -> np.ndarray:
         """(4, 4) body-to-world transform of the current estimate."""
-        x = self.ekf.x
-        return T_world_body_from_pose(float(x[_IX]), float(x[_IY]), float(x[_IZ]), float(x[_IROLL]),
-                                      float(x[_IPITCH]), float(x[_IYAW]))
+        x = self.ekf.x.tolist()
+        return T_world_body_from_pose(x[_IX], x[_IY], x[_IZ], x[_IROLL], x[_IPITCH], x[_IYAW])
 
     def wheel_contact_world(self, wheel: str | None = None) -> np.ndarray:
         """World (x, y, z) of a wheel's contact point (default: the vibration wheel's)."""
