@@ -4,7 +4,7 @@ A model file is one ``.npz`` archive written with ``allow_pickle=False``: an ent
 (a JSON text) and one entry per numpy array of the state. The header holds::
 
     {"format": "tortoise-model", "format_version": 1, "kind": "VibrationClassifier",
-     "library_version": "0.3.0", "state": {... the state, arrays replaced by {"__array__": "a0"} ...}}
+     "library_version": "0.1.0", "state": {... the state, arrays replaced by {"__array__": "a0"} ...}}
 
 so the parameters and every scalar are readable with any JSON tool, and the arrays with
 ``np.load(path, allow_pickle=False)``. Loading never unpickles anything: a file someone shared
