@@ -32,6 +32,7 @@ from replay.sim.world import TERRAIN_NAMES, World
 __all__ = ["Trajectory", "simulate_motion", "telemetry", "position_fixes", "PROFILE_STEP_M"]
 
 PROFILE_STEP_M = 0.005
+MOTION_WINDOW_M = 10.0  # path length per ground window when the world is built window by window
 
 
 @dataclass
@@ -84,15 +85,10 @@ def _wheel_xy(xs, ys, heading, px, py):
     return xs + c * px - s * py, ys + s * px + c * py
 
 
-def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m_s: float,
-                    rng: np.random.Generator, telemetry_hz: float = 25.0) -> Trajectory:
-    """Drive the world's path from s = 0 to s = ``length_m``; return the true state at ``telemetry_hz``."""
-    from replay.sim.path import make_path
-
+def _profiles(world: World, rover: RoverGeometry, path, ss) -> dict:
+    """Ground under the wheels of a body at arc lengths ``ss``: height, pitch, roll, slip law, contact classes."""
     n_cls = len(TERRAIN_NAMES)
-    path = world.path if world.path is not None else make_path("straight", length_m, None)
-    ss = np.arange(0.0, length_m + 0.2, PROFILE_STEP_M)  # arc length of the body origin
-    bx, by, bh, bk = path.at(ss)
+    bx, by, bh, _ = path.at(ss)
     pos = {name: rover.wheel_position(name) for name in rover.wheel_names}
     zc = {name: _contact_heights(world, bx, by, bh, p[0], p[1]) for name, p in pos.items()}
     front = [n for n, p in pos.items() if p[0] > 0]
@@ -102,26 +98,18 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
     mean = lambda names: np.mean([zc[n] for n in names], axis=0)  # noqa: E731
     wheelbase = np.mean([pos[n][0] for n in front]) - np.mean([pos[n][0] for n in rear])
     track = np.mean([pos[n][1] for n in left]) - np.mean([pos[n][1] for n in right])
-    z_prof = mean(rover.wheel_names)
-    pitch_prof = np.arctan((mean(front) - mean(rear)) / wheelbase)
-    roll_prof = np.arctan((mean(left) - mean(right)) / track)
-    slope_prof = np.degrees(pitch_prof)
-
+    pitch = np.arctan((mean(front) - mean(rear)) / wheelbase)
+    out = {"z": mean(rover.wheel_names), "pitch": pitch, "roll": np.arctan((mean(left) - mean(right)) / track)}
     # terrain per wheel and slip law averaged over the wheels
+    slope = np.degrees(pitch)
     s_prof = np.zeros_like(ss)
     sd_prof = np.zeros_like(ss)
     sds = np.array([SLIP_NOISE_SD[n] for n in TERRAIN_NAMES])
     for name, p in pos.items():
         cls = world.class_at(*_wheel_xy(bx, by, bh, p[0], p[1]))
-        s_prof += slip_mean(cls, slope_prof) / len(pos)
+        s_prof += slip_mean(cls, slope) / len(pos)
         sd_prof += sds[cls] / len(pos)
-    # spatially correlated noise (~0.3 m)
-    k = int(0.3 / PROFILE_STEP_M)
-    raw = rng.standard_normal(ss.size + 2 * k)
-    kern = np.hanning(2 * k + 1)
-    noise = np.convolve(raw, kern / np.sqrt((kern**2).sum()), mode="same")[k:-k]
-    s_prof = np.clip(s_prof + sd_prof * noise, 0.0, MAX_SLIP)
-
+    out["slip"], out["slip_sd"] = s_prof, sd_prof
     # vibration wheel contact patch: class fractions
     vw = pos[rover.vibration_wheel]
     frac = np.zeros((ss.size, n_cls))
@@ -131,7 +119,41 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
             c = world.class_at(*_wheel_xy(bx, by, bh, vw[0] + dx, vw[1] + dy))
             frac[np.arange(ss.size), c] += 1
             n_samp += 1
-    frac /= n_samp
+    out["frac"] = frac / n_samp
+    return out
+
+
+def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m_s: float,
+                    rng: np.random.Generator, telemetry_hz: float = 25.0) -> Trajectory:
+    """Drive the world's path from s = 0 to s = ``length_m``; return the true state at ``telemetry_hz``.
+
+    ``world``: a ``World``, or a ``WorldSpec`` whose ground under the wheels is then built in
+    windows of ``MOTION_WINDOW_M`` of path (memory bounded on any length)."""
+    from replay.sim.path import make_path
+
+    path = world.path if world.path is not None else make_path("straight", length_m, None)
+    ss = np.arange(0.0, length_m + 0.2, PROFILE_STEP_M)  # arc length of the body origin
+    if isinstance(world, World):
+        prof = _profiles(world, rover, path, ss)
+    else:  # a WorldSpec: the ground under the wheels, window by window (memory bounded on any length)
+        parts = []
+        for a in np.arange(0.0, ss[-1] + 1e-9, MOTION_WINDOW_M):
+            sel = ss[(ss >= a) & (ss < a + MOTION_WINDOW_M)]
+            if sel.size:
+                ground = world.build(world.strip_box(a - 1.0, a + MOTION_WINDOW_M + 1.0, 1.5))
+                parts.append(_profiles(ground, rover, path, sel))
+        prof = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    z_prof, pitch_prof, roll_prof = prof["z"], prof["pitch"], prof["roll"]
+    slope_prof = np.degrees(pitch_prof)
+    s_prof, sd_prof, frac = prof["slip"], prof["slip_sd"], prof["frac"]
+    pos = {name: rover.wheel_position(name) for name in rover.wheel_names}
+    vw = pos[rover.vibration_wheel]
+    # spatially correlated noise (~0.3 m)
+    k = int(0.3 / PROFILE_STEP_M)
+    raw = rng.standard_normal(ss.size + 2 * k)
+    kern = np.hanning(2 * k + 1)
+    noise = np.convolve(raw, kern / np.sqrt((kern**2).sum()), mode="same")[k:-k]
+    s_prof = np.clip(s_prof + sd_prof * noise, 0.0, MAX_SLIP)
 
     # speed controller and kinematics at the telemetry rate (x: arc length along the path)
     r = rover.wheel_radius_m

@@ -64,10 +64,11 @@ class PlannedPath:
         """Arc length S and signed lateral offset D of every cell of the grid ``ys_m`` x ``xs_m``.
 
         (rows, cols) float32 each. For a straight path these are just X and Y. Otherwise the
-        nodes of a lattice ``coarse`` cells apart are projected onto the nearest centre-line sample
-        (a KD-tree over samples 5 cm apart) and then onto that sample's tangent, and the cells in
-        between are interpolated bilinearly: with radii of 25 m or more, S and D are smooth to well
-        under a millimetre near the path and unique within the world's half-width.
+        nodes of a lattice ``coarse`` cells apart (anchored in world coordinates, so any two grids
+        over the same ground agree) are projected onto the nearest centre-line sample (a KD-tree
+        over samples 5 cm apart) and then onto that sample's tangent, and the cells in between are
+        interpolated bilinearly: with radii of 25 m or more, the point (S, D) maps back to within
+        ~1 mm per metre from the path, and S, D are unique within the world's half-width.
         """
         xs = np.asarray(xs_m, dtype=np.float32)
         ys = np.asarray(ys_m, dtype=np.float32)
@@ -78,11 +79,15 @@ class PlannedPath:
         k = max(int(round(0.05 / self.step_m)), 1)
         cx, cy, ch, cs = self.x_m[::k], self.y_m[::k], self.heading_rad[::k], self.s_m[::k]
         tree = cKDTree(np.column_stack([cx, cy]))
-        res_x = float(xs[1] - xs[0]) if xs.size > 1 else 1.0
-        res_y = float(ys[1] - ys[0]) if ys.size > 1 else 1.0
-        nxc, nyc = (xs.size - 1) // coarse + 2, (ys.size - 1) // coarse + 2
-        gx = float(xs[0]) + res_x * coarse * np.arange(nxc)
-        gy = float(ys[0]) + res_y * coarse * np.arange(nyc)
+        res = float(xs[1] - xs[0]) if xs.size > 1 else float(ys[1] - ys[0]) if ys.size > 1 else 1.0
+        # lattice nodes at multiples of coarse cells in world coordinates, so that two grids over
+        # the same ground interpolate the same nodes with the same weights
+        kx0 = int(round(float(xs[0]) / res))
+        ky0 = int(round(float(ys[0]) / res))
+        ox, oy = kx0 % coarse, ky0 % coarse  # cells from the lattice node before the first cell
+        nxc, nyc = (xs.size - 1 + ox) // coarse + 2, (ys.size - 1 + oy) // coarse + 2
+        gx = (kx0 - ox + coarse * np.arange(nxc)) * res
+        gy = (ky0 - oy + coarse * np.arange(nyc)) * res
         px = np.tile(gx, nyc)
         py = np.repeat(gy, nxc)
         _, i = tree.query(np.column_stack([px, py]))
@@ -90,9 +95,9 @@ class PlannedPath:
         c, s = np.cos(ch[i]), np.sin(ch[i])
         Sc = (cs[i] + dx * c + dy * s).reshape(nyc, nxc)
         Dc = (-dx * s + dy * c).reshape(nyc, nxc)
-        jc = np.arange(xs.size)
+        jc = np.arange(xs.size) + ox
         j0, wj = jc // coarse, ((jc % coarse) / coarse).astype(np.float32)[None, :]
-        ic = np.arange(ys.size)
+        ic = np.arange(ys.size) + oy
         i0, wi = ic // coarse, ((ic % coarse) / coarse).astype(np.float32)[:, None]
         out = []
         for G in (Sc.astype(np.float32), Dc.astype(np.float32)):

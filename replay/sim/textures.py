@@ -17,7 +17,7 @@ import functools
 import cv2
 import numpy as np
 
-__all__ = ["ALBEDO", "DetailTextures", "make_detail_textures", "material_library", "albedo_grid"]
+__all__ = ["ALBEDO", "DetailTextures", "make_detail_textures", "material_library", "albedo_grid", "albedo_window"]
 
 ALBEDO = {
     "sand": np.array([0.43, 0.40, 0.34], dtype=np.float32),
@@ -159,6 +159,30 @@ def albedo_grid(class_map: np.ndarray, resolution_m: float, rng: np.random.Gener
     hue = smooth_field(class_map.shape, resolution_m, 4.0, rng)
     amp_lum = np.array([0.05, 0.09, 0.12], dtype=np.float32)[class_map]
     amp_hue = np.array([0.015, 0.06, 0.04], dtype=np.float32)[class_map]
+    alb *= (1 + amp_lum * lum)[..., None]
+    alb[..., 0] *= 1 + amp_hue * hue
+    alb[..., 2] *= 1 - amp_hue * hue
+    return alb.astype(np.float32)
+
+
+def albedo_window(world, fields) -> np.ndarray:
+    """``albedo_grid`` for any window of a world, from location-addressed fields
+    (``replay.sim.fields.FieldSource``): windows over the same ground get the same albedo."""
+    from replay.sim.world import TERRAIN_NAMES
+
+    rows, cols = world.class_map.shape
+    res = world.resolution_m
+    c0 = int(round(world.origin_xy_m[0] / res))
+    r0 = int(round(world.origin_xy_m[1] / res))
+    xs = (c0 + np.arange(cols)) * res
+    ys = (r0 + np.arange(rows)) * res
+    cm = world.class_map
+    base = np.stack([ALBEDO[n] for n in TERRAIN_NAMES])
+    alb = base[cm]
+    lum = fields.smooth(1, xs, ys, 2.5)
+    hue = fields.smooth(2, xs, ys, 4.0)
+    amp_lum = np.array([0.05, 0.09, 0.12], dtype=np.float32)[cm]
+    amp_hue = np.array([0.015, 0.06, 0.04], dtype=np.float32)[cm]
     alb *= (1 + amp_lum * lum)[..., None]
     alb[..., 0] *= 1 + amp_hue * hue
     alb[..., 2] *= 1 - amp_hue * hue

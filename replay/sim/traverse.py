@@ -29,15 +29,20 @@ from replay.sim.motion import position_fixes, simulate_motion, telemetry
 from replay.sim.path import make_path
 from replay.sim.rangenoise import RangeNoise, corrupt_depth
 from replay.sim.render import Renderer, make_camera
-from replay.sim.textures import albedo_grid, material_library
+from replay.sim.fields import FieldSource
+from replay.sim.textures import albedo_window, material_library
 from replay.sim.vibration import VibrationSynth
-from replay.sim.world import TERRAIN_NAMES, make_world
+from replay.sim.world import TERRAIN_NAMES, World, WorldSpec
 
 __all__ = ["SIM_VERSION", "simulate_traverse", "SimulatedTraverse", "STREAMS", "STEREO_MODES"]
 
 SIM_VERSION = "1.1.0"
 STEREO_MODES = ("depth", "pair")
 STEREO_BASELINE_M = 0.09  # the paper's Videre stereo head
+WINDOW_M = 8.0
+"""Path length per rendering window: a traverse longer than this is rendered window by window (the
+world built for the stretch of path and the 21 m the camera sees beyond it, then dropped), so
+memory stays bounded on any length; a shorter one is built whole."""
 STREAMS = ("world", "albedo", "textures", "motion", "telemetry", "fixes", "vibration", "render", "range", "path")
 """Child streams of ``SeedSequence(seed)``, in spawn order. Never reorder (that would change every
 log); "textures" is reserved (the detail textures are a fixed material library); "path" draws the
@@ -52,8 +57,8 @@ def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibra
         raise ValueError(f"path (--path) must be one of {', '.join(PATH_KINDS)}; got {path!r}")
     if stereo not in STEREO_MODES:
         raise ValueError(f"stereo (--stereo) must be one of {', '.join(STEREO_MODES)}; got {stereo!r}")
-    if not (math.isfinite(float(length_m)) and 0.5 <= float(length_m) <= 100.0):
-        raise ValueError(f"length_m must be between 0.5 and 100 m; got {length_m}")
+    if not (math.isfinite(float(length_m)) and 0.5 <= float(length_m) <= 1000.0):
+        raise ValueError(f"length_m must be between 0.5 and 1000 m; got {length_m}")
     terrains = [t.strip() for t in (terrains.split(",") if isinstance(terrains, str) else terrains)]
     bad = [t for t in terrains if t not in TERRAIN_NAMES]
     if bad or not terrains:
@@ -109,7 +114,8 @@ class SimulatedTraverse:
                  path: str = "straight", camera="fixed", stereo: str = "depth", image_size=(640, 480),
                  frame_period_s: float = 2.0, speed_m_s: float = 0.03, vibration_fs_hz: float = 44100.0,
                  telemetry_hz: float = 25.0, cast_stride: int | None = None, block_s: float = 10.0,
-                 rover: RoverGeometry = TORTOISE, extra_provenance: dict | None = None):
+                 rover: RoverGeometry = TORTOISE, extra_provenance: dict | None = None,
+                 window_m: float = WINDOW_M):
         from agent.stereo import sgbm_params
 
         terrains, (width, height) = _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s,
@@ -129,11 +135,12 @@ class SimulatedTraverse:
 
         t0 = time.perf_counter()
         planned = make_path(path, float(length_m), rngs["path"])
-        world = make_world(float(length_m), terrains, rngs["world"], path=planned)
-        self.world = world
-        albedo = albedo_grid(world.class_map, world.resolution_m, rngs["albedo"])
-        textures = material_library()
-        irradiance = shade_world(world.height_m, world.normals(), world.resolution_m, light)
+        self.spec = spec = WorldSpec(float(length_m), terrains, rngs["world"], path=planned)
+        self._albedo_fields = FieldSource(int(rngs["albedo"].integers(2**62)), spec.res)
+        self.light = light
+        self.window_m = float(window_m)
+        self.windowed = float(length_m) > self.window_m
+        self.world = None if self.windowed else spec.build()
         self.response = response = camera_response(camera)
         cam = make_camera(width, height)
         if stereo == "pair":
@@ -144,11 +151,10 @@ class SimulatedTraverse:
         # the disparity search scales with the focal length (128 px at 640 px wide: down to 0.37 m)
         n_disp = int(max(16, 16 * round(128 * width / 640 / 16)))
         self.stereo_params = sgbm_params({"numDisparities": n_disp}) if stereo == "pair" else None
-        self._renderer = Renderer(world, albedo, irradiance, textures, light, cam, cast_stride=stride,
-                                  noise_seed=int(rngs["render"].integers(2**31)), response=response)
-        del albedo, irradiance
-        self.trajectory = traj = simulate_motion(world, rover, float(length_m), float(speed_m_s), rngs["motion"],
-                                                 telemetry_hz)
+        self._noise_seed = int(rngs["render"].integers(2**31))
+        self._renderer = None
+        self.trajectory = traj = simulate_motion(self.world if self.world is not None else spec, rover,
+                                                 float(length_m), float(speed_m_s), rngs["motion"], telemetry_hz)
         self._telemetry = telemetry(traj, len(rover.wheel_names), rngs["telemetry"])
         self._fixes = position_fixes(traj, rngs["fixes"])
         synth = VibrationSynth(vibration_fs_hz, traj, rngs["vibration"], rover.wheel_radius_m)
@@ -170,8 +176,9 @@ class SimulatedTraverse:
                 "image_size": [width, height], "frame_period_s": float(frame_period_s), "speed_m_s": float(speed_m_s),
                 "vibration_fs_hz": float(vibration_fs_hz), "telemetry_hz": float(telemetry_hz), "cast_stride": stride,
                 "block_s": float(block_s), "range_noise": range_params.to_dict(),
-                "world": {"resolution_m": world.resolution_m, "origin_xy_m": list(world.origin_xy_m),
-                          "shape": list(world.shape), "segments": [list(s) for s in world.segments]},
+                "world": {"resolution_m": spec.res, "origin_xy_m": [c * spec.res for c in spec.full_box()[:2]],
+                          "shape": list(spec.full_box()[:1:-1]), "segments": [list(s) for s in spec.segments],
+                          "window_m": self.window_m if self.windowed else None},
                 "vibration": {"mode_hz": [round(float(f), 3) for f in synth.mode_hz], "gain": synth.gain},
             },
             "summary": {"duration_s": duration, "n_frames": int(self.frame_times_s.size), "n_vibration_samples": n_vib,
@@ -187,7 +194,9 @@ class SimulatedTraverse:
     def _pass(self):
         rngs = self._streams()
         rngs["render"].integers(2**31)  # the renderer's noise seed, drawn once at construction
-        self._renderer.reset()
+        self._renderer = None
+        self._window = None
+        self._terrain = None
         synth = VibrationSynth(self.vibration_fs_hz, self.trajectory, rngs["vibration"], self.rover.wheel_radius_m)
         return rngs, synth
 
@@ -210,6 +219,7 @@ class SimulatedTraverse:
             t_f = float(t_f)
             ta = time.perf_counter()
             T = traj.T_world_body(t_f)
+            self._renderer_at(float(np.interp(t_f, traj.t_s, traj.s_m)))
             frame = self._renderer.render(T, rngs["render"], t_f)
             if self.stereo_mode == "pair":
                 second = self._renderer.render_right(T, rngs["render"]).colour_rgb
@@ -218,6 +228,49 @@ class SimulatedTraverse:
                                        self._low_texture)
             self.timings["render_s"] += time.perf_counter() - ta
             yield index, t_f, frame.colour_rgb, second, frame.labels, frame.depth_m
+
+    def _build_renderer(self, world: World) -> Renderer:
+        light = self.light
+        albedo = albedo_window(world, self._albedo_fields)
+        irradiance = shade_world(world.height_m, world.normals(), world.resolution_m, light)
+        return Renderer(world, albedo, irradiance, material_library(), light, self.camera, cast_stride=self.cast_stride,
+                        noise_seed=self._noise_seed, response=self.response)
+
+    def window_box(self, k: int):
+        """Cells (col0, row0, cols, rows) of rendering window ``k``: the body's path from k x window_m
+        to (k + 1) x window_m, 6 m behind it and 24 m beyond (the camera sees 20 m; the rest is
+        margin for cast shadows), within the whole world's bounding box."""
+        spec = self.spec
+        a, b = k * self.window_m, (k + 1) * self.window_m
+        c0, r0, cols, rows = spec.strip_box(max(a - 6.0, -spec.behind_m), min(b + 24.0, spec.length_m + spec.ahead_m))
+        fc0, fr0, fcols, frows = spec.full_box()
+        c1, r1 = min(c0 + cols, fc0 + fcols), min(r0 + rows, fr0 + frows)
+        c0, r0 = max(c0, fc0), max(r0, fr0)
+        return c0, r0, c1 - c0, r1 - r0
+
+    def _renderer_at(self, s_m: float) -> None:
+        """Make the renderer for the window holding the body at arc length ``s_m`` (the camera's
+        exposure state carries over from window to window)."""
+        if not self.windowed:
+            if self._renderer is None:
+                self._renderer = self._build_renderer(self.world)
+                self._window = 0
+            return
+        k = max(int(np.floor(s_m / self.window_m)), 0)
+        if self._window == k:
+            return
+        ta = time.perf_counter()
+        exposure = self._renderer.exposure if self._renderer is not None else None
+        self._renderer = None  # free the previous window first
+        world = self.spec.build(self.window_box(k))
+        self._renderer = self._build_renderer(world)
+        if exposure is not None:
+            self._renderer.exposure = exposure
+        self._window = k
+        self.timings["world_s"] += time.perf_counter() - ta
+        self.timings["render_s"] -= time.perf_counter() - ta  # counted as world building, not rendering
+        if self._terrain is not None:
+            self._terrain.add(world)
 
     # -- writing ------------------------------------------------------------------------------------
     def write(self, out_dir, *, overwrite: bool = False, progress: bool = False) -> Path:
@@ -243,7 +296,9 @@ class SimulatedTraverse:
                 np.column_stack([traj.roll_rad, traj.pitch_rad, traj.yaw_rad]), traj.speed_m_s, traj.slip,
                 traj.slope_deg, traj.terrain,
             )
-            w.write_terrain_map(world.class_map, world.height_m, world.origin_xy_m, world.resolution_m)
+            if world is not None:
+                w.write_terrain_map(world.class_map, world.height_m, world.origin_xy_m, world.resolution_m)
+            self._terrain = _TerrainAssembly(self.spec) if self.windowed else None
             tm["writing_s"] += time.perf_counter() - t1
 
             frames = self._frames(rngs)
@@ -277,6 +332,10 @@ class SimulatedTraverse:
                     if block is None and pending is None:
                         break
             t1 = time.perf_counter()
+            if self._terrain is not None:  # assembled from the rendering windows
+                tmap = self._terrain
+                w.write_terrain_map(tmap.class_map, tmap.height_m, tmap.origin_xy_m, self.spec.res)
+                self._terrain = None
         tm["writing_s"] += time.perf_counter() - t1  # manifest + atomic rename
         return out_dir
 
@@ -297,6 +356,7 @@ class SimulatedTraverse:
             raise ValueError(f"vibration_chunk_s must be positive; got {vibration_chunk_s}")
         fs = self.vibration_fs_hz
         rngs, synth = self._pass()
+        self._terrain = None
         tel, fixes = self._telemetry, self._fixes
 
         def telemetry_events():
@@ -372,9 +432,16 @@ class SimulatedTraverse:
 
     def terrain_map(self) -> dict:
         """The ground-truth class map and heightmap, as ``TraverseLog.terrain_map()`` returns them."""
-        w = self.world
-        return {"class_map": w.class_map.astype(np.uint8), "height_m": w.height_m.astype(np.float32),
-                "origin_xy_m": np.asarray(w.origin_xy_m, dtype=np.float64), "resolution_m": float(w.resolution_m)}
+        if not self.windowed:
+            w = self.world
+            return {"class_map": w.class_map.astype(np.uint8), "height_m": w.height_m.astype(np.float32),
+                    "origin_xy_m": np.asarray(w.origin_xy_m, dtype=np.float64), "resolution_m": float(w.resolution_m)}
+        # built window by window (the ground only), as the log's map is assembled from the windows
+        tmap = _TerrainAssembly(self.spec)
+        for k in range(int(np.floor(float(self.trajectory.s_m[-1]) / self.window_m)) + 1):
+            tmap.add(self.spec.build(self.window_box(k)))
+        return {"class_map": tmap.class_map, "height_m": tmap.height_m,
+                "origin_xy_m": np.asarray(tmap.origin_xy_m, dtype=np.float64), "resolution_m": float(self.spec.res)}
 
     @property
     def manifest(self) -> dict:
@@ -386,6 +453,25 @@ class SimulatedTraverse:
                              telemetry_hz=self.telemetry_hz, frame_period_s=self.frame_period_s,
                              provenance=self.provenance, n_vibration_samples=self.n_vibration_samples,
                              stereo=self.stereo_params)
+
+
+class _TerrainAssembly:
+    """The whole world's class map and heightmap (5 bytes a cell), filled from the rendering windows;
+    cells no window covered (corners of a curved path's bounding box) stay 255 / NaN."""
+
+    def __init__(self, spec: WorldSpec):
+        self.c0, self.r0, cols, rows = spec.full_box()
+        self.origin_xy_m = (self.c0 * spec.res, self.r0 * spec.res)
+        self.class_map = np.full((rows, cols), 255, np.uint8)
+        self.height_m = np.full((rows, cols), np.nan, np.float32)
+        self.res = spec.res
+
+    def add(self, world: World) -> None:
+        c = int(round(world.origin_xy_m[0] / self.res)) - self.c0
+        r = int(round(world.origin_xy_m[1] / self.res)) - self.r0
+        h, w = world.class_map.shape
+        self.class_map[r:r + h, c:c + w] = world.class_map
+        self.height_m[r:r + h, c:c + w] = world.height_m
 
 
 def simulate_traverse(

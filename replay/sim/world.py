@@ -19,9 +19,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from replay.sim.fields import fractal_field, smooth_field
 
-__all__ = ["TERRAIN_NAMES", "World", "make_world", "smoothstep"]
+__all__ = ["TERRAIN_NAMES", "World", "WorldSpec", "make_world", "smoothstep"]
 
 TERRAIN_NAMES = ("sand", "rock", "grass")
 """Class names in class-index order; every simulated log uses all three, so ids agree across logs."""
@@ -95,18 +94,177 @@ def _segments(length_m, class_ids, rng, x0_m):
     return [(float(edges[i]), float(edges[i + 1]), int(class_ids[i])) for i in range(n)]
 
 
-def _grid_around(path, length_m, behind_m, ahead_m, half_width_m, res):
-    """Origin and shape of the grid bounding the strip of ``half_width_m`` around a curved path."""
-    strip = (path.s_m >= -behind_m - 1e-9) & (path.s_m <= length_m + ahead_m + 1e-9)
+def _cell_box_around(path, s_lo, s_hi, half_width_m, res):
+    """(col0, row0, cols, rows) in cells of ``res`` (cell k centred at k * res): the world-axis
+    bounding box of the strip of ``half_width_m`` around the path between arc lengths s_lo, s_hi."""
+    strip = (path.s_m >= s_lo - 1e-9) & (path.s_m <= s_hi + 1e-9)
     ex, ey = [], []
     for d in (-half_width_m, half_width_m):
         px, py = path.to_world(path.s_m[strip], np.full(int(strip.sum()), d))
         ex += [px.min(), px.max()]
         ey += [py.min(), py.max()]
-    x0, y0 = float(np.floor(min(ex) / res) * res), float(np.floor(min(ey) / res) * res)
-    cols = int(np.ceil((max(ex) - x0) / res)) + 1
-    rows = int(np.ceil((max(ey) - y0) / res)) + 1
-    return x0, y0, rows, cols
+    c0, r0 = int(np.floor(min(ex) / res + 1e-6)), int(np.floor(min(ey) / res + 1e-6))
+    c1, r1 = int(np.ceil(max(ex) / res - 1e-6)), int(np.ceil(max(ey) / res - 1e-6))
+    return c0, r0, c1 - c0 + 1, r1 - r0 + 1
+
+
+_DUNE_SCALES, _DUNE_WEIGHTS = (3.0, 7.0, 15.0), (0.4, 0.8, 1.0)
+_DUNE_P99 = {}
+
+
+def _dune_gradient_p99(res: float) -> float:
+    """99th percentile of the dune field's gradient (per m), measured once on a fixed reference."""
+    if res not in _DUNE_P99:
+        from replay.sim.fields import FieldSource
+
+        xs = np.arange(0, 3000) * res
+        ys = np.arange(0, 1200) * res
+        base = FieldSource(2008, res).fractal(1, xs, ys, _DUNE_SCALES, _DUNE_WEIGHTS)
+        gy, gx = np.gradient(base, res)
+        _DUNE_P99[res] = float(np.percentile(np.hypot(gx, gy)[::7, ::7], 99))
+    return _DUNE_P99[res]
+
+
+class WorldSpec:
+    """Everything that defines a world, from which any window of it can be built on demand.
+
+    All randomness is drawn here (segments, a seed for the location-addressed fields, the
+    ripple direction); ``build(box)`` then makes the cells of any box of the world, and cells
+    common to two boxes get the same values (to float rounding), so a traverse can be rendered
+    window by window with memory bounded on any length. ``build()`` makes the whole world.
+    """
+
+    HALO_M = 3.0  # the farthest any cell's value depends on others: cast shadows (3 m), rock ramps (< 2 m)
+
+    def __init__(self, length_m, terrains, rng, *, resolution_m=0.02, ahead_m=20.0, behind_m=3.0, half_width_m=11.5,
+                 wheel_x_m=0.30, track_y_m=-0.25, max_path_slope_deg=15.0, rock_ramp_slope_deg=22.0, path=None):
+        from replay.sim.fields import FieldSource
+        from replay.sim.path import make_path
+
+        bad = [t for t in terrains if t not in TERRAIN_NAMES]
+        if bad or not terrains:
+            raise ValueError(f"make_world: terrains must be names from {TERRAIN_NAMES}; got {list(terrains)}")
+        self.length_m = float(length_m)
+        self.class_ids = [TERRAIN_NAMES.index(t) for t in terrains]
+        self.present = sorted(set(self.class_ids))
+        self.res = float(resolution_m)
+        self.ahead_m, self.behind_m, self.half_width_m = float(ahead_m), float(behind_m), float(half_width_m)
+        self.track_y_m = float(track_y_m)
+        self.max_path_slope_deg = float(max_path_slope_deg)
+        self.rock_ramp_slope_deg = float(rock_ramp_slope_deg)
+        self.path = path if path is not None else make_path("straight", length_m, None, behind_m=behind_m, ahead_m=ahead_m)
+        self.segments = _segments(length_m, self.class_ids, rng, wheel_x_m)
+        self.fields = FieldSource(int(rng.integers(2**62)), self.res)
+        self.theta = float(rng.uniform(0, np.pi))
+        self._z0 = None
+
+    def full_box(self):
+        """(col0, row0, cols, rows) of the whole world: 3 m behind, 20 m ahead, 11.5 m to each side."""
+        res = self.res
+        if self.path.is_straight:  # (the original layout, cell for cell)
+            cols = int(np.ceil((self.length_m + self.behind_m + self.ahead_m) / res)) + 1
+            rows = int(np.ceil(2 * self.half_width_m / res)) + 1
+            return int(round(-self.behind_m / res)), int(round(-self.half_width_m / res)), cols, rows
+        return _cell_box_around(self.path, -self.behind_m, self.length_m + self.ahead_m, self.half_width_m, res)
+
+    def strip_box(self, s_lo_m, s_hi_m, half_width_m=None):
+        """(col0, row0, cols, rows) bounding the strip around the path between two arc lengths."""
+        return _cell_box_around(self.path, s_lo_m, s_hi_m, self.half_width_m if half_width_m is None else half_width_m,
+                                self.res)
+
+    @property
+    def z0(self) -> float:
+        """Raw height at the world origin (subtracted everywhere, so the path starts at z = 0)."""
+        if self._z0 is None:
+            n = int(round(1.0 / self.res))
+            h, _ = self._cells(-n, -n, 2 * n + 1, 2 * n + 1, halo=True)
+            self._z0 = float(h[n, n])
+        return self._z0
+
+    def build(self, box=None) -> World:
+        """The world's cells in ``box`` (col0, row0, cols, rows), or all of it; a window is built with a
+        halo of ``HALO_M`` (cropped), so it agrees with the whole world's cells."""
+        if box is None:
+            c0, r0, cols, rows = self.full_box()
+            h, cm = self._cells(c0, r0, cols, rows, halo=False)
+        else:
+            c0, r0, cols, rows = box
+            h, cm = self._cells(c0, r0, cols, rows, halo=True)
+        h -= np.float32(self.z0)
+        return World(height_m=h, class_map=cm, origin_xy_m=(c0 * self.res, r0 * self.res), resolution_m=self.res,
+                     segments=self.segments, path=self.path)
+
+    def _cells(self, c0, r0, cols, rows, halo: bool):
+        """Raw heights and classes of a box of cells (computed with a halo when asked, then cropped)."""
+        res = self.res
+        k = int(np.ceil(self.HALO_M / res)) if halo else 0
+        c0h, r0h, colsh, rowsh = c0 - k, r0 - k, cols + 2 * k, rows + 2 * k
+        xs = (c0h + np.arange(colsh)) * res
+        ys = (r0h + np.arange(rowsh)) * res
+        h, cm = self._raw(xs, ys)
+        return np.ascontiguousarray(h[k:k + rows, k:k + cols]), np.ascontiguousarray(cm[k:k + rows, k:k + cols])
+
+    def _raw(self, xs, ys):
+        res, F, track_y_m = self.res, self.fields, self.track_y_m
+        rows, cols = ys.size, xs.size
+        X = xs.astype(np.float32)[None, :]
+        Y = ys.astype(np.float32)[:, None]
+        # path coordinates of every cell: S along the path, D to its left (= X and Y on a straight path)
+        S, D = self.path.path_coordinates(xs.astype(np.float32), ys.astype(np.float32))
+
+        # --- terrain classes: arg-max of smooth potentials, with a bonus along the path
+        # the path bonus is domain-warped (by up to ~1 m) so that boundaries wander naturally
+        warp_x = 0.7 * F.smooth(1, xs, ys, 2.5) * smoothstep((np.abs(D - track_y_m) - 0.3) / 1.5)
+        warp_y = 0.8 * F.smooth(2, xs, ys, 3.0)
+        near_path = np.exp(-((D - track_y_m + warp_y) / 2.0) ** 2).astype(np.float32)
+        XW = S + warp_x  # wheel track itself (|d - track| < 0.3 m) is not warped along the path
+        potentials = np.full((len(TERRAIN_NAMES), rows, cols), -np.inf, dtype=np.float32)
+        for c in self.present:
+            pot = F.fractal(10 + c, xs, ys, (0.6, 1.5, 4.0, 9.0), (0.25, 0.45, 0.7, 1.0))
+            if c == SAND:
+                pot += 0.6  # beach: sand is the background
+            along = np.zeros((rows, cols), dtype=np.float32)
+            for xa, xb, cid in self.segments:
+                if cid == c:
+                    edge = 0.25
+                    along = np.maximum(along, smoothstep((XW - xa) / edge + 0.5) * smoothstep((xb - XW) / edge + 0.5))
+            potentials[c] = pot + 3.5 * along * near_path
+        del warp_x, warp_y, XW
+        class_map = np.argmax(potentials, axis=0).astype(np.uint8)
+        del potentials
+
+        # --- heights: dunes (base), then terrain layers
+        base = F.fractal(20, xs, ys, _DUNE_SCALES, _DUNE_WEIGHTS)
+        height = base * np.float32(np.tan(np.radians(self.max_path_slope_deg)) / _dune_gradient_p99(res))
+        del base
+        # sand ripples (~12 cm wavelength, a few mm) with a wandering phase
+        theta = self.theta
+        phase = 2.5 * F.smooth(3, xs, ys, 1.0)
+        ripple = 0.0015 * np.sin(2 * np.pi * (X * np.cos(theta) + Y * np.sin(theta)) / 0.12 + phase)
+        height += ripple.astype(np.float32) * (class_map == SAND)
+        del ripple, phase
+
+        dist_path = np.abs(D - track_y_m)  # off-path faces are steep, on-path ramps climbable
+        del S, D
+        if ROCK in self.present:
+            mask = class_map == ROCK
+            d_in = ndimage.distance_transform_edt(mask).astype(np.float32) * res
+            h_out = 0.22 + 0.3 * (0.5 + 0.5 * np.tanh(F.smooth(4, xs, ys, 4.0)))
+            w_on = 1.5 * h_out / np.tan(np.radians(self.rock_ramp_slope_deg))
+            w_off = 0.12 + 0.0 * h_out
+            blend = smoothstep((dist_path - 0.8) / 1.2)
+            w = w_on * (1 - blend) + w_off * blend
+            rough = 0.025 * F.fractal(30, xs, ys, (0.08, 0.3, 1.0), (0.5, 1.0, 0.6))
+            height += (h_out * smoothstep(d_in / w) + rough * smoothstep(d_in / 0.1)).astype(np.float32)
+            del d_in, h_out, w_on, w, rough, mask
+        if GRASS in self.present:
+            mask = class_map == GRASS
+            d_in = ndimage.distance_transform_edt(mask).astype(np.float32) * res
+            h_pile = 0.06 + 0.06 * (0.5 + 0.5 * np.tanh(F.smooth(5, xs, ys, 2.0)))
+            bumps = 0.02 * F.fractal(40, xs, ys, (0.06, 0.15, 0.4), (0.6, 1.0, 0.5))
+            height += (h_pile * smoothstep(d_in / 0.3) + bumps * smoothstep(d_in / 0.1)).astype(np.float32)
+            del d_in, h_pile, bumps, mask
+        return ndimage.gaussian_filter(height, 0.7).astype(np.float32), class_map
 
 
 def make_world(
@@ -133,87 +291,7 @@ def make_world(
     ``terrains``: terrain names in the order the path crosses them (2-3 of TERRAIN_NAMES).
     The vibration wheel (at body x=``wheel_x_m``, y=``track_y_m``) crosses each in turn.
     """
-    from replay.sim.path import make_path
-
-    bad = [t for t in terrains if t not in TERRAIN_NAMES]
-    if bad or not terrains:
-        raise ValueError(f"make_world: terrains must be names from {TERRAIN_NAMES}; got {list(terrains)}")
-    class_ids = [TERRAIN_NAMES.index(t) for t in terrains]
-    present = sorted(set(class_ids))
-    res = resolution_m
-    if path is None:
-        path = make_path("straight", length_m, None, behind_m=behind_m, ahead_m=ahead_m)
-    if path.is_straight:  # (the original layout, cell for cell)
-        x0, y0 = -behind_m, -half_width_m
-        cols = int(np.ceil((length_m + behind_m + ahead_m) / res)) + 1
-        rows = int(np.ceil(2 * half_width_m / res)) + 1
-    else:
-        x0, y0, rows, cols = _grid_around(path, length_m, behind_m, ahead_m, half_width_m, res)
-    xs = (x0 + res * np.arange(cols)).astype(np.float32)
-    ys = (y0 + res * np.arange(rows)).astype(np.float32)
-    X = xs[None, :]
-    Y = ys[:, None]
-    # path coordinates of every cell: S along the path, D to its left (= X and Y on a straight path)
-    S, D = path.path_coordinates(xs, ys)
-
-    segments = _segments(length_m, class_ids, rng, wheel_x_m)
-
-    # --- terrain classes: arg-max of smooth potentials, with a bonus along the path
-    # the path bonus is domain-warped (by up to ~1 m) so that boundaries wander naturally
-    warp_x = 0.7 * smooth_field((rows, cols), res, 2.5, rng) * smoothstep((np.abs(D - track_y_m) - 0.3) / 1.5)
-    warp_y = 0.8 * smooth_field((rows, cols), res, 3.0, rng)
-    near_path = np.exp(-((D - track_y_m + warp_y) / 2.0) ** 2).astype(np.float32)
-    XW = S + warp_x  # wheel track itself (|d - track| < 0.3 m) is not warped along the path
-    potentials = np.full((len(TERRAIN_NAMES), rows, cols), -np.inf, dtype=np.float32)
-    for c in present:
-        pot = fractal_field((rows, cols), res, (0.6, 1.5, 4.0, 9.0), (0.25, 0.45, 0.7, 1.0), rng)
-        if c == SAND:
-            pot += 0.6  # beach: sand is the background
-        along = np.zeros((rows, cols), dtype=np.float32)
-        for xa, xb, cid in segments:
-            if cid == c:
-                edge = 0.25
-                along = np.maximum(along, smoothstep((XW - xa) / edge + 0.5) * smoothstep((xb - XW) / edge + 0.5))
-        potentials[c] = pot + 3.5 * along * near_path
-    del warp_x, warp_y, XW
-    class_map = np.argmax(potentials, axis=0).astype(np.uint8)
-    del potentials
-
-    # --- heights: dunes (base), then terrain layers
-    base = fractal_field((rows, cols), res, (3.0, 7.0, 15.0), (0.4, 0.8, 1.0), rng)
-    gy, gx = np.gradient(base, res)
-    p99 = float(np.percentile(np.hypot(gx, gy)[::7, ::7], 99))
-    height = base * np.float32(np.tan(np.radians(max_path_slope_deg)) / max(p99, 1e-9))
-    del gx, gy, base
-    # sand ripples (~12 cm wavelength, a few mm) with a wandering phase
-    theta = rng.uniform(0, np.pi)
-    phase = 2.5 * smooth_field((rows, cols), res, 1.0, rng)
-    ripple = 0.0015 * np.sin(2 * np.pi * (X * np.cos(theta) + Y * np.sin(theta)) / 0.12 + phase)
-    height += ripple.astype(np.float32) * (class_map == SAND)
-    del ripple, phase
-
-    dist_path = np.abs(D - track_y_m)  # off-path faces are steep, on-path ramps climbable
-    del S, D
-    if ROCK in present:
-        mask = class_map == ROCK
-        d_in = ndimage.distance_transform_edt(mask).astype(np.float32) * res
-        h_out = 0.22 + 0.3 * (0.5 + 0.5 * np.tanh(smooth_field((rows, cols), res, 4.0, rng)))
-        w_on = 1.5 * h_out / np.tan(np.radians(rock_ramp_slope_deg))
-        w_off = 0.12 + 0.0 * h_out
-        blend = smoothstep((dist_path - 0.8) / 1.2)
-        w = w_on * (1 - blend) + w_off * blend
-        rough = 0.025 * fractal_field((rows, cols), res, (0.08, 0.3, 1.0), (0.5, 1.0, 0.6), rng)
-        height += (h_out * smoothstep(d_in / w) + rough * smoothstep(d_in / 0.1)).astype(np.float32)
-        del d_in, h_out, w_on, w, rough, mask
-    if GRASS in present:
-        mask = class_map == GRASS
-        d_in = ndimage.distance_transform_edt(mask).astype(np.float32) * res
-        h_pile = 0.06 + 0.06 * (0.5 + 0.5 * np.tanh(smooth_field((rows, cols), res, 2.0, rng)))
-        bumps = 0.02 * fractal_field((rows, cols), res, (0.06, 0.15, 0.4), (0.6, 1.0, 0.5), rng)
-        height += (h_pile * smoothstep(d_in / 0.3) + bumps * smoothstep(d_in / 0.1)).astype(np.float32)
-        del d_in, h_pile, bumps, mask
-    height = ndimage.gaussian_filter(height, 0.7).astype(np.float32)
-    # put the start of the path at z = 0
-    height -= np.float32(height[int(round(-y0 / res)), int(round(-x0 / res))])
-    return World(height_m=height, class_map=class_map, origin_xy_m=(float(x0), float(y0)), resolution_m=res,
-                 segments=segments, path=path)
+    return WorldSpec(length_m, terrains, rng, resolution_m=resolution_m, ahead_m=ahead_m, behind_m=behind_m,
+                     half_width_m=half_width_m, wheel_x_m=wheel_x_m, track_y_m=track_y_m,
+                     max_path_slope_deg=max_path_slope_deg, rock_ramp_slope_deg=rock_ramp_slope_deg,
+                     path=path).build()

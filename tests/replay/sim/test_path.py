@@ -51,7 +51,7 @@ def test_path_coordinates_invert_to_world():
     r, c = rng.integers(0, ys.size, 500), rng.integers(0, xs.size, 500)
     near = np.abs(D[r, c]) < 3.0
     wx, wy = p.to_world(S[r, c][near], D[r, c][near])
-    assert np.max(np.hypot(wx - xs[c][near], wy - ys[r][near])) < 0.002
+    assert np.max(np.hypot(wx - xs[c][near], wy - ys[r][near])) < 0.004
 
 
 def test_curved_world_and_motion_agree():

@@ -63,3 +63,25 @@ def test_bad_chunk_length():
     sim = SimulatedTraverse(seed=1, **dict(TINY, length_m=0.5))
     with pytest.raises(ValueError, match="vibration_chunk_s must be positive"):
         next(sim.events(vibration_chunk_s=0))
+
+
+def test_window_by_window_rendering_matches_the_whole_world():
+    """A long traverse is rendered in windows of the world (memory bounded on any length); the
+    frames and the terrain map agree with rendering the world built whole."""
+    from agent.events import StereoFrame
+
+    kw = dict(TINY, length_m=1.5, path="curved", camera="auto", seed=3)
+    whole, windows = SimulatedTraverse(**kw), SimulatedTraverse(window_m=0.4, **kw)
+    assert windows.windowed and not whole.windowed
+    fa = [e for e in whole.events() if isinstance(e, StereoFrame)]
+    fb = [e for e in windows.events() if isinstance(e, StereoFrame)]
+    assert len(fa) == len(fb) > 3
+    for a, b in zip(fa, fb):
+        diff = np.abs(a.colour_rgb.astype(int) - b.colour_rgb.astype(int))
+        assert np.mean(diff > 2) < 0.01  # a few grazing rays march differently without a warm start
+    ta, tb = whole.terrain_map(), windows.terrain_map()
+    assert ta["class_map"].shape == tb["class_map"].shape
+    assert np.mean(ta["class_map"] == tb["class_map"]) > 0.999
+    gt_a, gt_b = whole.ground_truth(), windows.ground_truth()
+    np.testing.assert_allclose(gt_a["z_m"], gt_b["z_m"], atol=1e-4)
+    assert np.array_equal(gt_a["terrain"], gt_b["terrain"])
