@@ -36,13 +36,14 @@ VIBRATION_PRESETS = {
         "options": {**_VIBRATION_COMMON, "window_s": 1.0, "hop_s": None},
     },
     "imu-100hz": {
-        "summary": "a ~100 Hz IMU (6 axes): 5 s windows every 1 s, all bins up to Nyquist, poly-2 SVM",
+        "summary": "a ~100 Hz IMU (6 axes): 5 s windows every 1 s, all bins up to Nyquist, poly-2 SVM "
+                   "(BorealTC: 0.93 of new runs' windows right, 90 % interval 0.90-0.97)",
         "validated": "BorealTC, repeated run-grouped CV (docs/vibration.md)",
         "options": {**_VIBRATION_COMMON, "window_s": 5.0, "hop_s": 1.0},
     },
     "imu-100hz-wheel-currents": {
         "summary": "imu-100hz plus the per-window means of companion files (BorealTC pro_NN.csv: wheel "
-                   "currents and velocities) as features",
+                   "currents and velocities) as features (BorealTC: 0.922 against 0.931 without; not the default)",
         "validated": "BorealTC, repeated run-grouped CV (docs/vibration.md)",
         "options": {**_VIBRATION_COMMON, "window_s": 5.0, "hop_s": 1.0, "companions": "features"},
     },
