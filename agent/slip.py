@@ -212,8 +212,10 @@ def slope_ahead(depth_m, camera, pitch_rad: float, roll_rad: float, ahead_m: flo
 class SlipPrediction:
     """Predicted slip for n queries: mean and std of the slip ratio, risk, class probabilities.
 
-    ``risk`` holds "low" / "medium" / "high" (Table III rule on the most probable terrain that
-    has a curve) or "unknown" (no curve yet, or NaN slope); ``proba`` (n, 3) is P(low, medium,
+    ``risk`` holds "low" / "medium" / "high" (the most probable terrain with a curve: Table III's
+    slope rule, or its mean slip against the shifted slip thresholds where that is higher, which
+    happens only beyond the slopes its curve has seen) or "unknown" (no curve yet, or NaN
+    slope); ``proba`` (n, 3) is P(low, medium,
     high) mixed over the terrain distribution; ``p_high`` its last column; ``terrain`` the
     terrain whose thresholds gave ``risk``.
     """
@@ -355,7 +357,10 @@ class SlipPredictor:
             m2 += W[:, j] * (sk**2 + mk**2)
             pr += W[:, j, None] * risk_proba(mk, sk, th)
             sel = best == j
-            cls_best[sel] = risk_class(x[sel], th)
+            # Table III's slope rule, or the slip rule where the curve is extended beyond the
+            # slopes seen (the two agree inside them on a rising curve): the higher risk wins
+            by_slip = np.searchsorted(np.asarray(th.slip), mk[sel], side="right")
+            cls_best[sel] = np.where(np.isfinite(x[sel]), np.maximum(risk_class(x[sel], th), by_slip), -1)
             which[sel & ok] = name
         mean[ok] = m1[ok]
         std[ok] = np.sqrt(np.maximum(m2[ok] - m1[ok] ** 2, 0.0))

@@ -32,9 +32,13 @@ and ``w`` fitted by least squares. Choices made here, and why:
   again by cross-validation on the window when the number of samples learned reaches
   ``min_samples``, then doubles (``2 min_samples``, ``4 min_samples``, ...), and every ``window``
   samples once the window is full.
-- **Beyond the slopes seen** the prediction is held at the nearest edge of the seen range (slip
-  grows with slope, so steeper ground is never predicted to slip *less* than the steepest seen);
-  ``slope_range_deg_`` says what that range is.
+- **Beyond the slopes seen.** Below the smallest slope seen the prediction holds the edge
+  value. Above the largest it continues along the curve's gradient at that edge (or flat if the
+  gradient is negative: slip grows with slope, so steeper ground is never predicted to slip
+  *less* than the steepest seen), and its variance grows with the gradient's posterior variance
+  times the distance squared: a rover meeting a steeper slope than it has ever climbed gets a
+  rising slip and a widening band, not the last value with false confidence.
+  ``slope_range_deg_`` says what the seen range is.
 
 Model state (``get_state``/``from_state``) is plain JSON-able values plus numpy arrays: no pickle.
 """
@@ -375,22 +379,35 @@ class SlipCurve:
     def predict(self, slope_deg, return_std: bool = False):
         """Mean slip at ``slope_deg`` (and the predictive standard deviation if ``return_std``).
 
-        Slopes outside the seen range are clipped to it (see the module docstring).
+        Below the smallest slope seen the curve holds its edge value; above the largest it is
+        extended along its gradient there, never downwards (see the module docstring).
         """
         self._check_fitted()
         x = np.asarray(slope_deg, dtype=np.float64)
         shape = x.shape
         lo, hi = self.slope_range_deg_
-        xc = np.clip(x.ravel(), lo, hi)
+        xr = x.ravel()
+        xc = np.clip(xr, lo, hi)
         m, S, _, beta = self._solve()
         Phi = gaussian_design(xc, self.centres_deg_, self.sigma_deg_)
-        mean = (Phi @ m).reshape(shape)
-        mean = np.where(np.isnan(x), np.nan, mean)
+        mean = Phi @ m
+        d = np.where(xr > hi, xr - hi, 0.0)
+        beyond = d > 0
+        if beyond.any():
+            phi_hi = gaussian_design([hi], self.centres_deg_, self.sigma_deg_)[0]
+            dphi = np.zeros_like(phi_hi)
+            dphi[1:] = -(hi - self.centres_deg_) / self.sigma_deg_**2 * phi_hi[1:]
+            grad = float(dphi @ m)
+            mean = mean + max(grad, 0.0) * d
+        mean = np.where(np.isnan(xr), np.nan, mean).reshape(shape)
         if not return_std:
             return mean
         var = 1.0 / beta + np.einsum("ij,jk,ik->i", Phi, S, Phi)
-        std = np.sqrt(np.maximum(var, 0.0)).reshape(shape)
-        return mean, np.where(np.isnan(x), np.nan, std)
+        if beyond.any():
+            # var(f(hi) + g d) with the gradient g as uncertain as the posterior says
+            var = var + 2.0 * d * float(phi_hi @ S @ dphi) + d**2 * float(dphi @ S @ dphi)
+        std = np.sqrt(np.maximum(var, 0.0))
+        return mean, np.where(np.isnan(xr), np.nan, std).reshape(shape)
 
     def score(self, slope_deg, slip) -> float:
         """Coefficient of determination R^2 of the mean prediction (scikit-learn's regressor score)."""

@@ -100,10 +100,19 @@ def test_bounded_window_forgets_old_ground():
     assert np.allclose(win.PP_, Phi.T @ Phi) and np.allclose(win.Pt_, Phi.T @ np.array(win.t_window_))
 
 
-def test_beyond_seen_range_holds_the_edge_value():
-    x, t = samples(200, 9, hi=15.0)
+def test_beyond_seen_range_extends_upwards_with_growing_doubt():
+    x, t = samples(200, 9, law=lambda x: 0.03 + 0.052 * x, noise=0.03, hi=8.0)
     c = SlipCurve().fit(x, t)
-    assert c.predict(np.array([30.0]))[0] == pytest.approx(c.predict(np.array([x.max()]))[0])
+    lo, hi = c.slope_range_deg_
+    m, s = c.predict(np.array([lo - 3.0, lo, hi, hi + 2.0, hi + 4.0]), return_std=True)
+    assert m[0] == pytest.approx(m[1])  # downhill of the data: held
+    assert m[3] == pytest.approx(0.03 + 0.052 * (hi + 2.0), abs=0.05)  # uphill: along the gradient
+    assert m[4] > m[3] > m[2] and s[4] > s[3] > s[2]
+    # a curve that falls at its steep end is held there, never predicted to slip less
+    xd, td = samples(200, 10, law=lambda x: 0.3 - 0.01 * x, noise=0.01, hi=8.0)
+    cd = SlipCurve().fit(xd, td)
+    edge = cd.predict(np.array([cd.slope_range_deg_[1]]))[0]
+    assert cd.predict(np.array([20.0]))[0] == pytest.approx(edge)
     assert np.isnan(c.predict(np.array([np.nan]))[0])
 
 
