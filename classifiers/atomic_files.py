@@ -24,7 +24,7 @@ import shutil
 from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_dir", "current_umask", "recover", "replace_if_only", "temporary_sibling"]
+__all__ = ["atomic_path", "atomic_dir", "current_umask", "recover", "replace_if_only", "set_aside", "temporary_sibling"]
 
 _PARTIAL = ".partial"
 _OLD = ".old"
@@ -112,6 +112,13 @@ def _remove(entry: Path) -> None:
         shutil.rmtree(entry, ignore_errors=True)
     else:
         entry.unlink(missing_ok=True)
+
+
+def set_aside(path) -> list[Path]:
+    """Folders that interrupted replaces of ``path`` set aside (``.NAME.PID.old``), for a reader to
+    point at when ``path`` itself is missing."""
+    path = Path(path)
+    return sorted(entry for kind, _, entry in _leftovers(path) if kind == "old")
 
 
 def recover(path) -> str | None:

@@ -21,6 +21,7 @@ import numpy as np
 import soundfile as sf
 
 from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Tilt, VibrationChunk, WheelEncoders
+from classifiers.atomic_files import set_aside
 from replay.log.manifest import LogFormatError, path_inside_log, read_manifest
 from replay.log.png import imread_quietly, png_info
 from replay.log.writer import (
@@ -158,6 +159,12 @@ class TraverseLog:
     def __init__(self, path):
         self.path = Path(path)
         if not self.path.is_dir():
+            aside = set_aside(self.path) if not self.path.exists() else []
+            if aside:
+                raise LogFormatError(
+                    f"{self.path}: missing; an interrupted replace left the previous log at {aside[-1]} "
+                    "(the next command that writes this log puts it back, or rename it yourself)"
+                )
             raise LogFormatError(f"{self.path}: not a traverse log folder (no such directory)")
         self.manifest, self.rover, self.camera = read_manifest(self.path)
         self.terrain_names = list(self.manifest["terrain_names"])

@@ -104,3 +104,4 @@ def test_outputs_get_the_usual_permissions(tmp_path):
     assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o644
     assert (tmp_path / "d").stat().st_mode & 0o777 == 0o755
     assert temporary_sibling(tmp_path / "f.txt", ".txt").name.startswith(".f.txt.")
+

@@ -289,3 +289,22 @@ def test_writer_refuses_bad_stereo_parameters_before_writing_anything(tmp_path):
                        stereo={"numDisparities": 20}):
             pass
     assert list(tmp_path.iterdir()) == []  # neither the log nor a partial folder
+
+
+def test_a_reader_points_at_a_log_an_interrupted_replace_set_aside(tmp_path):
+    import subprocess
+    import sys
+
+    from replay.log.corrupt import write_base_log
+    from replay.log.writer import check_destination
+
+    log = write_base_log(tmp_path / "log")
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    aside = tmp_path / f".log.{p.pid}.old"
+    os.replace(log, aside)  # as if killed between the two renames of a replace
+    with pytest.raises(LogFormatError, match=r"an interrupted replace left the previous log at .*\.log\.\d+\.old"):
+        TraverseLog.open(log)
+    with pytest.raises(FileExistsError, match="already exists"):  # the next write puts it back first
+        check_destination(log, overwrite=False)
+    assert TraverseLog.open(log).frames and not aside.exists()
