@@ -18,6 +18,8 @@ __all__ = ["terrain_colours", "plot_roc", "plot_threshold_sweep", "plot_adaptati
 
 _NAMED = {"sand": "#1f5fbf", "rock": "#c0392b", "grass": "#2e8b3a", "beach_grass": "#2e8b3a",
           "soil": "#8c6d46", "bedrock": "#7f7f7f", "big_rock": "#4b2e83"}
+# fixed margins instead of tight_layout, which took a third of a report's time
+_MARGINS = dict(left=0.13, right=0.97, bottom=0.12, top=0.92)
 _OTHERS = ["#ff7f0e", "#17becf", "#bcbd22", "#e377c2", "#8c564b", "#9467bd"]
 
 
@@ -53,6 +55,7 @@ def plot_roc(curves: dict, terrain_names, path, title: str) -> Path:
     plt = _plt()
     colours = terrain_colours(terrain_names)
     fig, ax = plt.subplots(figsize=(5.0, 4.2), dpi=110)
+    fig.subplots_adjust(**_MARGINS)
     for name, c in curves.items():
         ax.plot(c.fp_pct, c.tp_pct, color=colours[name], lw=1.6, drawstyle="steps-post",
                 label=f"{name} (n = {c.n_positive}; end {c.end_tp_pct:.0f} % TP at {c.end_fp_pct:.1f} % FP)")
@@ -63,13 +66,14 @@ def plot_roc(curves: dict, terrain_names, path, title: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=7)
-    return save_figure_png(plt, fig, path)
+    return save_figure_png(plt, fig, path, tight=False)
 
 
 def plot_threshold_sweep(curves_by_threshold: dict, terrain: str, path, title: str) -> Path:
     """One terrain's ROC for each supervisor threshold (Figs. 8-10)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.0, 4.2), dpi=110)
+    fig.subplots_adjust(**_MARGINS)
     cmap = plt.get_cmap("viridis")
     items = sorted(curves_by_threshold.items())
     for i, (thr, c) in enumerate(items):
@@ -86,13 +90,14 @@ def plot_threshold_sweep(curves_by_threshold: dict, terrain: str, path, title: s
     ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=7)
-    return save_figure_png(plt, fig, path)
+    return save_figure_png(plt, fig, path, tight=False)
 
 
 def plot_adaptation(series: dict, path, title: str) -> Path:
     """Accuracy on the frames ahead against distance driven; ``series`` maps a label to (distance_m, accuracy)."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.6, 3.6), dpi=110)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.14, top=0.9)
     for label, (d, acc) in series.items():
         d, acc = np.asarray(d, float), np.asarray(acc, float)
         ax.plot(d, 100 * acc, marker=".", lw=1.2, label=label)
@@ -103,7 +108,7 @@ def plot_adaptation(series: dict, path, title: str) -> Path:
     ax.grid(alpha=0.3)
     if series:
         ax.legend(fontsize=7, loc="lower right")
-    return save_figure_png(plt, fig, path)
+    return save_figure_png(plt, fig, path, tight=False)
 
 
 def _class_rgb(class_map, terrain_names) -> tuple[np.ndarray, np.ndarray]:

@@ -53,13 +53,16 @@ class Page:
         """``items``: (path, caption) pairs; paths must lie inside the report folder."""
         out = []
         for path, caption in items:
+            if path is None:  # a figure that was not drawn
+                continue
             rel = os.path.relpath(Path(path), self.folder)
             if rel.startswith(".."):
                 raise ValueError(f"figure {path} is outside the report folder {self.folder}")
             src = html.escape(Path(rel).as_posix(), quote=True)
             out.append(f"<figure><img src='{src}' alt='{html.escape(caption, quote=True)}'>"
                        f"<figcaption>{html.escape(caption)}</figcaption></figure>")
-        self._parts.append("<div>" + "".join(out) + "</div>")
+        if out:
+            self._parts.append("<div>" + "".join(out) + "</div>")
         return self
 
     def preformatted(self, text: str) -> "Page":

@@ -34,6 +34,8 @@ from replay.runs.folder import RunFolder
 __all__ = ["write_report", "NOMINAL_THRESHOLD"]
 
 NOMINAL_THRESHOLD = 0.95
+# columns whose per-mode ROC curves are not drawn, to keep the page readable (their numbers are in metrics.json)
+_NO_PER_MODE_FIGURES = ("self-supervised, online", "hand-trained, prior data set")
 
 
 def _json_ready(x):
@@ -84,9 +86,9 @@ def _main_runs(runs) -> dict:
     return table
 
 
-def _frames_for(dataset_runs: dict, n_test_frames: int, skip_fraction: float) -> list[int]:
+def _frames_for(dataset_runs: dict, n_test_frames: int, skip_fraction: float, given=None) -> list[int]:
     ref = dataset_runs.get("self-supervised", next(iter(dataset_runs.values())))[0]
-    frames = test_frames(ref, n_test_frames, skip_fraction)
+    frames = [int(f) for f in given] if given is not None else test_frames(ref, n_test_frames, skip_fraction)
     for run, _ in dataset_runs.values():
         have = {int(r["frame"]) for r in run.frames()}
         missing = [f for f in frames if f not in have]
@@ -136,8 +138,15 @@ def _pct(x) -> str:
 def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_frames: int = 20,
                  skip_fraction: float = 0.3, belief_frames: int = 3, overwrite: bool = False,
                  title: str = "Tortoise evaluation report", notes: list[str] | None = None,
-                 extra: dict | None = None, progress: bool = False) -> dict:
-    """Evaluate the run folders and write the report into ``out``; return the metrics."""
+                 extra: dict | None = None, progress: bool = False, test_frames_of: dict | None = None,
+                 figures: bool = True) -> dict:
+    """Evaluate the run folders and write the report into ``out``; return the metrics.
+
+    ``test_frames_of`` ({data set: frame indices}) fixes the test frames, as a study that chose
+    them before replaying does; otherwise they are picked from each data set's runs. With
+    ``figures=False`` only the numbers are written (metrics.json, table1.md, a page without
+    pictures): for large sweeps whose pictures nobody will look at.
+    """
     if not run_paths:
         raise ValueError("no run folders given")
     if roles is not None and len(roles) != len(run_paths):
@@ -150,7 +159,7 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
     work = _new_folder(out, overwrite)
     try:
         metrics = _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes,
-                         extra, progress)
+                         extra, progress, test_frames_of, figures)
     except BaseException:
         shutil.rmtree(work, ignore_errors=True)
         raise
@@ -159,8 +168,11 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
 
 
 def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes, extra,
-           progress) -> dict:
+           progress, test_frames_of, figures) -> dict:
     from tqdm import tqdm
+
+    def draw(plot, *args, **kwargs):
+        return plot(*args, **kwargs) if figures else None
 
     figdir = work / "figures"
     page = Page(title, work)
@@ -175,7 +187,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     bar = tqdm(total=len(runs), desc="report", unit="run", disable=not progress)
     for dataset in sorted(main):
         cols = main[dataset]
-        frames = _frames_for(cols, n_test_frames, skip_fraction)
+        frames = _frames_for(cols, n_test_frames, skip_fraction, (test_frames_of or {}).get(dataset))
         dm = {"test_frames": frames, "columns": {}}
         figs = []
         for column in columns:
@@ -198,12 +210,12 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
                     k: v for k, v in run.summary["pose_error"].items() if k != "series_xy_m"}
             slug = f"{dataset}_{column.replace(' ', '_').replace('(', '').replace(')', '')}"
             curves = scores["modes"]["fused"]["curves"]
-            figs.append((fig.plot_roc(curves, classes, figdir / f"roc_{slug}.png",
+            figs.append((draw(fig.plot_roc, curves, classes, figdir / f"roc_{slug}.png",
                                       f"{dataset}: {column}, fused"), f"{dataset}, {column}: ROC per terrain (fused)"))
             for mode, ms in scores["modes"].items():
-                if mode == "fused" or not ms["curves"]:
+                if mode == "fused" or not ms["curves"] or column in _NO_PER_MODE_FIGURES:
                     continue
-                figs.append((fig.plot_roc(ms["curves"], classes, figdir / f"roc_{slug}_{mode}.png",
+                figs.append((draw(fig.plot_roc, ms["curves"], classes, figdir / f"roc_{slug}_{mode}.png",
                                           f"{dataset}: {column}, {mode} alone"),
                              f"{dataset}, {column}: ROC per terrain, {mode} mode alone"))
             bar.update(1)
@@ -223,9 +235,9 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
         curves = patch_roc(np.concatenate(ys), np.concatenate(ps), classes)
         metrics["pooled"][column] = {t: c for t, c in curves.items()}
         slug = column.replace(" ", "_").replace("(", "").replace(")", "")
-        pooled_figs.append((fig.plot_roc(curves, classes, figdir / f"roc_pooled_{slug}.png",
+        pooled_figs.append((draw(fig.plot_roc, curves, classes, figdir / f"roc_pooled_{slug}.png",
                                          f"all data sets: {column}"), f"all data sets pooled: {column}"))
-    pooled_figs.append((fig.plot_table1(t1, figdir / "table1.png"), "Table I: means with 95 % intervals"))
+    pooled_figs.append((draw(fig.plot_table1, t1, figdir / "table1.png"), "Table I: means with 95 % intervals"))
 
     # threshold sweep (Figs. 8-10)
     sweep_figs = []
@@ -247,7 +259,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             curves = {thr: v["curves"].get(terrain) for thr, v in per_thr.items()}
             if all(c is None for c in curves.values()):
                 continue
-            sweep_figs.append((fig.plot_threshold_sweep(curves, terrain, figdir / f"sweep_{dataset}_{terrain}.png",
+            sweep_figs.append((draw(fig.plot_threshold_sweep, curves, terrain, figdir / f"sweep_{dataset}_{terrain}.png",
                                                         f"{dataset}: {terrain}, by supervisor threshold"),
                                f"{dataset}: {terrain} ROC for each supervisor threshold"))
 
@@ -260,10 +272,10 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             d, acc = adaptation_curve(run)
             series[column] = (d, acc)
             metrics["adaptation"].setdefault(dataset, {})[column] = {"distance_m": d, "accuracy": acc}
-        adapt_figs.append((fig.plot_adaptation(series, figdir / f"adaptation_{dataset}.png",
+        adapt_figs.append((draw(fig.plot_adaptation, series, figdir / f"adaptation_{dataset}.png",
                                                f"{dataset}: accuracy on each labelled frame"),
                            f"{dataset}: patch accuracy on each labelled frame against distance driven"))
-        if "self-supervised" not in main[dataset]:
+        if "self-supervised" not in main[dataset] or not figures:
             continue
         run = main[dataset]["self-supervised"][0]
         frames = dm["test_frames"]
@@ -272,14 +284,14 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             imgs = _log_frame_images(run, f) if pred_map is not None else None
             if imgs is None or imgs[1] is None:
                 continue
-            belief_figs.append((fig.plot_belief(imgs[0], pred_map, imgs[1], classes,
+            belief_figs.append((draw(fig.plot_belief, imgs[0], pred_map, imgs[1], classes,
                                                 figdir / f"belief_{dataset}_{f:06d}.png",
                                                 f"{dataset}, frame {f}: self-supervised"),
                                 f"{dataset}, frame {f}: predicted class per patch (left) and truth (right)"))
         xy, pred, truth = _map_patches(run)
         tr = run.trajectory()
         tt = run.true_trajectory()
-        map_figs.append((fig.plot_traverse_map(
+        map_figs.append((draw(fig.plot_traverse_map, 
             np.c_[tr["x_m"], tr["y_m"]], xy, pred, truth, classes, figdir / f"map_{dataset}.png",
             f"{dataset}: self-supervised, last belief per patch",
             true_path_xy=None if tt is None else np.c_[tt["x_m"], tt["y_m"]]),

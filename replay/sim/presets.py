@@ -31,10 +31,12 @@ PRESETS = {
 
 
 def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 1.0, image_size=(640, 480),
-                    overwrite: bool = False, progress: bool = False, **kwargs) -> list[Path]:
+                    overwrite: bool = False, progress: bool = False, logs=None, **kwargs) -> list[Path]:
     """Write every log of preset ``name`` under ``out_dir`` (one sub-folder each); return their paths.
 
-    ``length_scale`` shortens every path (e.g. 0.08 for tests); other keyword arguments go to
+    ``length_scale`` shortens every path (e.g. 0.08 for tests); ``logs`` (names) writes only those
+    logs of the series, each exactly as the whole series would have it (same seed, same light), so
+    a series can be simulated in parallel, one log per worker; other keyword arguments go to
     ``simulate_traverse`` (frame_period_s, speed_m_s, vibration_fs_hz, ...).
     """
     from replay.sim.traverse import simulate_traverse
@@ -48,6 +50,10 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
         raise FileExistsError(f"{out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
     kwargs.setdefault("path", "gentle")  # a real rover driving "straight" wanders by a few degrees
     series = PRESETS[name]
+    if logs is not None:
+        unknown = sorted(set(logs) - {row[0] for row in series})
+        if unknown:
+            raise ValueError(f"logs {unknown} are not in preset {name!r} ({', '.join(row[0] for row in series)})")
     children = np.random.SeedSequence(int(seed)).spawn(len(series) + 3)
     day_rng = {d: np.random.default_rng(children[len(series) + d - 1]) for d in (1, 2, 3)}
     day_light = {}
@@ -57,6 +63,8 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
             day_light[day] = vary_lighting(lighting_preset(sky), day_rng[day], amount=1.0)
         light = vary_lighting(day_light[day], np.random.default_rng(children[i].spawn(1)[0]), amount=0.25)
         log_seed = int(children[i].generate_state(1)[0])
+        if logs is not None and log_name not in logs:
+            continue
         paths.append(simulate_traverse(
             out_dir / log_name, length_m=max(length_m * length_scale, 0.5), terrains=list(terrains), lighting=light,
             seed=log_seed, image_size=image_size, overwrite=overwrite, progress=progress,

@@ -44,6 +44,7 @@ class StudySettings:
     image_size: tuple = (640, 480)
     thresholds: tuple = (0.75, 0.9, 0.95, 0.975, 0.995)
     sweep_datasets: tuple | None = None  # None: the series' third data set, as in the paper's Fig. 8
+    datasets: tuple | None = None  # None: every data set of the series; else these, in series order
     manual_fraction: float = 0.3
     manual_frames: int = 10
     n_test_frames: int = 20
@@ -66,6 +67,7 @@ class StudySettings:
         d["image_size"] = list(self.image_size)
         d["thresholds"] = list(self.thresholds)
         d["sweep_datasets"] = None if self.sweep_datasets is None else list(self.sweep_datasets)
+        d["datasets"] = None if self.datasets is None else list(self.datasets)
         return d
 
 
@@ -112,11 +114,11 @@ def hand_training_frames(labelled: list[int], n_frames: int, fraction: float | N
 
 # -- tasks (module-level functions, so that Dask can ship them to workers) ---------------------
 
-def _simulate(out_logs: str, preset: str, seed: int, length_scale: float, image_size, extra: dict) -> list[str]:
+def _simulate(out_logs: str, preset: str, seed: int, length_scale: float, image_size, extra: dict, log: str) -> str:
     from replay.sim import simulate_preset
 
-    return [str(p) for p in simulate_preset(preset, out_logs, seed=seed, length_scale=length_scale,
-                                            image_size=tuple(image_size), overwrite=True, progress=False, **extra)]
+    return str(simulate_preset(preset, out_logs, seed=seed, length_scale=length_scale, image_size=tuple(image_size),
+                               overwrite=True, progress=False, logs=(log,), **extra)[0])
 
 
 def _supervisor(logs, out, seed):
@@ -162,9 +164,16 @@ def _plan_names(settings: StudySettings):
     series = PRESETS[settings.preset]
     names = [s[0] for s in series]
     days = {s[0]: s[3] for s in series}
+    if settings.datasets is not None:
+        unknown = [d for d in settings.datasets if d not in names]
+        if unknown:
+            raise ValueError(f"data set(s) {unknown} not in the {settings.preset} series ({', '.join(names)})")
+        names = [n for n in names if n in settings.datasets]
+        if len({days[n] for n in names}) < 2:
+            raise ValueError("the data sets must span at least two days (each supervisor is trained on other days)")
     sweep = settings.sweep_datasets
     if sweep is None:
-        sweep = (names[min(2, len(names) - 1)],)
+        sweep = (names[min(2, len(names) - 1)],) if len(settings.thresholds) > 1 else ()
     unknown = [s for s in sweep if s not in names]
     if unknown:
         raise ValueError(f"sweep data set(s) {unknown} not in the {settings.preset} series ({', '.join(names)})")
@@ -189,8 +198,12 @@ def _same_logs(out_logs: Path, names, settings: StudySettings) -> bool:
     return True
 
 
-def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool = False, progress: bool = True) -> dict:
-    """Run the study into ``out`` (logs/, models/, runs/, report/, study.json); return the report's metrics."""
+def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool = False, progress: bool = True,
+              figures: bool = True) -> dict:
+    """Run the study into ``out`` (logs/, models/, runs/, report/, study.json); return the report's metrics.
+
+    ``figures=False`` writes the report's numbers without its pictures (same metrics.json).
+    """
     from replay.reports.evaluate_runs import RunRole
     from replay.reports.report import write_report
     from replay.study.training import labelled_frames
@@ -204,10 +217,10 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
     log_of = {n: str(logs_dir / n) for n in names}
 
     # 1. the series
-    if overwrite or not _same_logs(logs_dir, names, settings):
-        runner.run([Task("simulate", _simulate, (str(logs_dir), settings.preset, settings.seed, settings.length_scale,
-                                                 list(settings.image_size), dict(settings.simulate)))],
-                   "simulate series")
+    todo = [n for n in names if overwrite or not _same_logs(logs_dir, [n], settings)]
+    runner.run([Task(f"simulate {n}", _simulate, (str(logs_dir), settings.preset, settings.seed, settings.length_scale,
+                                                  list(settings.image_size), dict(settings.simulate), n))
+                for n in todo], "simulate series")
     labelled = {n: labelled_frames(log_of[n]) for n in names}
     tests = {n: test_frame_indices(labelled[n], settings.n_test_frames, settings.manual_fraction) for n in names}
     for n in names:
@@ -287,7 +300,7 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
     return write_report(run_paths, out / "report", roles=roles, n_test_frames=settings.n_test_frames,
                         skip_fraction=settings.manual_fraction, overwrite=True, notes=notes,
                         title=f"Tortoise study: {settings.preset} series", progress=progress,
-                        extra={"study": study})
+                        extra={"study": study}, test_frames_of=tests, figures=figures)
 
 
 def _replay_after(log_path, out, model, frames, seed, supervisor):

@@ -1,55 +1,63 @@
-"""`tortoise demo` end to end on tiny traverses: a complete, reproducible report."""
+"""`tortoise demo` (the study) end to end on a tiny series: complete, reproducible, and the same on Dask."""
 
 import json
 import re
+import shutil
 
 import pytest
 
 from replay.cli import main
+from replay.study.parallel import Runner
+from replay.study.series import StudySettings, run_study
 
-TINY = ["--length-m", "2", "--image-size", "160x120", "--seed", "3"]
+# three data sets over three days, very short paths, small images; the nominal threshold only
+TINY = StudySettings(seed=3, length_scale=0.05, image_size=(96, 72), thresholds=(0.95,), manual_frames=3,
+                     n_test_frames=8, datasets=("day1_a", "day2_a", "day3_a"))
+
+
+@pytest.fixture(scope="module")
+def local_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "local"
+    with Runner(workers=1, progress=False) as r:
+        metrics = run_study(out, TINY, r, progress=False)
+    return out, metrics
 
 
 @pytest.mark.slow
-def test_demo_writes_a_complete_reproducible_report(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["demo", "--out", str(out), *TINY]) == 0
-    summary = capsys.readouterr().out
-    assert "vibration classifier" in summary and "report:" in summary
-    report = json.loads((out / "report.json").read_text())
-    assert set(report["logs"]) == {"day1_a_sun", "day1_b_sun", "day2_overcast"}
-    assert set(report["visual"]) == {"manual", "manual_prior_data_set"}
-    assert report["visual"]["manual"]["classes"] == ["sand", "rock", "grass"]
-    assert report["visual"]["manual"]["patch_accuracy"] > 0.6  # same traverse, same light: the easy case
-    assert set(report["visual_test_frames"]).isdisjoint(report["visual_manual_train_frames"])
-    page = (out / "report.html").read_text()
-    images = re.findall(r"src='([^']+)'", page)
-    assert images and all((out / src).is_file() for src in images)
-
-    # the same seed again: reusing the logs, and simulating afresh elsewhere, gives the same bytes
-    before = (out / "report.json").read_bytes()
-    assert main(["demo", "--out", str(out), *TINY]) == 0
-    assert "reusing" in capsys.readouterr().err
-    assert (out / "report.json").read_bytes() == before
-    fresh = tmp_path / "fresh"
-    assert main(["demo", "--out", str(fresh), *TINY]) == 0
-    assert (fresh / "report.json").read_text().replace(str(fresh), str(out)) == before.decode()
+def test_study_writes_a_complete_report(local_study):
+    out, metrics = local_study
+    assert set(metrics["datasets"]) == {"day1_a", "day2_a", "day3_a"}
+    cols = set(metrics["table1"])
+    assert {"self-supervised", "self-supervised, online", "hand-trained, same traverse"} <= cols
+    # the first data set has no previous one: no prior-data-set column there
+    assert "hand-trained, prior data set" not in metrics["datasets"]["day1_a"]["columns"]
+    assert "hand-trained, prior data set" in metrics["datasets"]["day2_a"]["columns"]
+    # every column is scored on the same test frames, none of them a hand-training frame
+    study = json.loads((out / "study.json").read_text())
+    for name, frames in study["test_frames"].items():
+        assert metrics["datasets"][name]["test_frames"] == frames
+    same = [t for t in study["training"] if t["model"].endswith("hand_day2_a.model")]
+    assert len(same) == 1 and set(same[0]["frames"]).isdisjoint(study["test_frames"]["day2_a"])
+    page = (out / "report" / "index.html").read_text()
+    srcs = re.findall(r"<img src='([^']+)'", page)
+    assert srcs and all((out / "report" / s).is_file() for s in srcs)
+    assert (out / "report" / "table1.md").read_text().startswith("# Table I")
 
 
-def test_demo_does_not_reuse_logs_made_with_other_settings(tmp_path, capsys):
-    out = tmp_path / "demo"
-    assert main(["simulate", "--length-m", "1", "--terrains", "sand,rock", "--image-size", "64x48",
-                 "--out", str(out / "logs" / "day1_a_sun")]) == 0
-    from replay.commands.demo import _made_as
-    from replay.log.reader import TraverseLog
-
-    log = TraverseLog.open(out / "logs" / "day1_a_sun")
-    wanted = {"seed": 0, "length_m": 1.0, "terrains": ["sand", "rock"], "lighting": "sun", "image_size": [64, 48]}
-    assert _made_as(log, wanted)
-    assert not _made_as(log, {**wanted, "seed": 3})
-    assert not _made_as(log, {**wanted, "lighting": "overcast"})
+@pytest.mark.slow
+def test_dask_local_cluster_gives_byte_identical_metrics(local_study, tmp_path):
+    out, _ = local_study
+    other = tmp_path / "dask"
+    shutil.copytree(out / "logs", other / "logs")  # the same simulated series: it is reused, not re-simulated
+    with Runner(workers=2, progress=False) as r:
+        run_study(other, TINY, r, progress=False, figures=False)
+    assert (other / "report" / "metrics.json").read_bytes() == (out / "report" / "metrics.json").read_bytes()
 
 
-def test_demo_rejects_a_bad_fraction(tmp_path, capsys):
+def test_demo_rejects_bad_settings(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path), "--manual-fraction", "1.5"]) == 1
-    assert "--manual-fraction must be between 0 and 1" in capsys.readouterr().err
+    assert "manual_fraction must be between 0 and 1" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path), "--thresholds", "0.8,0.9"]) == 1
+    assert "must include the nominal 0.95" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path), "--workers", "0"]) == 1
+    assert "workers must be an integer >= 1" in capsys.readouterr().err
