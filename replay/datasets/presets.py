@@ -98,4 +98,5 @@ def visual_preset(name: str, grayscale: bool, has_depth: bool) -> tuple[str, dic
 def preset_help(presets: dict, auto: str) -> str:
     """The --preset help text: 'auto' and every preset with its one-line summary."""
     parts = [f"auto: {auto}"] + [f"{n}: {p['summary']}" for n, p in presets.items()]
-    return "settings to start from (options given override them). " + "; ".join(parts)
+    text = "settings to start from (options given override them). " + "; ".join(parts)
+    return text.replace("%", "%%")  # argparse formats help strings with %
