@@ -27,3 +27,14 @@ def test_unknown_preset_is_one_clear_error_and_help_lists_them():
         visual_preset("x", True, False)
     text = preset_help(VIBRATION_PRESETS, "by rate")
     assert all(n in text for n in VIBRATION_PRESETS)
+
+
+@pytest.mark.parametrize("command, presets", [("vibration", VIBRATION_PRESETS), ("visual", VISUAL_PRESETS)])
+def test_train_help_lists_every_preset(command, presets, capsys):
+    from replay.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main([command, "train", "--help"])
+    assert stop.value.code == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "--preset NAME" in out and all(f"{name}:" in out for name in presets)
