@@ -30,9 +30,10 @@ def test_unknown_preset_is_one_clear_error_and_help_lists_them():
 
 
 @pytest.mark.parametrize("command, presets", [("vibration", VIBRATION_PRESETS), ("visual", VISUAL_PRESETS)])
-def test_train_help_lists_every_preset(command, presets, capsys):
+def test_train_help_lists_every_preset(command, presets, capsys, monkeypatch):
     from replay.cli import main
 
+    monkeypatch.setenv("COLUMNS", "10000")  # no line breaks inside preset names
     with pytest.raises(SystemExit) as stop:
         main([command, "train", "--help"])
     assert stop.value.code == 0
