@@ -38,7 +38,7 @@ def add_arguments(parser):
     parser.add_argument("--length-scale", type=float, default=1.0,
                         help="shorten every path of --preset by this factor (for quick trials)")
     parser.add_argument("--image-size", default="640x480", help="camera image size WIDTHxHEIGHT")
-    parser.add_argument("--camera", choices=["auto", "fixed"], default="fixed",
+    parser.add_argument("--camera", choices=["auto", "fixed"], default="auto",
                         help="camera processing: auto (auto exposure + grey-world auto white balance, as a real "
                              "rover camera) or fixed (the sky's nominal exposure and a fixed 5500 K balance)")
     parser.add_argument("--stereo", choices=["depth", "pair"], default="depth",

@@ -105,7 +105,7 @@ class Renderer:
                             + bank_rng.standard_normal((H + 32, W + 32, 3), dtype=np.float32) * np.float32(0.8))
         from replay.sim.camera import ExposureState, camera_response
 
-        self.response = response if response is not None else camera_response("fixed")
+        self.response = response if response is not None else camera_response("auto")
         self.exposure = ExposureState(self.response, lighting.exposure, (H, W))
         self._prev_right = None
         self._gain = self._vignette.astype(np.float32)

@@ -111,7 +111,7 @@ class SimulatedTraverse:
     """
 
     def __init__(self, *, length_m: float, terrains, lighting: str | Lighting = "sun", seed: int = 0,
-                 path: str = "straight", camera="fixed", stereo: str = "depth", image_size=(640, 480),
+                 path: str = "straight", camera="auto", stereo: str = "depth", image_size=(640, 480),
                  frame_period_s: float = 2.0, speed_m_s: float = 0.03, vibration_fs_hz: float = 44100.0,
                  telemetry_hz: float = 25.0, cast_stride: int | None = None, block_s: float = 10.0,
                  rover: RoverGeometry = TORTOISE, extra_provenance: dict | None = None,
@@ -482,7 +482,7 @@ def simulate_traverse(
     lighting: str | Lighting = "sun",
     seed: int = 0,
     path: str = "straight",
-    camera="fixed",
+    camera="auto",
     stereo: str = "depth",
     image_size=(640, 480),
     frame_period_s: float = 2.0,
