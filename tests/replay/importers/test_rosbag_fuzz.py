@@ -11,7 +11,7 @@ import yaml
 
 from replay.benchmarks.fuzz import run_command
 from replay.log.reader import TraverseLog
-from tests.replay.importers.test_rosbag_import import MAP, bag_path, store_for, traverse_messages, write_bag
+from tests.replay.importers.conftest import MAP, bag_path, store_for, traverse_messages, write_bag
 
 
 def _bad_message_bag(path, kind, seed):
