@@ -275,3 +275,36 @@ def test_split_folds_are_disjoint_and_fold_0_is_the_plain_split():
         split_items(items, "test", 0.25, 3, fold=4)
     by_name = [split_items(items, "test", 0.25, 3, fold=f, order="name") for f in range(4)]
     assert by_name == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9, 10, 11]]  # contiguous runs of the sorted stems
+
+
+def test_evaluate_reports_pixels_and_recall_and_balanced_decision_trains(tmp_path, capsys):
+    images, labels = tmp_path / "images", tmp_path / "labels"
+    images.mkdir()
+    labels.mkdir()
+    for i in range(8):
+        img, lab = make_image(i)
+        lab[:, 40:] = np.where(lab[:, 40:] == 255, 255, 2)  # a rare third class: a thin strip of rock
+        cv2.imwrite(str(images / f"im{i}.png"), img[..., ::-1])
+        cv2.imwrite(str(labels / f"im{i}.png"), lab)
+    common = ["--images", str(images), "--labels", str(labels)]
+    args = ["visual", "train", *common, "--classes", "sand,rock,edge", "--patch-px", "8",
+            "--samples-per-class", "30", "--seed", "2", "--preset", "paper", "--prior", "train"]
+    assert main([*args, "--decision", "balanced", "--out", str(tmp_path / "b.model")]) == 0
+    out = capsys.readouterr().out
+    assert "balanced decision: log-prior offsets sand +0.00" in out and "2 of 8 images held out" in out
+    from classifiers.visual import VisualClassifier
+
+    balanced = VisualClassifier.load(tmp_path / "b.model")
+    assert balanced.training_info_["decision"] == "balanced" and len(balanced.training_info_["decision_info"]["offsets"]) == 3
+    assert main(["visual", "evaluate", "--model", str(tmp_path / "b.model"), *common, "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert set(r["pixel_recall"]) == {"sand", "rock", "edge"} and set(r["patch_recall"]) == {"sand", "rock", "edge"}
+    assert r["pixel_coverage"] == 1.0 and 0.0 <= r["pixel_accuracy"] <= 1.0
+    assert r["pixel_balanced_accuracy"] == pytest.approx(np.mean(list(r["pixel_recall"].values())))
+    n = sum(sum(row) for row in r["pixel_confusion"])
+    assert n == r["n_labelled_pixels"] == sum(int((cv2.imread(str(p), 0) < 3).sum()) for p in labels.iterdir())
+    assert main(["visual", "evaluate", "--model", str(tmp_path / "b.model"), *common]) == 0
+    text = capsys.readouterr().out
+    assert "pixel accuracy" in text and "edge         recall pixels" in text
+    assert main(["visual", "train", "--log", str(tmp_path), "--decision", "balanced", "--out", str(tmp_path / "x")]) == 1
+    assert "--images only" in capsys.readouterr().err
