@@ -120,11 +120,14 @@ def _print(report, logs, timing, config):
     if timing:
         print(f"\ntracker cost: {timing['us_per_event_cpu']:.1f} us per event (CPU; {timing['us_per_event_wall']:.1f} us wall), "
               f"{timing['n_events']} events, {timing['times_real_time_cpu']:.0f}x real time")
+        u = timing["one_update_us_cpu"]
+        print(f"one wheel-encoder update: filterpy ExtendedKalmanFilter.update {u['filterpy_update']:.1f} us, "
+              f"the tracker's row-by-row update {u['update_scalar']:.1f} us ({u['ratio']:.1f}x faster; CPU, median)")
 
 
 def run(args) -> int:
     from agent.pose import PoseConfig
-    from replay.evaluation.pose import evaluate_log, plot_pose_errors, pose_events, time_tracker
+    from replay.evaluation.pose import evaluate_log, plot_pose_errors, pose_events, time_tracker, time_updates
     from replay.log.reader import TraverseLog
 
     if not (math.isfinite(args.window_s) and args.window_s > 0):
@@ -149,6 +152,7 @@ def run(args) -> int:
         results.append(evaluate_log(log, config, args.distances, args.lookback, args.window_s, events=events))
         if timing is None and args.timing_repeats:
             timing = time_tracker(events, log.rover, config, args.timing_repeats)
+            timing["one_update_us_cpu"] = time_updates(log.rover, repeats=max(args.timing_repeats, 3))
     report = _report(results, args.distances, args.lookback)
     if args.plot:
         plot_pose_errors(results, args.plot, args.distances)

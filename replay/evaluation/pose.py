@@ -28,12 +28,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from agent.events import HeadingRate, PositionFix, Tilt, WheelEncoders
-from agent.pose import PoseConfig, PoseTracker
+from agent.pose import STATE_NAMES, PoseConfig, PoseTracker
 from agent.rover import RoverGeometry, rotation_rpy
 from replay.evaluation.metrics import save_figure_png
 
 __all__ = [
-    "POSE_EVENT_TYPES", "TrackedPath", "pose_events", "track", "time_tracker", "truth_at", "absolute_errors",
+    "POSE_EVENT_TYPES", "TrackedPath", "pose_events", "track", "time_tracker", "time_updates", "truth_at", "absolute_errors",
     "relative_errors", "mislabel_fractions", "summarise", "evaluate_log", "plot_pose_errors",
     "DEFAULT_DISTANCES_M",
 ]
@@ -100,6 +100,38 @@ def time_tracker(events, rover: RoverGeometry, config: PoseConfig | None = None,
         "us_per_event_wall": float(np.median(wall)) / n * 1e6,
         "times_real_time_cpu": duration / float(np.median(cpu)) if np.median(cpu) > 0 else math.inf,
     }
+
+
+def time_updates(rover: RoverGeometry, repeats: int = 7, n: int = 3000) -> dict:
+    """One wheel-encoder reading fused by filterpy's general ``ExtendedKalmanFilter.update`` and by
+    the tracker's row-by-row ``update_scalar`` (same filter, same reading, interleaved; median us CPU)."""
+    from filterpy.kalman import ExtendedKalmanFilter
+
+    tracker = PoseTracker(rover)
+    ekf = tracker.ekf
+    i = STATE_NAMES.index("wheel_speed_m_s")
+    h = 1.0 / rover.wheel_radius_m
+    H = np.zeros((1, len(STATE_NAMES)))
+    H[0, i] = h
+    R = np.array([[0.012**2]])
+    z = np.array([0.3])
+
+    def general():
+        ExtendedKalmanFilter.update(ekf, z, lambda _x: H, lambda x: H @ x, R=R)
+
+    def rowwise():
+        ekf.update_scalar(0.3, (i,), (h,), 0.012**2)
+
+    times = {"filterpy_update": [], "update_scalar": []}
+    for _ in range(max(int(repeats), 1)):
+        for name, f in (("filterpy_update", general), ("update_scalar", rowwise)):
+            c0 = time.process_time()
+            for _ in range(n):
+                f()
+            times[name].append((time.process_time() - c0) / n * 1e6)
+    out = {k: float(np.median(v)) for k, v in times.items()}
+    out["ratio"] = out["filterpy_update"] / out["update_scalar"] if out["update_scalar"] > 0 else math.inf
+    return out
 
 
 def truth_at(truth: dict, t_s: np.ndarray) -> dict:
