@@ -397,37 +397,18 @@ def _evaluate(args) -> int:
 
 
 def _predict(args) -> int:
-    import cv2
-
-    from classifiers.atomic_files import atomic_dir, replace_if_only
     from classifiers.visual import VisualClassifier
     from replay.datasets import visual as vd
+    from replay.datasets.visual_predictions import write_prediction_maps
 
-    if visual_superpixel.is_superpixel_model(args.model):
-        return visual_superpixel.predict(args)
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
     model = VisualClassifier.load(args.model)
     patch_px = args.patch_px or model.training_info_.get("patch_px", 32)
     items = vd.find_images(args.images, None, require_labels=False)
-    # the whole set is written into a temporary folder and renamed: an interruption leaves the
-    # old set or nothing, never a mix or an incomplete set that looks complete
-    with atomic_dir(args.out, replace=replace_if_only(".png", ".npy")) as out:
-        for it in tqdm(items, desc="images", disable=None, file=sys.stderr, leave=False):
-            ps = vd.image_patches(it, len(model.classes_), patch_px)
-            if "colour" in model.trained_modes_ and ps.grayscale:
-                raise ValueError(f"{it.image_path}: grayscale image, but the model uses the colour mode")
-            proba = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches)
-            ok = np.isfinite(proba).all(axis=1)
-            patch_class = np.where(ok, np.nan_to_num(proba).argmax(axis=1), 255).astype(np.uint8)
-            idx = ps.patch_index
-            class_map = np.where(idx >= 0, patch_class[np.maximum(idx, 0)], 255).astype(np.uint8)
-            pixel_proba = np.where((idx >= 0)[..., None], proba[np.maximum(idx, 0)], np.nan).astype(np.float32)
-            if not cv2.imwrite(str(out / f"{it.stem}.png"), class_map):
-                raise OSError(f"{args.out / (it.stem + '.png')}: could not write")
-            with open(out / f"{it.stem}.npy", "wb") as f:
-                np.save(f, pixel_proba)
-    print(f"wrote {len(items)} class maps (STEM.png, 255 = no prediction) and probabilities (STEM.npy, H x W x "
+    with _bar(len(items), "predict") as bar:
+        n = write_prediction_maps(model, items, patch_px, args.out, progress=bar)
+    print(f"wrote {n} class maps (STEM.png, 255 = no prediction) and probabilities (STEM.npy, H x W x "
           f"{len(model.classes_)}: {', '.join(model.classes_)}) to {args.out}")
     return 0
 

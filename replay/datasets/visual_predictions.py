@@ -1,0 +1,53 @@
+"""Per-image outputs of a visual classifier: class maps and probability images on disk.
+
+``STEM.png``: uint8 class index per pixel (the patch's class for every pixel of a patch, 255
+where nothing was predicted); ``STEM.npy``: float32 H x W x k class probabilities (NaN where
+nothing was predicted). Both written atomically (:func:`classifiers.persistence.atomic_path`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["pixel_maps", "write_prediction_maps"]
+
+
+def pixel_maps(proba, patch_index) -> tuple[np.ndarray, np.ndarray]:
+    """(class map uint8 (H, W), probabilities float32 (H, W, k)) from per-patch probabilities
+    (n_patches, k; NaN rows: no prediction) and the image's patch index (-1: no patch)."""
+    proba = np.asarray(proba)
+    ok = np.isfinite(proba).all(axis=1)
+    patch_class = np.where(ok, np.nan_to_num(proba).argmax(axis=1), 255).astype(np.uint8)
+    idx = np.asarray(patch_index)
+    class_map = np.where(idx >= 0, patch_class[np.maximum(idx, 0)], 255).astype(np.uint8)
+    pixel_proba = np.where((idx >= 0)[..., None], proba[np.maximum(idx, 0)], np.nan).astype(np.float32)
+    return class_map, pixel_proba
+
+
+def write_prediction_maps(model, items, patch_px: int, out_dir, progress=None) -> int:
+    """Classify every image of ``items`` (LabelledImage) and write its maps into ``out_dir``;
+    returns the number of images. Refuses grayscale images for a model with the colour mode."""
+    import cv2
+
+    from classifiers.persistence import atomic_path
+    from replay.datasets import visual as vd
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for it in items:
+        ps = vd.image_patches(it, len(model.classes_), patch_px)
+        if "colour" in model.trained_modes_ and ps.grayscale:
+            raise ValueError(f"{it.image_path}: grayscale image, but the model uses the colour mode")
+        class_map, pixel_proba = pixel_maps(model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches),
+                                            ps.patch_index)
+        with atomic_path(out_dir / f"{it.stem}.png") as tmp:
+            if not cv2.imwrite(str(tmp), class_map):
+                raise OSError(f"{out_dir / (it.stem + '.png')}: could not write")
+        with atomic_path(out_dir / f"{it.stem}.npy") as tmp:
+            with open(tmp, "wb") as f:
+                np.save(f, pixel_proba)
+        if progress is not None:
+            progress.update(1)
+    return len(items)
