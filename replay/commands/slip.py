@@ -143,11 +143,13 @@ def _evaluate(args) -> int:
     for s in run["samples"]:
         counts[s.terrain] = counts.get(s.terrain, 0) + 1
     result = {"log": str(args.log), "prior": args.prior, "frames": len(run["frames"]), "measured_samples": dict(sorted(counts.items())),
+              "windows_dropped": dict(run["agent"].slip.meter.n_dropped_),
               "risk": scores, "curves": curves}
     if args.json:
         print(json.dumps(result))
         return 0
-    print(f"{len(run['frames'])} frames, {len(run['samples'])} slip samples measured ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))})")
+    print(f"{len(run['frames'])} frames, {len(run['samples'])} slip samples measured ({', '.join(f'{k} {v}' for k, v in sorted(counts.items()))}); "
+          f"windows dropped: {result['windows_dropped']}")
     for terrain, r in scores.items():
         acc = "n/a" if r["accuracy"] is None else f"{100 * r['accuracy']:.1f} %"
         print(f"  {terrain}: {r['scored']} scored ({r['no_prediction']} without a prediction), accuracy {acc}")

@@ -193,6 +193,13 @@ def run_agent_slip(log, supervisor, config=None, prior=None, progress: bool = Fa
             "samples": list(agent.slip.samples_)}
 
 
+def _mean_abs_bias(errors):
+    if not errors:
+        return None
+    e = np.asarray(errors, dtype=np.float64)
+    return {"mae": float(np.mean(np.abs(e))), "bias": float(np.mean(e))}
+
+
 def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1.0,
                           common_slip=(0.3, 0.6)) -> dict:
     """Predicted risk of the ground the rover then drove over, against the slip it measured there.
@@ -203,7 +210,9 @@ def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1
     most frequent known class among those cells (ties: the higher risk), its P(high) their mean;
     its measured risk the class of the measured slip by the common thresholds (0.3, 0.6).
     Per terrain of the sample: count, accuracy and the 3x3 confusion (rows measured, columns
-    predicted), plus samples with no prediction (no curve yet, or never seen ahead).
+    predicted), samples with no prediction (no curve yet, or never seen ahead), and the MAE and
+    bias of the predicted slope (mean over the cells) against the tilt-sensor slope measured there,
+    and of the predicted mean slip against the measured slip.
     """
     from classifiers.slip_risk import RISK_CLASSES
 
@@ -223,9 +232,10 @@ def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1
             keys = [tuple(c) for c in f["cells"].tolist()]
             for k, key in enumerate(keys):
                 if key in cells and key not in found and f["range_m"][k] >= min_range_m and f["risk"][k] >= 0:
-                    found[key] = (int(f["risk"][k]), float(f["p_high"][k]))
+                    found[key] = (int(f["risk"][k]), float(f["p_high"][k]), float(f["slope_deg"][k]), float(f["mean"][k]))
         r = per.setdefault(s.terrain, {"n": 0, "no_prediction": 0, "confusion": np.zeros((3, 3), dtype=np.int64),
-                                       "p_high_measured_high": [], "p_high_measured_other": []})
+                                       "p_high_measured_high": [], "p_high_measured_other": [], "slope_err": [],
+                                       "slip_err": []})
         r["n"] += 1
         measured = int(np.searchsorted(np.asarray(common_slip), s.slip, side="right"))
         if not found:
@@ -235,6 +245,8 @@ def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1
         predicted = int(np.flatnonzero(votes == votes.max())[-1])
         r["confusion"][measured, predicted] += 1
         p_high = float(np.mean([v[1] for v in found.values()]))
+        r["slope_err"].append(float(np.mean([v[2] for v in found.values()])) - s.slope_deg)
+        r["slip_err"].append(float(np.mean([v[3] for v in found.values()])) - s.slip)
         (r["p_high_measured_high"] if measured == 2 else r["p_high_measured_other"]).append(p_high)
     out = {}
     for terrain, r in sorted(per.items()):
@@ -244,5 +256,6 @@ def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1
                         "accuracy": float(np.trace(c) / scored) if scored else None,
                         "confusion": c.tolist(), "classes": list(RISK_CLASSES),
                         "mean_p_high_when_measured_high": float(np.mean(r["p_high_measured_high"])) if r["p_high_measured_high"] else None,
-                        "mean_p_high_otherwise": float(np.mean(r["p_high_measured_other"])) if r["p_high_measured_other"] else None}
+                        "mean_p_high_otherwise": float(np.mean(r["p_high_measured_other"])) if r["p_high_measured_other"] else None,
+                        "slope_error_deg": _mean_abs_bias(r["slope_err"]), "slip_error": _mean_abs_bias(r["slip_err"])}
     return out
