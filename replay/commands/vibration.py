@@ -210,29 +210,9 @@ def _print_notes(notes):
         print(f"note: {note}", file=sys.stderr)
 
 
-def _summary(clf) -> dict:
-    return {
-        "classes": [str(c) for c in clf.classes_],
-        "windows_per_class": clf.n_windows_per_class_,
-        "fs_hz": clf.fs_hz,
-        "channels": list(clf.channels),
-        "window_s": clf.window_s,
-        "hop_s": clf.hop_len / clf.fs_hz,
-        "kernel": clf.kernel,
-        "nperseg": clf._nperseg(),
-        "n_frequencies": int(clf.frequencies_hz().size),
-        "band_hz": [float(clf.frequencies_hz()[0]), float(clf.frequencies_hz()[-1])],
-        "extra_features": list(clf.extra_features),
-        "n_features": int(clf.n_features_in_),
-        "C": clf.C_,
-        "coef0": clf.coef0_,
-        "search": clf.cv_results_,
-        "n_support_vectors": int(clf.svm_.support_vectors_.shape[0]),
-        "threshold": clf.threshold,
-    }
-
-
 def _train(args) -> int:
+    from replay.datasets.vibration import training_summary
+
     sources = _sources(args)
     preset, clf = _classifier_from_args(args, sources)
     table = _labelled(_table(clf, sources, args, bool(clf.extra_features)), "train")
@@ -240,7 +220,7 @@ def _train(args) -> int:
     print(f"preset {preset}: training on {table.y.size} windows from {np.unique(table.groups).size} runs ...", file=sys.stderr)
     clf.fit(table.X, table.y, groups=table.groups)
     clf.save(args.out)
-    summary = _summary(clf)
+    summary = training_summary(clf)
     summary["model"] = str(args.out)
     summary["preset"] = preset
     if args.json:

@@ -42,6 +42,7 @@ __all__ = [
     "companion_names",
     "classifier_for_sources",
     "write_predictions_csv",
+    "training_summary",
 ]
 
 STRADDLE_POLICIES = ("drop", "majority")
@@ -372,3 +373,29 @@ def write_predictions_csv(path, table: WindowTable, classes, proba, threshold, f
                 row += [best[i], f"{conf[i]:.9g}", gated[i]] + [f"{v:.9g}" for v in proba[i]]
                 w.writerow(row)
     return gated
+
+
+def training_summary(clf) -> dict:
+    """What a fitted VibrationClassifier was trained on and chose (the ``train --json`` summary)."""
+    from classifiers.vibration_features import default_nperseg
+
+    freqs = clf.frequencies_hz()
+    return {
+        "classes": [str(c) for c in clf.classes_],
+        "windows_per_class": clf.n_windows_per_class_,
+        "fs_hz": clf.fs_hz,
+        "channels": list(clf.channels),
+        "window_s": clf.window_s,
+        "hop_s": clf.hop_len / clf.fs_hz,
+        "kernel": clf.kernel,
+        "nperseg": int(clf.nperseg) if clf.nperseg is not None else int(default_nperseg(clf.fs_hz, clf.window_len)),
+        "n_frequencies": int(freqs.size),
+        "band_hz": [float(freqs[0]), float(freqs[-1])],
+        "extra_features": list(clf.extra_features),
+        "n_features": int(clf.n_features_in_),
+        "C": clf.C_,
+        "coef0": clf.coef0_,
+        "search": clf.cv_results_,
+        "n_support_vectors": int(clf.svm_.support_vectors_.shape[0]),
+        "threshold": clf.threshold,
+    }
