@@ -60,7 +60,14 @@ def test_train_writes_model_and_json_summary(folder, tmp_path, capsys):
     assert summary["classes"] == ["grass", "rock", "sand"]
     assert summary["windows_per_class"] == {"grass": 15, "rock": 15, "sand": 15}
     assert summary["fs_hz"] == FS and summary["channels"] == ["mic"]
+    # 2 kHz is an audio rate: the plain command takes the paper's preset (1 s windows, no overlap)
+    assert summary["preset"] == "contact-mic-44k" and summary["window_s"] == 1.0 and summary["hop_s"] == 1.0
     assert out.is_file()
+    # a preset named explicitly, one option overriding it
+    assert main(["vibration", "train", str(folder), "--out", str(tmp_path / "i.model"), "--preset", "imu-100hz",
+                 "--window-s", "2", "--C-grid", "1", "--coef0-grid", "1", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["preset"] == "imu-100hz" and summary["window_s"] == 2.0 and summary["hop_s"] == 1.0
 
 
 def test_evaluate_json_and_plots(model, folder, tmp_path, capsys):
