@@ -360,10 +360,11 @@ class TerrainAgent:
         has_model = self.model is not None
         if has_model and n:
             proba, mode_proba = self.model.predict_proba_patches(fp.patch_index, n, pix, patch, return_modes=True)
-        slip = self.slip.predict_patches(frame.depth_m, self.camera, T, fp.patch_index, fp.cells, proba, self.classes)
         t4 = clock()
+        slip = self.slip.predict_patches(frame.depth_m, self.camera, T, fp.patch_index, fp.cells, proba, self.classes)
+        t5 = clock()
         for stage, dt in (("perception", t1 - t0), ("features", t2 - t1), ("memory_and_training", t3 - t2),
-                          ("prediction", t4 - t3)):
+                          ("prediction", t4 - t3), ("slip", t5 - t4)):
             self.stage_cpu_s[stage] = self.stage_cpu_s.get(stage, 0.0) + dt
         return FramePrediction(
             t_s=float(frame.t), frame_index=int(frame.index), classes=self.classes, has_model=has_model,

@@ -14,16 +14,17 @@ import numpy as np
 __all__ = ["write_npz", "write_csv", "write_json", "file_sha256", "log_fingerprint"]
 
 
-def write_npz(path, **arrays) -> None:
+def write_npz(path, compresslevel: int = 1, **arrays) -> None:
     """A compressed ``.npz`` (readable by ``np.load(allow_pickle=False)``) with fixed zip
-    timestamps, so that equal arrays give equal bytes (``np.savez_compressed`` stamps the time)."""
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    timestamps, so that equal arrays give equal bytes (``np.savez_compressed`` stamps the time).
+    Deflate level 1 by default: probabilities hardly compress, and level 6 took 5x the time."""
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
         for name, array in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
-            zf.writestr(info, buf.getvalue())
+            zf.writestr(info, buf.getvalue(), compresslevel=compresslevel)
 
 
 def _cell(v):

@@ -69,8 +69,8 @@ def patch_truth(labels, patch_index, n_patches: int, n_classes: int) -> tuple[np
     idx = np.asarray(patch_index).reshape(-1)
     lab = np.asarray(labels).reshape(-1)
     use = (idx >= 0) & (lab < n_classes)
-    counts = np.zeros((n_patches, n_classes), dtype=np.int64)
-    np.add.at(counts, (idx[use], lab[use].astype(np.int64)), 1)
+    counts = np.bincount(idx[use] * n_classes + lab[use].astype(np.int64),
+                         minlength=n_patches * n_classes).reshape(n_patches, n_classes)
     total = counts.sum(axis=1)
     best = counts.argmax(axis=1) if n_patches else np.zeros(0, np.int64)
     frac = np.where(total > 0, counts.max(axis=1, initial=0) / np.maximum(total, 1), 0.0)

@@ -86,7 +86,7 @@ def test_training_set_sizes_are_capped_and_grow(full_run):
     assert sizes.max() <= 400
 
 
-@pytest.mark.parametrize("stop", [4, 14])
+@pytest.mark.parametrize("stop", [4, 22])
 def test_resume_gives_identical_outputs(full_run, inputs, tmp_path, stop):
     out = tmp_path / "run"
     # an interrupted replay: killed after `stop` frames, leaving OUT.partial with its checkpoints
