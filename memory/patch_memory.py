@@ -201,7 +201,9 @@ class PatchMemory:
         if rows.size == 0:
             return 0
         # pixel samples: at most pixels_per_observation per stored patch, uniform, seeded. A
-        # Bernoulli pre-thinning (4x the target) keeps the sort small on large patches.
+        # Bernoulli pre-thinning (3x the target; fewer than the target survive it with odds
+        # ~1e-4 on a large patch) keeps the sort small; one float sort on patch + uniform key
+        # (np.lexsort on two keys took 9 ms on a 640x480 frame's 50 000 candidates).
         flat = patch_index.reshape(-1)
         width = patch_index.shape[1] if patch_index.ndim == 2 else 1
         store_row = np.full(n + 1, -1, dtype=np.int64)  # patch -> row of this chunk (-1: not stored)
@@ -214,10 +216,10 @@ class PatchMemory:
             size = np.bincount(r, minlength=rows.size)
             u = self._rng.random(cand.size)
             target = self.pixels_per_observation
-            rate = np.minimum(1.0, 4.0 * target / np.maximum(size[r], 1))
+            rate = np.minimum(1.0, 3.0 * target / np.maximum(size[r], 1))
             thin = u < rate
             cand, r, u = cand[thin], r[thin], u[thin]
-            order = np.lexsort((u, r))
+            order = np.argsort(r + u)  # by patch, then by the uniform key (u < 1)
             cand, r = cand[order], r[order]
             first = np.searchsorted(r, np.arange(rows.size))
             rank = np.arange(r.size) - first[r]
