@@ -241,7 +241,7 @@ def _resolve_settings(args, grayscale: bool, has_depth: bool, default_modes: str
 
 def _train(args) -> int:
     from replay.datasets import visual as vd
-    from replay.datasets.visual_training import fit_visual, fit_visual_balanced
+    from replay.datasets.visual_training import balanced_progress_steps, fit_visual, fit_visual_balanced
 
     if args.method == "superpixel-gbdt":
         return visual_superpixel.train(args, _select)
@@ -297,13 +297,12 @@ def _train(args) -> int:
         n_items = len(items)
     decision = None
     if args.decision == "balanced":
-        total = 2 * n_items + 1 + int(round(n_items * args.validation_fraction)) + 2 * n_items + 1
-        with _bar(total, "train") as bar:
+        with _bar(balanced_progress_steps(n_items, args.validation_fraction), "train") as bar:
             model, decision = fit_visual_balanced(classes, items, load, settings, args.seed, args.validation_fraction,
                                                   progress=bar)
     else:
         with _bar(2 * n_items + 1, "train") as bar:
-            model = fit_visual(classes, patch_sets, settings, args.seed, n_items, progress=bar)
+            model = fit_visual(classes, patch_sets, settings, args.seed, progress=bar)
     model.training_info_ = {
         "source": source, "preset": preset, "decision": args.decision, "decision_info": decision,
         "patch_px": settings["patch_px"], "cell_m": args.cell_m, "min_labelled": args.min_labelled,

@@ -20,9 +20,10 @@ import numpy as np
 
 from classifiers.visual import PIXEL_MODES, VisualClassifier
 from replay.datasets.splits import split_items
-from replay.evaluation.visual_images import ImageScores, choose_class_offsets
+from replay.evaluation.visual_images import ImageScores, balanced_pixel_accuracy, choose_class_offsets
 
-__all__ = ["parse_ints", "feature_params_from", "training_prior", "fit_visual", "fit_visual_balanced"]
+__all__ = ["parse_ints", "feature_params_from", "training_prior", "fit_visual", "fit_visual_balanced",
+           "balanced_progress_steps"]
 
 
 def parse_ints(text, option) -> tuple[int, ...]:
@@ -64,7 +65,7 @@ def training_prior(patch_counts, weight: float = 1.0) -> np.ndarray:
     return prior / prior.sum()
 
 
-def _staged(patch_sets, n_images, progress):
+def _staged(patch_sets, progress):
     """patch_sets (a callable) whose two traversals advance ``progress`` with a stage name."""
     if progress is None:
         return patch_sets
@@ -79,17 +80,17 @@ def _staged(patch_sets, n_images, progress):
     return gen
 
 
-def fit_visual(classes, patch_sets, settings: dict, seed: int = 0, n_images: int | None = None, progress=None,
+def fit_visual(classes, patch_sets, settings: dict, seed: int = 0, progress=None,
                class_offsets=None) -> VisualClassifier:
     """Sample, estimate the prior and fit. ``patch_sets`` is a callable returning a fresh
     iterator of ImagePatches (traversed twice); ``progress`` a tqdm bar (advanced once per image
-    and pass, then once for the SVM fit); ``class_offsets`` (k,) multiply the prior by
+    and pass, then once for the SVM fit: 2 n_images + 1 steps); ``class_offsets`` (k,) multiply the prior by
     ``exp(offsets)`` (the balanced decision)."""
     from replay.datasets import visual as vd
 
     k = len(classes)
     modes = tuple(settings["modes"])
-    samples, counts = vd.sample_training_data(_staged(patch_sets, n_images, progress), k, modes,
+    samples, counts = vd.sample_training_data(_staged(patch_sets, progress), k, modes,
                                               settings["samples_per_class"], seed,
                                               feature_params=settings["feature_params"],
                                               pixel_rule=settings["pixel_rule"], return_patch_counts=True)
@@ -110,8 +111,13 @@ def fit_visual(classes, patch_sets, settings: dict, seed: int = 0, n_images: int
     model.fit(samples)
     if progress is not None:
         progress.update(1)
-    model.training_patch_counts_ = counts
     return model
+
+
+def balanced_progress_steps(n_images: int, validation_fraction: float = 0.25) -> int:
+    """Steps of :func:`fit_visual_balanced`'s progress bar for ``n_images`` training images."""
+    n_val = int(round(validation_fraction * n_images))
+    return 2 * (n_images - n_val) + 1 + n_val + 2 * n_images + 1
 
 
 def fit_visual_balanced(classes, items, load, settings: dict, seed: int = 0, validation_fraction: float = 0.25,
@@ -125,7 +131,7 @@ def fit_visual_balanced(classes, items, load, settings: dict, seed: int = 0, val
     if not fit_items or not val_items:
         raise ValueError(f"--decision balanced needs images on both sides of a {validation_fraction} validation split; "
                          f"got {len(items)} image(s)")
-    inner = fit_visual(classes, lambda: (load(it) for it in fit_items), settings, seed, len(fit_items), progress)
+    inner = fit_visual(classes, lambda: (load(it) for it in fit_items), settings, seed, progress)
     scores = ImageScores(classes)
     if progress is not None:
         progress.set_description("train: validation images (class offsets)")
@@ -137,12 +143,9 @@ def fit_visual_balanced(classes, items, load, settings: dict, seed: int = 0, val
             progress.update(1)
     log_p, counts = scores.validation_arrays()
     offsets = choose_class_offsets(log_p, counts)
-    from replay.evaluation.visual_images import balanced_pixel_accuracy
-
     info = {"offsets": offsets.tolist(), "n_fit": len(fit_items), "n_validation": len(val_items),
             "validation_balanced_pixel_accuracy": {
                 "plain": balanced_pixel_accuracy(log_p, counts, np.zeros(len(classes))),
                 "balanced": balanced_pixel_accuracy(log_p, counts, offsets)}}
-    model = fit_visual(classes, lambda: (load(it) for it in items), settings, seed, len(items), progress,
-                       class_offsets=offsets)
+    model = fit_visual(classes, lambda: (load(it) for it in items), settings, seed, progress, class_offsets=offsets)
     return model, info
