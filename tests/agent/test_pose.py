@@ -171,3 +171,15 @@ def test_config_round_trip_and_validation():
         PoseConfig.from_dict({"slip_nosie": 0.1})
     p = run([Tilt(0.0, 0.0, 0.0)], c).pose()
     assert isinstance(p, Pose) and (p.x_m, p.y_m, p.z_m) == (1.0, 2.0, 3.0)
+
+
+def test_the_fix_gate_rejects_a_wild_fix():
+    events, truth = drive(30.0)
+    wild = PositionFix(30.5, 10.0, 0.0, 0.0, 0.03)  # 9 m off
+    gated = run(events, PoseConfig(fix_gate_chi2=16.0))
+    gated.observe(wild)
+    assert gated.n_fixes_rejected == 1 and gated.n_updates["position_fix"] == 31
+    assert gated.pose().x_m == pytest.approx(truth[-1, 1], abs=0.05)
+    trusting = run(events)
+    trusting.observe(wild)
+    assert trusting.n_fixes_rejected == 0 and trusting.pose().x_m > 1.0  # dragged metres off
