@@ -15,7 +15,9 @@ each run is sorted into one outcome:
 - ``false_refusal``: a legal change refused;
 - ``refused`` / ``accepted``: the right answers.
 
-``tortoise bench fuzz`` runs 300 variants (1200 runs; ``--quick``: 40); the goal is zero
+Every fourth variant is of a stereo-pair log (left/right PNGs, a baseline, matcher parameters),
+run through the three commands that do not need a visual model trained on depth frames.
+``tortoise bench fuzz`` runs 330 variants (about 1240 runs; ``--quick``: 40); the goal is zero
 tracebacks, silent acceptances, noise and hangs.
 """
 
@@ -61,7 +63,8 @@ def prepare(workdir) -> dict:
 
     workdir = Path(workdir)
     base = write_base_log(workdir / "base")
-    paths = {"base": base, "vibration_model": workdir / "vibration.model", "visual_model": workdir / "visual.model"}
+    paths = {"base": base, "stereo_base": write_base_log(workdir / "stereo_base", stereo=True),
+             "vibration_model": workdir / "vibration.model", "visual_model": workdir / "visual.model"}
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         for argv in (["vibration", "train", str(base), "--out", str(paths["vibration_model"]), "--window-s", "0.5",
                       "--search-folds", "2", "--C-grid", "1", "--coef0-grid", "1"],
@@ -151,13 +154,17 @@ def fuzz(n_variants: int, seed: int = 0, commands=None, workdir=None, progress=N
         t0 = time.perf_counter()
         for i in range(n_variants):
             variant_seed = seed * 1_000_003 + i
+            stereo = i % 4 == 3  # every fourth variant is of a stereo-pair log (not for visual evaluate:
+            # the visual model is trained on depth frames, and SGBM on 32x24 pairs gives no ground)
             for command in commands:
+                if stereo and command == "visual evaluate":
+                    continue
                 log = workdir / f"v{i}"
                 if log.exists():
                     shutil.rmtree(log)
                 for stray in workdir.glob(f"v{i}.*"):
                     stray.unlink()
-                shutil.copytree(paths["base"], log, symlinks=True)
+                shutil.copytree(paths["stereo_base" if stereo else "base"], log, symlinks=True)
                 corruption = corrupt(log, variant_seed)
                 template, reads = COMMANDS[command]
                 argv = [a.format(log=log, **{k: str(v) for k, v in paths.items()}) for a in template]
@@ -169,6 +176,7 @@ def fuzz(n_variants: int, seed: int = 0, commands=None, workdir=None, progress=N
                     detail = result["exception"] or (result["stderr"].strip() + " " + "; ".join(result["warnings"]))[:300]
                     examples[outcome].append(f"seed {variant_seed} {command}: {corruption} -> {detail}")
             kinds[corruption.kind] += 1
+            kinds["stereo logs"] += stereo
             shutil.rmtree(workdir / f"v{i}", ignore_errors=True)
             if progress is not None:
                 progress(i + 1, n_variants)
@@ -186,7 +194,7 @@ def run(quick: bool, seed: int) -> dict:
 
     from tqdm import tqdm
 
-    n = 40 if quick else 300
+    n = 40 if quick else 330
     bar = tqdm(total=n, desc="fuzz variants", disable=None, file=sys.stderr)
     try:
         return fuzz(n, seed=seed, progress=lambda i, total: bar.update(1))

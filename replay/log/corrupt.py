@@ -53,14 +53,16 @@ class Corruption:
 
 
 # -- the base log ------------------------------------------------------------------------------
-def write_base_log(path, seed: int = 0, duration_s: float = 6.0, n_frames: int = 3) -> Path:
-    """A small valid depth log (32x24 camera, 2 kHz two-channel vibration, labels, ground truth)."""
+def write_base_log(path, seed: int = 0, duration_s: float = 6.0, n_frames: int = 3, stereo: bool = False) -> Path:
+    """A small valid log (32x24 camera, 2 kHz two-channel vibration, labels, ground truth): colour +
+    depth frames, or with ``stereo`` rectified left/right pairs (a baseline and matcher parameters)."""
     from agent.rover import TORTOISE, CameraModel, T_body_camera_from_mount
     from replay.log.writer import LogWriter
 
     rng = np.random.default_rng(seed)
     cam = CameraModel(width_px=32, height_px=24, fx_px=26.0, fy_px=26.0, cx_px=15.5, cy_px=11.5,
-                      T_body_camera=T_body_camera_from_mount((0.25, 0.0, 0.9), pitch_down_deg=27.0))
+                      T_body_camera=T_body_camera_from_mount((0.25, 0.0, 0.9), pitch_down_deg=27.0),
+                      baseline_m=0.09 if stereo else None)
     fs = 2000.0
     t = np.arange(0.0, duration_s, 0.04)
     speed = 0.1
@@ -74,7 +76,8 @@ def write_base_log(path, seed: int = 0, duration_s: float = 6.0, n_frames: int =
     path = Path(path)
     with LogWriter(path, rover=TORTOISE, camera=cam, terrain_names=["sand", "rock", "grass"],
                    vibration_fs_hz=fs, vibration_channels=("ax", "az"), vibration_scale=2.0,
-                   provenance={"source": "replay.log.corrupt base log", "seed": seed}) as w:
+                   provenance={"source": "replay.log.corrupt base log", "seed": seed},
+                   stereo={"numDisparities": 16, "blockSize": 5} if stereo else None) as w:
         w.write_vibration(vib)
         w.write_telemetry(t, np.zeros(len(t)), np.zeros(len(t)), np.zeros(len(t)), np.full((len(t), 4), 1.0))
         fix_t = np.arange(0.0, duration_s, 1.0)
@@ -88,7 +91,10 @@ def write_base_log(path, seed: int = 0, duration_s: float = 6.0, n_frames: int =
             depth = np.clip(depth, 0.0, 12.0)
             labels = np.minimum(((v_px < 16) + (v_px < 10)).astype(np.uint8) + (i % 2), 2).astype(np.uint8)
             labels[v_px < 7] = 255
-            w.write_frame(i, t_f, colour, depth, labels)
+            if stereo:
+                w.write_stereo_pair(i, t_f, colour, np.roll(colour, -2, axis=1), labels)
+            else:
+                w.write_frame(i, t_f, colour, depth, labels)
         w.write_ground_truth(t, np.column_stack([x, np.zeros((len(t), 2))]), np.zeros((len(t), 3)),
                              np.full(len(t), speed), np.full(len(t), 0.05), np.zeros(len(t)), terrain)
         w.write_terrain_map(np.minimum(np.arange(20)[None, :] // 7, 2) * np.ones((6, 1)), np.zeros((6, 20)),
@@ -156,7 +162,7 @@ MANIFEST_RULES = {
     "camera.cx_px": _camera("width_px"),
     "camera.cy_px": _camera("height_px"),
     "camera.T_body_camera": lambda v, m: _rigid(v),
-    "camera.baseline_m": lambda v, m: v is None or _pos(v),
+    "camera.baseline_m": lambda v, m: _pos(v) if "stereo" in m else v is None or _pos(v),
     "vibration.file": lambda v, m: v == "vibration.flac",  # the only FLAC in the log
     "vibration.fs_hz": lambda v, m: _num(v) and v == 2000,
     "vibration.channels": lambda v, m: _names(v) and len(v) == 2,
@@ -167,7 +173,7 @@ MANIFEST_RULES = {
     "frame_period_s": lambda v, m: _pos(v),
     "terrain_names": lambda v, m: _names(v) and len(v) == 3,  # the labels use classes 0..2
     "provenance": lambda v, m: isinstance(v, dict),
-    "stereo": lambda v, m: isinstance(v, dict) and not v,  # only the (empty) defaults are known to be right
+    "stereo": lambda v, m: isinstance(v, dict) and (not v or v == m.get("_true_stereo")),  # the defaults, or as written
 }
 _OPTIONAL = {"rover.length_m", "rover.width_m", "rover.height_m", "camera.baseline_m", "stereo"}
 
@@ -287,8 +293,9 @@ def _mutate_manifest(log: Path, rng) -> Corruption:
         desc = field_desc or f"{field} = {_short(value)}"
     oracle = json.loads(text)
     oracle["vibration"]["_true_n"] = oracle["vibration"]["n_samples"]
+    oracle["_true_stereo"] = json.loads(text).get("stereo")
     if value is _DELETE:
-        legal = field in _OPTIONAL
+        legal = field in _OPTIONAL and not (field == "camera.baseline_m" and "stereo" in m)
         _set(m, field, _DELETE)
     else:
         _set(m, field, value)
@@ -356,7 +363,7 @@ def _mutate_csv(log: Path, kind: str, rng) -> Corruption:
         cells = rows[r].split(",")
         c = int(rng.integers(0, len(columns)))
         col = columns[c]
-        if kind == "frames_table" and col in ("colour", "depth", "labels"):
+        if kind == "frames_table" and col in ("colour", "depth", "left", "right", "labels"):
             return _mutate_frame_path(log, path, header, rows, r, c, rng)
         if rng.random() < 0.25:
             template = _LEGAL_NUMBERS[int(rng.integers(0, len(_LEGAL_NUMBERS)))]
@@ -582,7 +589,10 @@ def _frame_file(log: Path, column: str, rng) -> Path:
 
 
 def _mutate_png(log: Path, kind: str, rng) -> Corruption:
-    path = _frame_file(log, kind, rng)
+    header = (log / "frames.csv").read_text().splitlines()[0].split(",")
+    column = kind if kind in header else {"colour": "left", "depth": "right"}[kind]  # a stereo log
+    path = _frame_file(log, column, rng)
+    variants_of = "colour" if column in ("left", "right") else kind
     raw = path.read_bytes()
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     h, w = img.shape[:2]
@@ -629,7 +639,7 @@ def _mutate_png(log: Path, kind: str, rng) -> Corruption:
                    ("a class beyond terrain_names", np.where(img == 255, 255, 3).astype(np.uint8), True),
                    ("all unlabelled", np.full((h, w), 255, np.uint8), None),
                    ("every pixel class 0", np.zeros((h, w), np.uint8), False)],
-    }[kind]
+    }[variants_of]
     desc, image, forbidden = variants[int(rng.integers(0, len(variants)))]
     cv2.imwrite(str(path), image)
     return Corruption(kind, kind, f"{path.name} replaced by {desc}", forbidden)

@@ -51,8 +51,8 @@ class FrameRecord:
     right: str = ""  # the right image of a stereo pair; "" for a depth log
 
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
-_INTEGER = re.compile(r"\+?\d+")
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")  # ASCII digits only
+_INTEGER = re.compile(r"\+?[0-9]+")
 
 
 def _open_text(path: Path):

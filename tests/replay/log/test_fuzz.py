@@ -24,7 +24,7 @@ def test_a_seeded_sample_gives_only_right_answers(tmp_path):
     result = fuzz(16, seed=2026, workdir=tmp_path)
     bad = {k: result[k] for k in ("traceback", "silent", "noise", "hang", "false_refusal")}
     assert bad == dict.fromkeys(bad, 0), "\n".join(sum(result["examples"].values(), []))
-    assert result["runs"] == 16 * len(COMMANDS)
+    assert result["runs"] == 16 * len(COMMANDS) - 4  # every fourth variant a stereo log, without visual evaluate
     assert result["refused"] > 0 and result["accepted"] > 0  # the sample holds both kinds
 
 

@@ -319,3 +319,16 @@ def test_a_model_whose_state_was_edited_is_one_line(prepared, log, tmp_path, edi
         bad = tmp_path / f"{kind}.model"
         save_state(bad, kind, state)
         _refused(run_command(argv + [str(bad)]), message)
+
+
+@pytest.mark.parametrize("token", ["\u0661", "\uff11.5", "1_000", "0x10", "nan", "1e999"])
+def test_csv_numbers_are_ascii_decimals(prepared, log, token):
+    """Python's float() reads Arabic-Indic and full-width digits, underscores and 'nan'; the format
+    does not (found by the fuzz run: U+0661 in ground_truth.csv was accepted)."""
+    gt = log / "ground_truth.csv"
+    lines = gt.read_text().splitlines()
+    cells = lines[5].split(",")
+    cells[7] = token
+    lines[5] = ",".join(cells)
+    gt.write_text("\n".join(lines) + "\n")
+    _refused(run_command(_commands(prepared, log)["info"]), "ground_truth.csv: line 6: field 'speed_m_s'")
