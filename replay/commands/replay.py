@@ -41,6 +41,8 @@ def add_arguments(parser):
                         "(class index in the log's terrain order, 255 = no prediction)")
     parser.add_argument("--visual-model", type=Path, help="a fixed visual classifier to apply (with --no-learning)")
     parser.add_argument("--no-learning", action="store_true", help="do not learn: apply --visual-model only")
+    parser.add_argument("--frames", help="with --no-learning: only these frames, e.g. 0,4,10-20,30-90:5 "
+                        "(inclusive ranges, optional step; default all)")
     parser.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
                         help="write a checkpoint every N frames into OUT/checkpoints (0: none)")
     parser.add_argument("--resume", type=Path, metavar="FILE", help="continue from a checkpoint of the same log and "
@@ -95,11 +97,18 @@ def run(args) -> int:
         raise ValueError("--visual-model is applied with --no-learning only (the learning agent trains its own)")
     config = _config(args)
     log = TraverseLog.open(args.log)
+    frames = None
+    if args.frames is not None:
+        from replay.datasets.splits import parse_frames
+
+        if learning:
+            raise ValueError("--frames applies to --no-learning replays (learning needs every frame)")
+        frames = parse_frames(args.frames, [r.index for r in log.frames])
     supervisor = VibrationClassifier.load(args.vibration_model) if learning else None
     visual = VisualClassifier.load(args.visual_model) if args.visual_model is not None else None
     settings = ReplaySettings(log=str(args.log), vibration_model=None if supervisor is None else str(args.vibration_model),
                               config=config, visual_model=None if visual is None else str(args.visual_model),
-                              learning=learning, images=bool(args.images))
+                              learning=learning, images=bool(args.images), frames=frames)
     summary = replay_log(log, supervisor, settings, args.out, visual_model=visual, overwrite=args.overwrite,
                          checkpoint_every=args.checkpoint_every, resume=args.resume, progress=True)
     if args.json:

@@ -49,12 +49,15 @@ class ReplaySettings:
     learning: bool = True
     images: bool = False
     vibration_chunk_s: float = 1.0
+    frames: list | None = None  # without learning: only these frames are processed (None: all)
 
     def to_dict(self, log_id: str, models: dict) -> dict:
         return {"format": RUN_FORMAT, "format_version": RUN_FORMAT_VERSION, "library_version": library_version(),
                 "log": self.log, "log_fingerprint": log_id, "vibration_model": self.vibration_model,
                 "visual_model": self.visual_model, "model_sha256": models, "learning": self.learning,
-                "images": self.images, "vibration_chunk_s": self.vibration_chunk_s, "config": self.config.to_dict()}
+                "images": self.images, "vibration_chunk_s": self.vibration_chunk_s,
+                "frames": None if self.frames is None else [int(i) for i in self.frames],
+                "config": self.config.to_dict()}
 
 
 def partial_path(out) -> Path:
@@ -220,6 +223,9 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
     out = Path(out)
     work = partial_path(out)
     check_inputs(log, supervisor, visual_model, settings.learning)
+    if settings.frames is not None and settings.learning:
+        raise ValueError("--frames selects frames for a fixed classifier (--no-learning); learning needs every frame")
+    selected = None if settings.frames is None else {int(i) for i in settings.frames}
     if out.exists() and not overwrite:
         raise FileExistsError(f"{out}: already exists (pass --overwrite to replace it)")
     if out.exists() and not (out / "settings.json").is_file():
@@ -280,7 +286,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         events = log.events(vibration_chunk_s=settings.vibration_chunk_s)
     write_json(work / "settings.json", settings_dict)
 
-    n_total = len(log.frames)
+    n_total = len(log.frames) if selected is None else len(selected)
     bar = None
     if progress:
         import sys
@@ -301,6 +307,8 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         timing["reading"] += t1 - t0
         if event is None:
             break
+        if selected is not None and isinstance(event, StereoFrame) and event.index not in selected:
+            continue
         pred = agent.observe(event)
         t2 = clock()
         if pred is None:

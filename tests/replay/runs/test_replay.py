@@ -167,10 +167,14 @@ def test_fixed_visual_model_without_learning(inputs, tmp_path, capsys):
     capsys.readouterr()
     out = tmp_path / "manual"
     assert main(["replay", str(inputs["replay"]), "--visual-model", str(model), "--no-learning", "--out", str(out),
-                 "--json"]) == 0
+                 "--json", "--frames", "10-14,20"]) == 0
     printed = json.loads(capsys.readouterr().out)
     summary = RunFolder(out).summary
-    assert printed["frames"] == summary["frames"]
+    assert printed["frames"] == summary["frames"] == 6
+    assert [r["frame"] for r in RunFolder(out).frames()] == [10, 11, 12, 13, 14, 20]
+    # frames select what a fixed classifier is applied to; learning needs them all
+    assert main(_args(inputs, tmp_path / "w", "--frames", "1-3")) == 1
+    assert "--frames applies to --no-learning" in capsys.readouterr().err
     assert summary["frames_with_model"] == summary["frames"] and summary["retrains"] == 0
     f = RunFolder(out).frame(RunFolder(out).frames()[-1]["frame"])
     assert np.isfinite(f["proba"]).all(axis=1).mean() > 0.9
