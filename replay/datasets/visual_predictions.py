@@ -2,7 +2,7 @@
 
 ``STEM.png``: uint8 class index per pixel (the patch's class for every pixel of a patch, 255
 where nothing was predicted); ``STEM.npy``: float32 H x W x k class probabilities (NaN where
-nothing was predicted). Both written atomically (:func:`classifiers.persistence.atomic_path`).
+nothing was predicted). The set is written atomically as a whole.
 """
 
 from __future__ import annotations
@@ -28,26 +28,27 @@ def pixel_maps(proba, patch_index) -> tuple[np.ndarray, np.ndarray]:
 
 def write_prediction_maps(model, items, patch_px: int, out_dir, progress=None) -> int:
     """Classify every image of ``items`` (LabelledImage) and write its maps into ``out_dir``;
-    returns the number of images. Refuses grayscale images for a model with the colour mode."""
+    returns the number of images. The whole set is written into a temporary folder and renamed
+    into place (:func:`classifiers.atomic_files.atomic_dir`): an interruption leaves the old set
+    or nothing, never a mix; an existing ``out_dir`` is replaced only if it holds nothing but
+    ``.png``/``.npy`` outputs. Refuses grayscale images for a model with the colour mode."""
     import cv2
 
-    from classifiers.persistence import atomic_path
+    from classifiers.atomic_files import atomic_dir, replace_if_only
     from replay.datasets import visual as vd
 
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    for it in items:
-        ps = vd.image_patches(it, len(model.classes_), patch_px)
-        if "colour" in model.trained_modes_ and ps.grayscale:
-            raise ValueError(f"{it.image_path}: grayscale image, but the model uses the colour mode")
-        class_map, pixel_proba = pixel_maps(model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches),
-                                            ps.patch_index)
-        with atomic_path(out_dir / f"{it.stem}.png") as tmp:
-            if not cv2.imwrite(str(tmp), class_map):
+    with atomic_dir(out_dir, replace=replace_if_only(".png", ".npy")) as out:
+        for it in items:
+            ps = vd.image_patches(it, len(model.classes_), patch_px)
+            if "colour" in model.trained_modes_ and ps.grayscale:
+                raise ValueError(f"{it.image_path}: grayscale image, but the model uses the colour mode")
+            class_map, pixel_proba = pixel_maps(model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches),
+                                                ps.patch_index)
+            if not cv2.imwrite(str(out / f"{it.stem}.png"), class_map):
                 raise OSError(f"{out_dir / (it.stem + '.png')}: could not write")
-        with atomic_path(out_dir / f"{it.stem}.npy") as tmp:
-            with open(tmp, "wb") as f:
+            with open(out / f"{it.stem}.npy", "wb") as f:
                 np.save(f, pixel_proba)
-        if progress is not None:
-            progress.update(1)
+            if progress is not None:
+                progress.update(1)
     return len(items)
