@@ -63,8 +63,12 @@ class TrackedPath:
 
 
 def pose_events(log) -> list:
-    """A log's tilt, wheel-encoder, heading-rate and fix events, in time order."""
-    return [e for e in log.events(vibration_chunk_s=60.0) if isinstance(e, POSE_EVENT_TYPES)]
+    """A log's tilt, wheel-encoder, heading-rate and fix events, in time order.
+
+    The stereo frames and the vibration are left out by the reader itself (``frames=()``,
+    ``vibration=False``): the tracker needs neither, and decoding them cost most of the read.
+    """
+    return [e for e in log.events(frames=(), vibration=False) if isinstance(e, POSE_EVENT_TYPES)]
 
 
 def track(events, rover: RoverGeometry, config: PoseConfig | None = None) -> TrackedPath:

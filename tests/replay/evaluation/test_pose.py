@@ -61,6 +61,18 @@ def test_fixes_beat_dead_reckoning_on_a_simulated_log(log):
     assert np.array_equal(a.x_m, b.x_m) and np.array_equal(a.slip, b.slip)
 
 
+def test_pose_events_are_the_logs_pose_events_without_decoding_the_rest(log, monkeypatch):
+    from replay.evaluation.pose import POSE_EVENT_TYPES
+
+    everything = [(type(e).__name__, e.t) for e in log.events() if isinstance(e, POSE_EVENT_TYPES)]
+
+    def no_decoding(*args, **kwargs):
+        raise AssertionError("pose_events decoded a stereo frame")
+
+    monkeypatch.setattr(log, "frame", no_decoding)
+    assert [(type(e).__name__, e.t) for e in pose_events(log)] == everything
+
+
 def test_pose_command_json_and_plot(log, tmp_path, capsys):
     png = tmp_path / "pose.png"
     assert main(["pose", str(log.path), "--distances", "0.5,1", "--lookback", "1", "--timing-repeats", "1", "--json",
