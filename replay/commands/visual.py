@@ -400,6 +400,8 @@ def _predict(args) -> int:
     from replay.datasets import visual as vd
     from replay.datasets.visual_predictions import write_prediction_maps
 
+    if visual_superpixel.is_superpixel_model(args.model):
+        return visual_superpixel.predict(args)
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
     model = VisualClassifier.load(args.model)
