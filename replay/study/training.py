@@ -63,7 +63,7 @@ def train_visual_by_hand(log_path, frames, out, seed: int = 0, preset: str = "pa
         for i in frames:
             yield vd.log_frame_patches(log, i, rays_camera=rays)
 
-    model = fit_visual(list(log.terrain_names), patch_sets, settings, seed, len(frames))
+    model = fit_visual(list(log.terrain_names), patch_sets, settings, seed=seed)
     model.training_info_ = {"source": {"log": str(log_path), "frames": frames}, "preset": name}
     model.save(out)
     return {"model": str(out), "log": str(log_path), "frames": frames, "preset": name}
