@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from pathlib import Path
 
 import numpy as np
 
+from classifiers.atomic_files import atomic_dir
 from replay.evaluation.patch_roc import patch_roc
 from replay.evaluation.table1 import table1, table1_markdown
 from replay.reports import figures as fig
@@ -98,26 +98,25 @@ def _frames_for(dataset_runs: dict, n_test_frames: int, skip_fraction: float, gi
     return frames
 
 
-def _new_folder(out: Path, overwrite: bool) -> Path:
-    if out.exists() and not overwrite:
-        raise FileExistsError(f"{out}: already exists (use --overwrite to replace it)")
-    work = out.with_name(f".{out.name}.partial")
-    if work.exists():
-        shutil.rmtree(work)
-    (work / "figures").mkdir(parents=True)
-    return work
+_REPORT_ENTRIES = {"index.html", "metrics.json", "table1.md", "figures"}
 
 
-def _install(work: Path, out: Path) -> None:
-    if out.exists():
-        old = out.with_name(f".{out.name}.old")
-        if old.exists():
-            shutil.rmtree(old)
-        os.replace(out, old)
-        os.replace(work, out)
-        shutil.rmtree(old)
-    else:
-        os.replace(work, out)
+def _replaceable_report(overwrite: bool):
+    """The ``replace`` check of :func:`~classifiers.atomic_files.atomic_dir` for OUT: refused
+    without ``overwrite``, and with it only an earlier report is replaced (``--out`` pointed at a
+    folder of other work is refused instead of deleted)."""
+
+    def check(path: Path) -> None:
+        if not overwrite:
+            raise FileExistsError(f"{path}: already exists (use --overwrite to replace it)")
+        if not path.is_dir():
+            return  # atomic_dir refuses a file
+        others = sorted(e.name for e in path.iterdir() if e.name not in _REPORT_ENTRIES)
+        if others:
+            raise FileExistsError(f"{path}: is not a report folder (holds {', '.join(others[:3])}"
+                                  f"{'...' if len(others) > 3 else ''}); refusing to replace it: choose a new folder")
+
+    return check
 
 
 def _log_frame_images(run: RunFolder, frame: int):
@@ -156,15 +155,10 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
     out = Path(out)
     runs, classes = _open_runs(run_paths, roles)
     main = _main_runs(runs)
-    work = _new_folder(out, overwrite)
-    try:
-        metrics = _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes,
-                         extra, progress, test_frames_of, figures)
-    except BaseException:
-        shutil.rmtree(work, ignore_errors=True)
-        raise
-    _install(work, out)
-    return metrics
+    with atomic_dir(out, replace=_replaceable_report(overwrite)) as work:
+        (work / "figures").mkdir()
+        return _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes,
+                      extra, progress, test_frames_of, figures)
 
 
 def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes, extra,

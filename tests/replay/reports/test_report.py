@@ -82,6 +82,14 @@ def test_report_bad_input_is_one_line(runs, tmp_path, capsys):
     assert len(err) == 1 and "not a run folder" in err[0]
     assert main(["report", str(runs["manual"]), "--out", str(tmp_path / "r"), "--test-frames", "3"]) == 1
     assert "8..25" in capsys.readouterr().err
+    # --overwrite replaces an earlier report only: a folder of other work is refused and kept
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "notes.txt").write_text("mine")
+    assert main(["report", str(runs["manual"]), "--out", str(work), "--test-frames", "8", "--overwrite"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a report folder" in err[0] and "notes.txt" in err[0]
+    assert (work / "notes.txt").read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == ["work"]
 
 
 def _chromium():
