@@ -28,11 +28,14 @@ def _nearest_centroid(train_x, train_y, test_x):
 
 
 def test_colour_classifier_trained_under_one_sky_degrades_under_another(small_scene):
-    xa, ya = _pixels(small_scene, "overcast", 1.0, 0)
-    xb, yb = _pixels(small_scene, "overcast", 2.0, 1)  # same sky, other frame
-    xc, yc = _pixels(small_scene, "sun", 2.0, 1)  # same frame, other sky
-    same = np.mean(_nearest_centroid(xa, ya, xb) == yb)
-    other = np.mean(_nearest_centroid(xa, ya, xc) == yc)
+    same, other = [], []
+    for x_train, x_test in ((1.0, 2.0), (0.5, 2.5), (1.0, 3.0), (2.0, 4.0)):  # one pair of frames can go either way
+        xa, ya = _pixels(small_scene, "overcast", x_train, 0)
+        xb, yb = _pixels(small_scene, "overcast", x_test, 1)  # same sky, other frame
+        xc, yc = _pixels(small_scene, "sun", x_test, 1)  # same frame, other sky
+        same.append(np.mean(_nearest_centroid(xa, ya, xb) == yb))
+        other.append(np.mean(_nearest_centroid(xa, ya, xc) == yc))
+    same, other = np.mean(same), np.mean(other)
     assert same > 0.6
     assert other < same - 0.05  # measurably worse
 

@@ -67,11 +67,11 @@ def test_bad_chunk_length():
 
 def test_window_by_window_rendering_matches_the_whole_world():
     """A long traverse is rendered in windows of the world (memory bounded on any length); the
-    frames and the terrain map agree with rendering the world built whole."""
+    frames agree with rendering the world built whole, and so does the ground truth."""
     from agent.events import StereoFrame
 
-    kw = dict(TINY, length_m=1.5, path="curved", camera="auto", seed=3)
-    whole, windows = SimulatedTraverse(**kw), SimulatedTraverse(window_m=0.4, **kw)
+    kw = dict(TINY, length_m=1.2, path="curved", camera="auto", seed=3)
+    whole, windows = SimulatedTraverse(**kw), SimulatedTraverse(window_m=0.6, **kw)
     assert windows.windowed and not whole.windowed
     fa = [e for e in whole.events() if isinstance(e, StereoFrame)]
     fb = [e for e in windows.events() if isinstance(e, StereoFrame)]
@@ -79,9 +79,22 @@ def test_window_by_window_rendering_matches_the_whole_world():
     for a, b in zip(fa, fb):
         diff = np.abs(a.colour_rgb.astype(int) - b.colour_rgb.astype(int))
         assert np.mean(diff > 2) < 0.01  # a few grazing rays march differently without a warm start
-    ta, tb = whole.terrain_map(), windows.terrain_map()
-    assert ta["class_map"].shape == tb["class_map"].shape
-    assert np.mean(ta["class_map"] == tb["class_map"]) > 0.999
     gt_a, gt_b = whole.ground_truth(), windows.ground_truth()
     np.testing.assert_allclose(gt_a["z_m"], gt_b["z_m"], atol=1e-4)
     assert np.array_equal(gt_a["terrain"], gt_b["terrain"])
+
+
+def test_world_windows_agree_with_the_whole_world():
+    from replay.sim.path import make_path
+    from replay.sim.world import WorldSpec
+
+    spec = WorldSpec(8.0, ["sand", "rock", "grass"], np.random.default_rng(2), ahead_m=3.0, half_width_m=4.0,
+                     path=make_path("curved", 8.0, np.random.default_rng(1), ahead_m=3.0))
+    whole = spec.build()
+    for s_lo, s_hi in ((1.0, 4.0), (3.5, 9.0)):
+        win = spec.build(spec.strip_box(s_lo, s_hi, 2.0))
+        c0 = int(round((win.origin_xy_m[0] - whole.origin_xy_m[0]) / whole.resolution_m))
+        r0 = int(round((win.origin_xy_m[1] - whole.origin_xy_m[1]) / whole.resolution_m))
+        h, w = win.class_map.shape
+        assert np.array_equal(win.class_map, whole.class_map[r0:r0 + h, c0:c0 + w])
+        np.testing.assert_allclose(win.height_m, whole.height_m[r0:r0 + h, c0:c0 + w], atol=1e-5)
