@@ -39,13 +39,6 @@ def _on_signal(signum, frame):
         raise Interrupted(signum)
 
 
-def _ignore_swallowed_interrupt(unraisable, _default=sys.unraisablehook):
-    # an Interrupted raised inside a compiled-code callback cannot propagate; main() honours it later
-    if isinstance(unraisable.exc_value, Interrupted):
-        return
-    _default(unraisable)
-
-
 def _install_handlers():
     """Install the command line's handlers; return a function that restores the previous ones."""
     previous = {}
@@ -56,7 +49,13 @@ def _install_handlers():
     except ValueError:  # not the main thread: signals are not ours to handle
         return lambda: None
     hook = sys.unraisablehook
-    sys.unraisablehook = _ignore_swallowed_interrupt
+
+    def ignore_swallowed_interrupt(unraisable):
+        # an Interrupted raised inside a compiled-code callback cannot propagate; main() honours it later
+        if not isinstance(unraisable.exc_value, Interrupted):
+            hook(unraisable)
+
+    sys.unraisablehook = ignore_swallowed_interrupt
 
     def restore():
         for s, handler in previous.items():
