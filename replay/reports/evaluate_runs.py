@@ -17,8 +17,8 @@ import numpy as np
 from replay.evaluation.patch_roc import patch_roc, roc_end_point
 from replay.runs.folder import RunFolder
 
-__all__ = ["RunRole", "describe_run", "test_frames", "pooled_patches", "run_scores", "adaptation_curve",
-           "distance_driven_m"]
+__all__ = ["RunRole", "describe_run", "test_frames", "test_frame_indices", "evenly_spaced", "leading_count",
+           "pooled_patches", "run_scores", "adaptation_curve", "distance_driven_m"]
 
 
 @dataclass(frozen=True)
@@ -61,11 +61,28 @@ def test_frames(run: RunFolder, n_frames: int = 20, skip_fraction: float = 0.3) 
     labelled = [int(r["frame"]) for r in run.frames() if int(r["has_labels"])]
     if not labelled:
         raise ValueError(f"{run.path}: no frame has label images; nothing to evaluate")
-    rest = labelled[int(round(skip_fraction * len(labelled))):]
-    if len(rest) <= n_frames:
-        return rest
-    pick = np.unique(np.round(np.linspace(0, len(rest) - 1, n_frames)).astype(int))
-    return [rest[i] for i in pick]
+    return test_frame_indices(labelled, n_frames, skip_fraction)
+
+
+def leading_count(n_labelled: int, fraction: float) -> int:
+    """How many of ``n_labelled`` leading frames a start of ``fraction`` holds: round(fraction * n),
+    and at least one when ``fraction`` > 0, so that the hand-training frames drawn from the start
+    and the test frames after it never share a frame (round(0.3 * 1) and round(0.1 * 5) are 0)."""
+    k = int(round(fraction * n_labelled))
+    return max(k, 1) if fraction > 0 and n_labelled else k
+
+
+def evenly_spaced(frames: list[int], n_frames: int) -> list[int]:
+    """``n_frames`` evenly spaced members of ``frames``, first and last included (all if fewer)."""
+    if len(frames) <= n_frames:
+        return list(frames)
+    pick = np.unique(np.round(np.linspace(0, len(frames) - 1, n_frames)).astype(int))
+    return [frames[i] for i in pick]
+
+
+def test_frame_indices(labelled: list[int], n_frames: int, skip_fraction: float) -> list[int]:
+    """Evenly spaced frames of ``labelled`` after its first ``skip_fraction`` (:func:`leading_count`)."""
+    return evenly_spaced(labelled[leading_count(len(labelled), skip_fraction):], n_frames)
 
 
 def pooled_patches(run: RunFolder, frames, column: str = "proba") -> tuple[np.ndarray, np.ndarray]:

@@ -25,8 +25,7 @@ import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import numpy as np
-
+from replay.reports.evaluate_runs import evenly_spaced, leading_count, test_frame_indices
 from replay.study.parallel import Runner, Task
 
 __all__ = ["StudySettings", "run_study", "FrameSubsetLog", "test_frame_indices", "hand_training_frames"]
@@ -94,22 +93,11 @@ class FrameSubsetLog:
                                 frames=self._only, vibration=False)
 
 
-def test_frame_indices(labelled: list[int], n_frames: int, skip_fraction: float) -> list[int]:
-    """Evenly spaced labelled frames after the first ``skip_fraction`` of them."""
-    rest = labelled[int(round(skip_fraction * len(labelled))):]
-    if len(rest) <= n_frames:
-        return list(rest)
-    pick = np.unique(np.round(np.linspace(0, len(rest) - 1, n_frames)).astype(int))
-    return [rest[i] for i in pick]
-
-
 def hand_training_frames(labelled: list[int], n_frames: int, fraction: float | None) -> list[int]:
-    """Evenly spaced frames among the first ``fraction`` of the labelled ones (all of them if None)."""
-    pool = labelled if fraction is None else labelled[:max(1, int(round(fraction * len(labelled))))]
-    if len(pool) <= n_frames:
-        return list(pool)
-    pick = np.unique(np.round(np.linspace(0, len(pool) - 1, n_frames)).astype(int))
-    return [pool[i] for i in pick]
+    """Evenly spaced frames among the first ``fraction`` of the labelled ones (all of them if None):
+    the same start that :func:`test_frame_indices` skips, so no test frame is a training frame."""
+    pool = labelled if fraction is None else labelled[:leading_count(len(labelled), fraction)]
+    return evenly_spaced(pool, n_frames)
 
 
 # -- tasks (module-level functions, so that Dask can ship them to workers) ---------------------

@@ -1,0 +1,19 @@
+import pytest
+
+from replay.study.series import hand_training_frames
+from replay.study.series import test_frame_indices as pick_test_frames
+
+
+@pytest.mark.parametrize("n_labelled", range(1, 40))
+@pytest.mark.parametrize("fraction", [0.05, 0.1, 0.3, 0.5])
+def test_hand_training_frames_come_before_every_test_frame(n_labelled, fraction):
+    # round(0.3 * 1) and round(0.1 * 5) are 0: the hand-training start must still hold its frame alone
+    labelled = list(range(0, 3 * n_labelled, 3))
+    hand = hand_training_frames(labelled, 10, fraction)
+    tests = pick_test_frames(labelled, 8, fraction)
+    assert hand and len(tests) <= 8 and tests == sorted(tests)
+    assert not tests or max(hand) < min(tests)
+    start = labelled.index(max(hand)) + 1  # the test frames begin right after the hand-training start
+    assert len(tests) == min(8, n_labelled - start)
+    if tests:
+        assert tests[0] == labelled[start] and tests[-1] == labelled[-1]
