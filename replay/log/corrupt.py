@@ -371,8 +371,6 @@ def _mutate_csv(log: Path, kind: str, rng) -> Corruption:
                 template = template.replace("e0", "")  # an index is an integer
             token = template.format(v=cells[c])
             legal = True
-            if '"' in token:
-                pass
         else:
             token = _BAD_NUMBERS[int(rng.integers(0, len(_BAD_NUMBERS)))]
             legal = False
