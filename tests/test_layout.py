@@ -155,14 +155,6 @@ def test_the_checker_finds_every_kind_of_broken_rule(tmp_path):
     assert "replay/cli.py" not in found  # replay may import agent (relative import resolved)
 
 
-# Imports of one test module by another that are known and left to their owners to move into a
-# conftest.py (each entry says which); anything else is a failure.
-KNOWN_TEST_MODULE_IMPORTS = {
-    # the bag builders (MAP, write_bag, traverse_messages, ...): to tests/replay/importers/conftest.py
-    ("tests/replay/importers/test_rosbag_fuzz.py", "tests.replay.importers.test_rosbag_import"),
-}
-
-
 def test_tests_share_helpers_through_conftest_not_through_other_test_modules():
     findings = []
     for path in sorted((ROOT / "tests").rglob("*.py")):
@@ -170,8 +162,7 @@ def test_tests_share_helpers_through_conftest_not_through_other_test_modules():
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             for name in names:
-                known = (str(path.relative_to(ROOT)), name) in KNOWN_TEST_MODULE_IMPORTS
-                if name.startswith("tests.") and name.rpartition(".")[2].startswith("test_") and not known:
+                if name.startswith("tests.") and name.rpartition(".")[2].startswith("test_"):
                     findings.append(f"{path.relative_to(ROOT)}:{node.lineno}: imports the test module {name}")
     assert findings == [], "\n".join(findings) + "\nmove the shared helper into a conftest.py"
 
