@@ -30,9 +30,12 @@ class Page:
         self.folder = Path(folder)
         self._parts: list[str] = []
         self._toc: list[tuple[str, str]] = []
+        self._n_headings = 0
 
     def heading(self, text: str, level: int = 2) -> "Page":
-        anchor = f"s{len(self._toc) + 1}"
+        """A section heading; level 2 headings are listed in the page's navigation bar."""
+        self._n_headings += 1  # every heading its own anchor (sub-headings too), so no id repeats
+        anchor = f"s{self._n_headings}"
         if level == 2:
             self._toc.append((anchor, text))
         self._parts.append(f"<h{level} id='{anchor}'>{html.escape(text)}</h{level}>")
@@ -63,10 +66,6 @@ class Page:
                        f"<figcaption>{html.escape(caption)}</figcaption></figure>")
         if out:
             self._parts.append("<div>" + "".join(out) + "</div>")
-        return self
-
-    def preformatted(self, text: str) -> "Page":
-        self._parts.append(f"<pre>{html.escape(text)}</pre>")
         return self
 
     def render(self) -> str:
