@@ -10,6 +10,7 @@ adaptation, belief pictures) into OUT/report. See docs/report.md.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 import time
@@ -24,10 +25,11 @@ PAPER = {"self-supervised": (65.0, 0.87), "hand-trained, same traverse": (76.6, 
 
 
 def _floats(text: str) -> tuple[float, ...]:
+    # ArgumentTypeError: argparse shows this message (a ValueError becomes "invalid _floats value")
     try:
         return tuple(float(x) for x in text.split(",") if x.strip())
     except ValueError:
-        raise ValueError(f"--thresholds must be comma-separated numbers; got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"must be comma-separated numbers; got {text!r}") from None
 
 
 def add_arguments(parser):

@@ -61,3 +61,6 @@ def test_demo_rejects_bad_settings(tmp_path, capsys):
     assert "must include the nominal 0.95" in capsys.readouterr().err
     assert main(["demo", "--out", str(tmp_path), "--workers", "0"]) == 1
     assert "workers must be an integer >= 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse's usage error, with our message
+        main(["demo", "--out", str(tmp_path), "--thresholds", "0.95,abc"])
+    assert "--thresholds: must be comma-separated numbers; got '0.95,abc'" in capsys.readouterr().err
