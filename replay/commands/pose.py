@@ -51,38 +51,6 @@ def add_arguments(parser):
                         help="also draw the tracked and true path of the first log and the error against distance travelled")
 
 
-def _report(results, distances, lookback) -> dict:
-    from replay.evaluation.pose import summarise
-
-    out = {}
-    for mode in ("fused", "dead_reckoning"):
-        rel = {}
-        for d in distances:
-            rel[f"{d:g}"] = {
-                "position_m": summarise([r[mode]["relative"][float(d)]["position_m"] for r in results]),
-                "heading_rad": summarise([r[mode]["relative"][float(d)]["heading_rad"] for r in results]),
-            }
-        absolute = {k: summarise([r[mode]["absolute"][k] for r in results]) for k in ("position_m", "heading_rad", "z_m", "speed_m_s", "slip")}
-        mis = [r[mode]["mislabel"] for r in results if "mislabel" in r[mode]]
-        mislabel = None
-        if mis:
-            n = sum(m["n_windows"] for m in mis)
-
-            def pooled(key, ms=mis):
-                vals = [(m[key], m["n_windows"]) for m in ms if m["n_windows"]]
-                return sum(v * w for v, w in vals) / max(sum(w for _, w in vals), 1) if vals else math.nan
-
-            mislabel = {"n_windows": n, "different_patch": pooled("different_patch"), "absolute": pooled("absolute"),
-                        "lookback_m": {}}
-            for L in lookback:
-                parts = [m["lookback_m"][float(L)] for m in mis]
-                nn = sum(p["n_windows"] for p in parts)
-                wrong = sum(p["mislabelled"] * p["n_windows"] for p in parts if p["n_windows"])
-                mislabel["lookback_m"][f"{L:g}"] = {"n_windows": nn, "mislabelled": wrong / nn if nn else math.nan}
-        out[mode] = {"relative": rel, "absolute": absolute, "mislabel": mislabel}
-    return out
-
-
 def _finite_or_null(o):
     """NaN/inf (a figure with no samples) as JSON null."""
     if isinstance(o, dict):
@@ -127,7 +95,8 @@ def _print(report, logs, timing, config):
 
 def run(args) -> int:
     from agent.pose import PoseConfig
-    from replay.evaluation.pose import evaluate_log, plot_pose_errors, pose_events, time_tracker, time_updates
+    from replay.evaluation.pose import (evaluate_log, plot_pose_errors, pose_events, pooled_report, time_tracker,
+                                        time_updates)
     from replay.log.reader import TraverseLog
 
     if not (math.isfinite(args.window_s) and args.window_s > 0):
@@ -153,7 +122,7 @@ def run(args) -> int:
         if timing is None and args.timing_repeats:
             timing = time_tracker(events, log.rover, config, args.timing_repeats)
             timing["one_update_us_cpu"] = time_updates(log.rover, repeats=max(args.timing_repeats, 3))
-    report = _report(results, args.distances, args.lookback)
+    report = pooled_report(results, args.distances, args.lookback)
     if args.plot:
         plot_pose_errors(results, args.plot, args.distances)
     if args.json:

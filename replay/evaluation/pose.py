@@ -34,7 +34,7 @@ from replay.evaluation.metrics import save_figure_png
 
 __all__ = [
     "POSE_EVENT_TYPES", "TrackedPath", "pose_events", "track", "time_tracker", "time_updates", "truth_at", "absolute_errors",
-    "relative_errors", "mislabel_fractions", "summarise", "evaluate_log", "plot_pose_errors",
+    "relative_errors", "mislabel_fractions", "summarise", "pooled_report", "evaluate_log", "plot_pose_errors",
     "DEFAULT_DISTANCES_M",
 ]
 
@@ -297,6 +297,43 @@ def summarise(values) -> dict:
     if a.size == 0:
         return {"n": 0, "median": math.nan, "p95": math.nan}
     return {"n": int(a.size), "median": float(np.median(a)), "p95": float(np.percentile(a, 95))}
+
+
+def pooled_report(results: list[dict], distances_m, lookback_m) -> dict:
+    """The figures of ``tortoise pose`` pooled over several logs' :func:`evaluate_log` results.
+
+    Per mode (fused, dead reckoning): median/p95 of the relative errors per distance and of the
+    absolute errors (:func:`summarise` of every sample), and the mislabel fractions weighted by
+    each log's number of windows (None when no log had a terrain map). Keys are the distances
+    as text (``f"{d:g}"``), as in the command's JSON.
+    """
+    out = {}
+    for mode in ("fused", "dead_reckoning"):
+        rel = {}
+        for d in distances_m:
+            rel[f"{d:g}"] = {
+                "position_m": summarise([r[mode]["relative"][float(d)]["position_m"] for r in results]),
+                "heading_rad": summarise([r[mode]["relative"][float(d)]["heading_rad"] for r in results]),
+            }
+        absolute = {k: summarise([r[mode]["absolute"][k] for r in results]) for k in ("position_m", "heading_rad", "z_m", "speed_m_s", "slip")}
+        mis = [r[mode]["mislabel"] for r in results if "mislabel" in r[mode]]
+        mislabel = None
+        if mis:
+            n = sum(m["n_windows"] for m in mis)
+
+            def pooled(key, ms=mis):
+                vals = [(m[key], m["n_windows"]) for m in ms if m["n_windows"]]
+                return sum(v * w for v, w in vals) / max(sum(w for _, w in vals), 1) if vals else math.nan
+
+            mislabel = {"n_windows": n, "different_patch": pooled("different_patch"), "absolute": pooled("absolute"),
+                        "lookback_m": {}}
+            for L in lookback_m:
+                parts = [m["lookback_m"][float(L)] for m in mis]
+                nn = sum(p["n_windows"] for p in parts)
+                wrong = sum(p["mislabelled"] * p["n_windows"] for p in parts if p["n_windows"])
+                mislabel["lookback_m"][f"{L:g}"] = {"n_windows": nn, "mislabelled": wrong / nn if nn else math.nan}
+        out[mode] = {"relative": rel, "absolute": absolute, "mislabel": mislabel}
+    return out
 
 
 def evaluate_log(log, config: PoseConfig | None = None, distances_m=DEFAULT_DISTANCES_M, lookback_m=(2.0, 5.0),

@@ -73,6 +73,23 @@ def test_pose_events_are_the_logs_pose_events_without_decoding_the_rest(log, mon
     assert [(type(e).__name__, e.t) for e in pose_events(log)] == everything
 
 
+def test_pooled_report_weights_each_log_by_its_windows():
+    def result(n_windows, wrong, position_m):
+        errors = {"position_m": np.array(position_m), "heading_rad": np.zeros(len(position_m))}
+        mode = {"relative": {1.0: errors}, "absolute": {**errors, "z_m": errors["heading_rad"],
+                                                        "speed_m_s": errors["heading_rad"], "slip": errors["heading_rad"]},
+                "mislabel": {"n_windows": n_windows, "different_patch": wrong, "absolute": wrong,
+                             "lookback_m": {2.0: {"n_windows": n_windows, "mislabelled": wrong}}}}
+        return {"fused": mode, "dead_reckoning": mode}
+
+    from replay.evaluation.pose import pooled_report
+
+    r = pooled_report([result(10, 0.0, [0.1, 0.2]), result(30, 1.0, [0.3])], (1.0,), (2.0,))["fused"]
+    assert r["mislabel"]["n_windows"] == 40 and r["mislabel"]["absolute"] == pytest.approx(0.75)
+    assert r["mislabel"]["lookback_m"]["2"] == {"n_windows": 40, "mislabelled": pytest.approx(0.75)}
+    assert r["relative"]["1"]["position_m"]["n"] == 3 and r["relative"]["1"]["position_m"]["median"] == pytest.approx(0.2)
+
+
 def test_pose_command_json_and_plot(log, tmp_path, capsys):
     png = tmp_path / "pose.png"
     assert main(["pose", str(log.path), "--distances", "0.5,1", "--lookback", "1", "--timing-repeats", "1", "--json",
