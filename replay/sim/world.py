@@ -135,6 +135,7 @@ class WorldSpec:
     """
 
     HALO_M = 3.0  # the farthest any cell's value depends on others: cast shadows (3 m), rock ramps (< 2 m)
+    MAX_PIECE_CELLS = 1_000_000  # a window is built in pieces of at most this many cells (plus halo)
 
     def __init__(self, length_m, terrains, rng, *, resolution_m=0.02, ahead_m=20.0, behind_m=3.0, half_width_m=11.5,
                  wheel_x_m=0.30, track_y_m=-0.25, max_path_slope_deg=15.0, rock_ramp_slope_deg=22.0, path=None):
@@ -189,7 +190,17 @@ class WorldSpec:
             h, cm = self._cells(c0, r0, cols, rows, halo=False)
         else:
             c0, r0, cols, rows = box
-            h, cm = self._cells(c0, r0, cols, rows, halo=True)
+            # in pieces of at most MAX_PIECE_CELLS (each with its halo), so the temporaries of
+            # building stay small however large the window
+            n = max(1, int(np.ceil(cols * rows / self.MAX_PIECE_CELLS)))
+            if n == 1:
+                h, cm = self._cells(c0, r0, cols, rows, halo=True)
+            else:
+                h = np.empty((rows, cols), np.float32)
+                cm = np.empty((rows, cols), np.uint8)
+                edges = np.linspace(0, cols, n + 1).round().astype(int)
+                for a, b in zip(edges[:-1], edges[1:]):
+                    h[:, a:b], cm[:, a:b] = self._cells(c0 + a, r0, b - a, rows, halo=True)
         h -= np.float32(self.z0)
         return World(height_m=h, class_map=cm, origin_xy_m=(c0 * self.res, r0 * self.res), resolution_m=self.res,
                      segments=self.segments, path=self.path)
