@@ -196,7 +196,9 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
     from replay.reports.report import write_report
     from replay.study.training import labelled_frames
 
-    out = Path(out)
+    # absolute: the tasks' paths must mean the same folder in every worker (a Dask worker elsewhere
+    # has its own working directory), and study.json's paths are then relative to OUT
+    out = Path(out).absolute()
     names, days, sweep = _plan_names(settings)
     out.mkdir(parents=True, exist_ok=True)
     logs_dir, models, runs = out / "logs", out / "models", out / "runs"

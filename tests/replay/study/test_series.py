@@ -17,3 +17,29 @@ def test_hand_training_frames_come_before_every_test_frame(n_labelled, fraction)
     assert len(tests) == min(8, n_labelled - start)
     if tests:
         assert tests[0] == labelled[start] and tests[-1] == labelled[-1]
+
+
+class _Recorded(Exception):
+    pass
+
+
+class _RecordingRunner:
+    """Records the first stage's tasks instead of running them."""
+
+    def __init__(self):
+        self.tasks = []
+
+    def run(self, tasks, desc):
+        self.tasks = list(tasks)
+        raise _Recorded
+
+
+def test_a_relative_out_reaches_the_tasks_as_an_absolute_path(tmp_path, monkeypatch):
+    # a Dask worker runs in its own working directory: "demo-out/logs" would be another folder there
+    from replay.study.series import StudySettings, run_study
+
+    monkeypatch.chdir(tmp_path)
+    runner = _RecordingRunner()
+    with pytest.raises(_Recorded):
+        run_study("demo-out", StudySettings(thresholds=(0.95,), datasets=("day1_a", "day2_a")), runner, progress=False)
+    assert runner.tasks and all(t.args[0] == str(tmp_path / "demo-out" / "logs") for t in runner.tasks)
