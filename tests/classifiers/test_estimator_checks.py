@@ -193,6 +193,14 @@ def test_every_learner_is_exported_and_has_a_case():
     assert set(classifiers.ESTIMATORS) <= set(CASES), f"no case for {set(classifiers.ESTIMATORS) - set(CASES)}"
 
 
+def test_every_exported_name_is_importable_from_its_module():
+    """``classifiers.NAME`` is resolved lazily: a name whose module moved would fail only when used."""
+    for export in classifiers.__all__:
+        value = getattr(classifiers, export)
+        assert value is not None
+        assert export in dir(classifiers)
+
+
 def test_the_constructor_stores_its_arguments_and_nothing_else(name):
     est = CASES[name].make(0)
     params = est.get_params(deep=False)
