@@ -32,7 +32,8 @@ from replay.datasets.visual import find_images, patch_labels, read_image, read_l
 
 __all__ = ["SuperpixelSamples", "FrameTopView", "DEFAULT_ROI_M", "DEFAULT_RESOLUTION_M_PX", "image_samples",
            "log_frame_top_view", "log_samples", "top_view_cells", "write_image_predictions", "find_images",
-           "load_image", "image_tiles", "log_frame_camera_proba", "tile_labels", "read_image", "is_grayscale"]
+           "load_image", "image_tiles", "log_frame_camera_proba", "tile_labels", "read_image", "is_grayscale",
+           "frame_patch_probabilities"]
 
 DEFAULT_ROI_M = (0.6, 2.6, -1.0, 1.0)  # 2 m x 2 m from 0.6 m ahead of the body origin
 DEFAULT_RESOLUTION_M_PX = 0.01
@@ -206,6 +207,28 @@ def log_frame_camera_proba(model, tv: FrameTopView, cell_m: float | None = None)
     pred = model.predict_image(tv.view.image, mask=tv.view.valid, patch_index=patch_index, n_patches=n)
     camera = top_view_to_image(pred.pixel_proba, tv.view)
     return pred, camera, patch_index
+
+
+def frame_patch_probabilities(model, log, index: int, patch_index, n_patches: int, roi_m=None,
+                              resolution_m_px: float | None = None, gt: dict | None = None):
+    """(n_patches, k) probabilities of this classifier for *another* classifier's patches of a frame.
+
+    ``patch_index`` (H, W) assigns camera pixels to patches (e.g. the SVM's 20 cm world cells from
+    :func:`replay.datasets.visual.log_frame_patches`); each patch gets the mean over its pixels of
+    the top-view probabilities mapped back to the camera, NaN rows for patches outside the top-view
+    region. So reports (Table I, ROC) can put both classifiers in columns over the same patches.
+    ``roi_m``/``resolution_m_px`` default to the model's training values.
+    """
+    from classifiers.superpixels import pixels_to_patches
+
+    src = getattr(model, "training_info_", {}).get("source", {})
+    roi = tuple(src.get("roi_m", DEFAULT_ROI_M)) if roi_m is None else tuple(roi_m)
+    res = float(src.get("resolution_m_px", DEFAULT_RESOLUTION_M_PX)) if resolution_m_px is None else float(resolution_m_px)
+    tv = log_frame_top_view(log, index, roi, res, gt)
+    if not tv.view.valid.any():
+        return np.full((int(n_patches), len(model.classes_)), np.nan)
+    _, camera, _ = log_frame_camera_proba(model, tv)
+    return pixels_to_patches(camera, patch_index, n_patches)
 
 
 def tile_labels(labels, patch_px: int, n_classes: int, min_labelled: float = 0.5, min_purity: float = 0.5):

@@ -157,3 +157,20 @@ def test_traverse_log_through_the_top_view(tiny_log, tmp_path, capsys):
                  "--out", str(tmp_path / "x.npz")])
     err = capsys.readouterr().err
     assert code == 1 and "differ from the log's terrain names" in err and err.count("\n") == 1
+
+
+def test_probabilities_for_the_svm_ground_cells(tiny_log, tmp_path):
+    from classifiers.superpixel_gbdt import SuperpixelGBDT
+    from replay.datasets.superpixel import frame_patch_probabilities
+    from replay.datasets.visual import log_frame_patches
+    from replay.log.reader import TraverseLog
+
+    model = tmp_path / "log.npz"
+    assert main(["visual", "train", "--method", "superpixel-gbdt", "--log", str(tiny_log), "--n-segments", "30",
+                 "--max-iter", "10", "--min-samples-leaf", "2", "--top-view-res-m", "0.04", "--out", str(model)]) == 0
+    log = TraverseLog.open(tiny_log)
+    cells = log_frame_patches(log, 5)  # the SVM's 20 cm world cells of frame 5
+    p = frame_patch_probabilities(SuperpixelGBDT.load(model), log, 5, cells.patch_index, cells.n_patches)
+    seen = np.isfinite(p).all(axis=1)
+    assert p.shape == (cells.n_patches, 3) and 0 < seen.sum() < cells.n_patches  # near cells only
+    np.testing.assert_allclose(p[seen].sum(axis=1), 1.0, rtol=1e-5)
