@@ -34,6 +34,19 @@ class Task:
     kwargs: dict = field(default_factory=dict)
 
 
+def _named(exc: Exception, task: str) -> Exception:
+    """``exc`` again with the task's name in front, for a one-line error that says which task failed.
+
+    The same type when it can be built from one message; otherwise (``json.JSONDecodeError``,
+    ``UnicodeDecodeError`` take several arguments) a plain ValueError / OSError.
+    """
+    message = f"{task}: {exc}"
+    try:
+        return type(exc)(message)
+    except Exception:
+        return (ValueError if isinstance(exc, ValueError) else OSError)(message)
+
+
 def _call(fn, args, kwargs):
     from threadpoolctl import threadpool_limits
 
@@ -90,7 +103,10 @@ class Runner:
                 results = []
                 for t in tasks:
                     bar.set_postfix_str(t.name, refresh=False)
-                    results.append(_call(t.fn, t.args, t.kwargs))
+                    try:
+                        results.append(_call(t.fn, t.args, t.kwargs))
+                    except (ValueError, OSError) as exc:
+                        raise _named(exc, t.name) from exc
                     bar.update(1)
                 return results
             from distributed import as_completed
@@ -106,7 +122,7 @@ class Runner:
                 except Exception as exc:
                     for other in futures:
                         other.cancel()
-                    raise type(exc)(f"{tasks[i].name}: {exc}") if isinstance(exc, (ValueError, OSError)) else exc
+                    raise _named(exc, tasks[i].name) if isinstance(exc, (ValueError, OSError)) else exc
                 bar.set_postfix_str(tasks[i].name, refresh=False)
                 bar.update(1)
             return results

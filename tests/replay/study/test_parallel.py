@@ -21,6 +21,21 @@ def test_local_runner_keeps_task_order():
         assert r.where == "this process"
 
 
+def _bad_json(x):
+    import json
+
+    return json.loads("{" + x)
+
+
+def test_a_failing_task_is_named_in_its_one_line_error():
+    with Runner(workers=1, progress=False) as r:
+        with pytest.raises(ValueError, match="^t1: bad 1$"):
+            r.run([Task("t0", _square_after, (0, 0.0)), Task("t1", _fail, (1,))], "fails")
+        # an error type that cannot be built from one message stays a ValueError (not a TypeError)
+        with pytest.raises(ValueError, match="^parse: Expecting"):
+            r.run([Task("parse", _bad_json, ("x",))], "json")
+
+
 def test_workers_must_be_positive():
     with pytest.raises(ValueError, match="workers must be an integer >= 1"):
         Runner(workers=0)
