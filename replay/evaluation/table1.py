@@ -18,7 +18,7 @@ from scipy import stats
 
 from replay.evaluation.patch_roc import patch_roc, roc_end_point
 
-__all__ = ["MetricSummary", "summarise", "end_points", "table1", "table1_markdown"]
+__all__ = ["MetricSummary", "summarise", "end_points", "table1", "table1_rows", "table1_markdown"]
 
 
 @dataclass(frozen=True)
@@ -89,27 +89,38 @@ def _fmt(x, pct: bool) -> str:
     return f"{x:.1f}%" if pct else f"{x:.2f}"
 
 
-def table1_markdown(table: dict) -> str:
-    """Table I as Markdown, in the paper's layout (columns: classifiers; rows: the four statistics)."""
-    cols = list(table)
-    lines = ["| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+_ROWS = (("Mean % true pos. [95 % conf. int.]", "tp_pct", "mean"),
+         ("St. dev. of % true pos.", "tp_pct", "std"),
+         ("Mean %TP/(%TP+%FP) [95 % conf. int.]", "precision_ratio", "mean"),
+         ("St. dev. of %TP/(%TP+%FP)", "precision_ratio", "std"),
+         ("(data set, terrain) pairs", "tp_pct", "n"))
 
-    def row(label, key, what, pct):
-        cells = []
-        for c in cols:
-            s = table[c][key]
+
+def table1_rows(table: dict) -> list[list[str]]:
+    """Table I as text cells in the paper's layout: one row per statistic (label first, then one
+    cell per classifier column), the last row the number of (data set, terrain) pairs."""
+    rows = []
+    for label, key, what in _ROWS:
+        pct = key == "tp_pct"
+        cells = [label]
+        for s in (table[c][key] for c in table):
             if what == "mean":
                 lo, hi = s["ci95"]
                 ci = f" [{_fmt(lo, pct)} - {_fmt(hi, pct)}]" if lo is not None else ""
                 cells.append(f"{_fmt(s['mean'], pct)}{ci}")
-            else:
+            elif what == "std":
                 cells.append(_fmt(s["std"], pct))
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+            else:
+                cells.append(str(s["n"]))
+        rows.append(cells)
+    return rows
 
-    row("Mean % true pos. [95 % conf. int.]", "tp_pct", "mean", True)
-    row("St. dev. of % true pos.", "tp_pct", "std", True)
-    row("Mean %TP/(%TP+%FP) [95 % conf. int.]", "precision_ratio", "mean", False)
-    row("St. dev. of %TP/(%TP+%FP)", "precision_ratio", "std", False)
+
+def table1_markdown(table: dict) -> str:
+    """Table I as Markdown, in the paper's layout (columns: classifiers; rows: the four statistics)."""
+    cols = list(table)
+    lines = ["| | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(cells) + " |" for cells in table1_rows(table)[:4]]
     n = ", ".join(f"{c}: {table[c]['tp_pct']['n']}" for c in cols)
     lines.append("")
     lines.append(f"Pairs of (data set, terrain) per column: {n}. Intervals: Student t, n - 1 degrees of freedom, clipped to the metric's range.")

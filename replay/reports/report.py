@@ -24,7 +24,7 @@ import numpy as np
 
 from classifiers.atomic_files import atomic_dir
 from replay.evaluation.patch_roc import patch_roc
-from replay.evaluation.table1 import table1, table1_markdown
+from replay.evaluation.table1 import table1, table1_markdown, table1_rows
 from replay.reports import figures as fig
 from replay.reports.evaluate_runs import (RunRole, adaptation_curve, describe_run, pooled_patches, run_scores,
                                           test_frames)
@@ -303,26 +303,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     for n in notes or []:
         page.paragraph(n, note=True)
     page.heading("Table I")
-    rows = []
-    for label, key, what in (("Mean % true pos. [95 % conf. int.]", "tp_pct", "mean"),
-                             ("St. dev. of % true pos.", "tp_pct", "std"),
-                             ("Mean %TP/(%TP+%FP) [95 % conf. int.]", "precision_ratio", "mean"),
-                             ("St. dev. of %TP/(%TP+%FP)", "precision_ratio", "std"),
-                             ("(data set, terrain) pairs", "tp_pct", "n")):
-        cells = [label]
-        for c in t1:
-            s = t1[c][key]
-            pct = key == "tp_pct"
-            f = (lambda v: "-" if v is None else (f"{v:.1f} %" if pct else f"{v:.2f}"))
-            if what == "mean":
-                lo, hi = s["ci95"]
-                cells.append(f"{f(s['mean'])} [{f(lo)} - {f(hi)}]" if lo is not None else f(s["mean"]))
-            elif what == "std":
-                cells.append(f(s["std"]))
-            else:
-                cells.append(str(s["n"]))
-        rows.append(cells)
-    page.table(rows, [""] + list(t1))
+    page.table(table1_rows(t1), [""] + list(t1))
     page.paragraph("The paper (Brooks & Iagnemma, Table I, real data): self-supervised 65.0 % [43.5 - 86.5], "
                    "manual 76.6 % [60.7 - 92.5], manual on the prior data set 55.2 % [35.3 - 75.1]; "
                    "%TP/(%TP+%FP) 0.87, 0.91 and 0.68. Intervals here: Student t.", note=True)

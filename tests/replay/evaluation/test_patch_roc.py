@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from replay.evaluation.patch_roc import patch_roc, roc_end_point
-from replay.evaluation.table1 import summarise, table1, table1_markdown
+from replay.evaluation.table1 import summarise, table1, table1_markdown, table1_rows
 
 NAMES = ["sand", "rock", "grass"]
 
@@ -75,3 +75,15 @@ def test_table1_and_markdown():
     md = table1_markdown(t)
     assert "| Mean % true pos. [95 % conf. int.] | 100.0%" in md
     assert md.count("\n") >= 7
+
+
+def test_table1_rows_are_the_markdown_cells_and_the_pair_counts():
+    truth = np.array([0, 0, 1, 1])
+    good = np.array([[0.9, 0.1, 0], [0.8, 0.2, 0], [0.1, 0.9, 0], [0.3, 0.7, 0]])
+    t = table1({"manual": {"a": (truth, good), "b": (truth, good[:, [1, 0, 2]])}}, NAMES)
+    rows = table1_rows(t)
+    assert [r[0] for r in rows][-1] == "(data set, terrain) pairs" and rows[-1][1] == "4"
+    assert rows[0][1].startswith("50.0% [") and rows[1][1] == f"{t['manual']['tp_pct']['std']:.1f}%"
+    md = table1_markdown(t)
+    for cells in rows[:4]:
+        assert "| " + " | ".join(cells) + " |" in md
