@@ -13,7 +13,7 @@ import numpy as np
 from replay.evaluation.metrics import save_figure_png
 
 __all__ = ["threshold_table", "terrain_report", "plot_slip_risk", "online_learning_curve", "plot_learning_curve",
-           "run_agent_slip", "risk_against_measured"]
+           "run_agent_slip", "risk_against_measured", "run_slip_from_folder"]
 
 
 def _fmt(v, digits=2):
@@ -259,3 +259,32 @@ def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1
                         "mean_p_high_otherwise": float(np.mean(r["p_high_measured_other"])) if r["p_high_measured_other"] else None,
                         "slope_error_deg": _mean_abs_bias(r["slope_err"]), "slip_error": _mean_abs_bias(r["slip_err"])}
     return out
+
+
+def run_slip_from_folder(run) -> dict | None:
+    """:func:`risk_against_measured`'s input from a run folder (:class:`replay.runs.RunFolder`)
+    instead of re-running the agent: every frame's per-patch slip columns (``frames/NNNNNN.npz``),
+    the body track at every encoder reading (``track.csv``) and the measured samples
+    (``slip_samples.csv``). Returns ``{"frames", "track", "samples", "cell_m"}`` (``cell_m`` the
+    run's grid cell, for ``risk_against_measured(..., cell_m=...)``), or None when the run has no
+    slip columns or was written before the track and samples were (older runs).
+
+    The folder stores slip as float32: the counts and confusion equal those of the in-memory
+    :func:`run_agent_slip` of the same log and settings exactly, errors and P(high) to float32
+    precision."""
+    samples = run.slip_samples()
+    track = run.track()
+    if samples is None or track is None:
+        return None
+    frames = []
+    for row in run.frames():
+        f = run.frame(int(row["frame"]))
+        if "slip_risk" not in f:
+            return None
+        frames.append({"t_s": float(row["t_s"]), "cells": np.stack([f["cell_i"], f["cell_j"]], axis=1),
+                       "range_m": f["range_m"], "risk": f["slip_risk"].astype(np.int64),
+                       "p_high": f["slip_p_high"].astype(np.float64), "mean": f["slip_mean"].astype(np.float64),
+                       "slope_deg": f["slope_deg"].astype(np.float64)})
+    xy = np.stack([np.asarray(track[c], dtype=np.float64).reshape(-1) for c in ("t_s", "x_m", "y_m")], axis=1)
+    return {"frames": frames, "track": xy.reshape(-1, 3), "samples": samples,
+            "cell_m": float(run.settings.get("config", {}).get("cell_m", 0.2))}

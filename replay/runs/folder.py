@@ -79,6 +79,14 @@ class RunFolder:
         p = self.path / "images" / f"{int(index):06d}.png"
         return cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if p.is_file() else None
 
+    def risk_map(self, index: int) -> np.ndarray | None:
+        """The (H, W) uint8 slip-risk map of frame ``index`` (0 low, 1 medium, 2 high, 255 none), if
+        written (``risk/NNNNNN.png``: runs replayed with ``--images``)."""
+        import cv2
+
+        p = self.path / "risk" / f"{int(index):06d}.png"
+        return cv2.imread(str(p), cv2.IMREAD_UNCHANGED) if p.is_file() else None
+
     def _columns(self, name: str) -> dict | None:
         p = self.path / name
         if not p.is_file():
@@ -99,3 +107,20 @@ class RunFolder:
     def labels(self) -> dict:
         """Every patch verdict of the supervisor (``labels.csv``) as columns."""
         return self._columns("labels.csv")
+
+    def slip_samples(self) -> list | None:
+        """The slip samples the agent measured (``slip_samples.csv``) as :class:`agent.slip.SlipSample`
+        objects in the order measured; None for a run written before the file existed."""
+        from agent.slip import SlipSample
+
+        p = self.path / "slip_samples.csv"
+        if not p.is_file():
+            return None
+        with open(p, newline="") as f:
+            return [SlipSample(**{k: (v if k == "terrain" else float(v)) for k, v in row.items()})
+                    for row in csv.DictReader(f)]
+
+    def track(self) -> dict | None:
+        """The tracked body origin at every wheel-encoder reading (``track.csv``: t_s, x_m, y_m) as
+        columns; None for a run written before the file existed."""
+        return self._columns("track.csv")

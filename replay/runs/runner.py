@@ -18,14 +18,15 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
 from agent.checkpoint import load_checkpoint, save_checkpoint
 from agent.config import AgentConfig
-from agent.events import StereoFrame, VibrationChunk
+from agent.events import StereoFrame, VibrationChunk, WheelEncoders
+from agent.slip import SlipSample
 from agent.terrain_agent import FramePrediction, TerrainAgent
 from classifiers.persistence import library_version
 from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_model_npz, write_npz
@@ -36,6 +37,8 @@ __all__ = ["ReplaySettings", "replay_log", "check_inputs", "RUN_FORMAT", "RUN_FO
 RUN_FORMAT = "tortoise-run"
 RUN_FORMAT_VERSION = 1
 TRAJECTORY_COLUMNS = ("frame", "t_s", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "yaw_rad", "speed_m_s")
+SLIP_SAMPLE_COLUMNS = tuple(f.name for f in fields(SlipSample))  # slip_samples.csv: every field of a sample
+TRACK_COLUMNS = ("t_s", "x_m", "y_m")  # track.csv: the tracked body origin at every wheel-encoder reading
 
 
 @dataclass
@@ -118,12 +121,14 @@ class _Recorder:
         self.trajectory = []
         self.true_trajectory = []
         self.labels = []
+        self.track = []  # (t_s, x_m, y_m) at every encoder reading: the cells crossed per slip sample
         self.series = {"frame": [], "t_s": [], "labelled_patches": [], "training_samples": {m: [] for m in modes},
                        "retrained": [], "has_model": []}
 
     def get_state(self) -> dict:
         return {"frames": self.frames, "trajectory": self.trajectory, "true_trajectory": self.true_trajectory,
-                "labels": self.labels, "series": self.series}
+                "labels": self.labels, "series": self.series,
+                "track": np.array(self.track, dtype=np.float64).reshape(-1, len(TRACK_COLUMNS))}
 
     def set_state(self, state: dict) -> None:
         self.frames = [list(r) for r in state["frames"]]
@@ -131,6 +136,8 @@ class _Recorder:
         self.true_trajectory = [list(r) for r in state["true_trajectory"]]
         self.labels = [list(r) for r in state["labels"]]
         self.series = state["series"]
+        self.track = np.asarray(state.get("track", np.zeros((0, len(TRACK_COLUMNS)))),
+                                dtype=np.float64).reshape(-1, len(TRACK_COLUMNS)).tolist()
 
 
 def _truth_pose(gt, t_s):
@@ -158,6 +165,16 @@ def _frame_files(pred: FramePrediction, labels, k: int):
     if labels is not None:
         arrays["truth"], arrays["truth_fraction"] = patch_truth(labels, pred.patch_index, pred.n_patches, k)
     return arrays
+
+
+def _risk_map(pred: FramePrediction) -> np.ndarray:
+    """Per pixel its patch's slip risk (0 low, 1 medium, 2 high), 255 where unknown or no patch."""
+    idx = pred.patch_index
+    risk = pred.slip.risk if pred.slip is not None else np.zeros(0, np.int8)
+    if risk.shape[0] != pred.n_patches or not pred.n_patches:
+        return np.full(idx.shape, 255, np.uint8)
+    patch_risk = np.where(risk >= 0, risk, 255).astype(np.uint8)
+    return np.where(idx >= 0, patch_risk[np.maximum(idx, 0)], 255).astype(np.uint8)
 
 
 def _class_map(pred: FramePrediction) -> np.ndarray:
@@ -255,16 +272,16 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
                     raise FileExistsError(f"{work}: a partial replay is there (resume from one of its checkpoints, or "
                                           "pass --overwrite to discard it)")
                 shutil.rmtree(work)
-            for sub in ("frames", "images", "checkpoints"):
+            for sub in ("frames", "images", "risk", "checkpoints"):
                 (work / sub).mkdir(parents=True, exist_ok=True)
-            for sub in ("frames", "images", "checkpoints"):
+            for sub in ("frames", "images", "risk", "checkpoints"):
                 if (source / sub).is_dir():
                     for f in sorted((source / sub).iterdir()):
                         n = _frame_number(f)
                         if n is not None and n <= done_frame:
                             shutil.copy2(f, work / sub / f.name)
         else:  # continue in the partial folder itself: drop what came after the checkpoint
-            for sub in ("frames", "images", "checkpoints"):
+            for sub in ("frames", "images", "risk", "checkpoints"):
                 for f in sorted((work / sub).iterdir()) if (work / sub).is_dir() else []:
                     n = _frame_number(f)
                     if n is not None and n > done_frame:
@@ -280,7 +297,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
                 raise FileExistsError(f"{work}: a partial replay is there (resume from one of its checkpoints with "
                                       "--resume, or pass --overwrite to discard it)")
             shutil.rmtree(work)
-        for sub in ("frames", "checkpoints") + (("images",) if settings.images else ()):
+        for sub in ("frames", "checkpoints") + (("images", "risk") if settings.images else ()):
             (work / sub).mkdir(parents=True, exist_ok=True)
         rec = _Recorder(agent.classes, agent.config.modes)
         events = log.events(vibration_chunk_s=settings.vibration_chunk_s)
@@ -313,6 +330,9 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         t2 = clock()
         if pred is None:
             timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t2 - t1
+            if isinstance(event, WheelEncoders):
+                p = agent.pose.pose()
+                rec.track.append([float(event.t), float(p.x_m), float(p.y_m)])
             if agent.learning:
                 for lab in agent.pop_labels():
                     rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
@@ -337,6 +357,10 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         return {"stopped": True, "frames": len(rec.frames)}
     summary = _summary(agent, rec, log)
     _write_tables(work, rec, log)
+    write_csv(work / "slip_samples.csv", SLIP_SAMPLE_COLUMNS,  # the slip the agent measured (docs/slip.md)
+              [[v if isinstance(v, str) else float(v) for v in (getattr(s, c) for c in SLIP_SAMPLE_COLUMNS)]
+               for s in agent.slip.samples_])
+    write_csv(work / "track.csv", TRACK_COLUMNS, rec.track)
     if agent.learning and agent.model is not None:  # the classifier as it stands at the end of the traverse
         write_model_npz(work / "visual_model.npz", "VisualClassifier", agent.model.get_state())
     write_json(work / "summary.json", summary)
@@ -401,6 +425,8 @@ def _record_frame(work, pred, log, rec, agent, settings, gt, k):
         image = f"images/{name}.png"
         if not cv2.imwrite(str(work / image), _class_map(pred)):
             raise OSError(f"{work / image}: could not write")
+        if not cv2.imwrite(str(work / "risk" / f"{name}.png"), _risk_map(pred)):
+            raise OSError(f"{work / 'risk' / name}.png: could not write")
     rec.frames.append([pred.frame_index, pred.t_s, f"frames/{name}.npz", image, pred.n_patches, pred.has_model,
                        pred.retrained, labels is not None])
     p = agent.pose.pose()
