@@ -68,7 +68,8 @@ def check_patch_predictions(truth, proba, n_classes: int) -> tuple[np.ndarray, n
     rows_nan = np.isnan(p).any(axis=1)
     finite = p[~rows_nan]
     if finite.size and (not np.isfinite(finite).all() or finite.min() < 0 or finite.max() > 1 + 1e-9):
-        raise ValueError("proba must hold probabilities in [0, 1] (or NaN rows for no prediction)")
+        raise ValueError("proba must hold probabilities in [0, 1] (or NaN rows for no prediction); "
+                         f"got values {finite.min()}..{finite.max()}")
     return y, p
 
 

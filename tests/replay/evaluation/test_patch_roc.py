@@ -52,8 +52,9 @@ def test_bad_inputs_are_one_line_errors():
         patch_roc([0, 1], np.zeros((2, 2)), NAMES)
     with pytest.raises(ValueError, match="truth must hold class indices"):
         patch_roc([0, 5], np.full((2, 3), 1 / 3), NAMES)
-    with pytest.raises(ValueError, match="probabilities"):
+    with pytest.raises(ValueError, match="probabilities") as info:
         patch_roc([0, 1], np.full((2, 3), 2.0), NAMES)
+    assert "got values 2.0..2.0" in str(info.value)
 
 
 def test_summary_uses_student_t():
