@@ -495,16 +495,23 @@ class PoseTracker:
             raise ValueError("pose tracker state: field 'kind' must be 'tortoise.pose_tracker'")
         if state.get("version") != POSE_STATE_VERSION:
             raise ValueError(f"pose tracker state: field 'version' must be {POSE_STATE_VERSION}; got {state.get('version')!r}")
-        try:
-            tracker = cls(RoverGeometry.from_dict(state["rover"]), PoseConfig.from_dict(dict(state["config"])))
-            x = np.array(state["x"], dtype=np.float64).reshape(-1)
-            P = np.array(state["P"], dtype=np.float64)
-            last = {k: state["last_event_t_s"][k] for k in _SENSORS}
-            n_updates = {k: int(state["n_updates"][k]) for k in _SENSORS}
-            n_rejected = int(state["n_fixes_rejected"])
-            t_s = state["t_s"]
-        except (KeyError, TypeError) as exc:
-            raise ValueError(f"pose tracker state: missing or malformed field {exc}") from None
+
+        def field(name, convert):
+            """``convert(state[name])``; one ValueError naming the field when it is missing or malformed."""
+            if name not in state:
+                raise ValueError(f"pose tracker state: field {name!r} is missing")
+            try:
+                return convert(state[name])
+            except (KeyError, TypeError, ValueError) as exc:
+                raise ValueError(f"pose tracker state: field {name!r} is malformed ({exc})") from None
+
+        tracker = cls(field("rover", RoverGeometry.from_dict), field("config", lambda d: PoseConfig.from_dict(dict(d))))
+        x = field("x", lambda v: np.array(v, dtype=np.float64).reshape(-1))
+        P = field("P", lambda v: np.array(v, dtype=np.float64))
+        last = field("last_event_t_s", lambda d: {k: (None if d[k] is None else float(d[k])) for k in _SENSORS})
+        n_updates = field("n_updates", lambda d: {k: int(d[k]) for k in _SENSORS})
+        n_rejected = field("n_fixes_rejected", int)
+        t_s = field("t_s", lambda v: None if v is None else float(v))
         if x.shape != (_N,) or P.shape != (_N, _N) or not (np.all(np.isfinite(x)) and np.all(np.isfinite(P))):
             raise ValueError(f"pose tracker state: fields 'x' and 'P' must be finite, shapes ({_N},) and ({_N}, {_N}); "
                              f"got {x.shape} and {P.shape}")

@@ -113,6 +113,12 @@ def test_state_round_trip_gives_identical_estimates():
         PoseTracker.from_state({**state, "version": 99})
     with pytest.raises(ValueError, match="'x' and 'P'"):
         PoseTracker.from_state({**state, "x": np.zeros(3)})
+    with pytest.raises(ValueError, match=r"^pose tracker state: field 'x' is malformed \(could not convert"):
+        PoseTracker.from_state({**state, "x": ["a"] * 13})
+    with pytest.raises(ValueError, match="^pose tracker state: field 'n_updates' is malformed"):
+        PoseTracker.from_state({**state, "n_updates": {"tilt": 1}})
+    with pytest.raises(ValueError, match="^pose tracker state: field 'n_fixes_rejected' is missing$"):
+        PoseTracker.from_state({k: v for k, v in state.items() if k != "n_fixes_rejected"})
 
 
 def test_bad_events_and_time_order_give_one_clear_error():
