@@ -218,6 +218,8 @@ def read_state_file(path: str | os.PathLike, kind: str) -> tuple[dict, object]:
                 )
             if header.get("kind") != kind:
                 raise ModelFileError(f"{path}: holds a {header.get('kind')!r} model; expected {kind!r}")
+            if "state" not in header:
+                raise ModelFileError(f"{path}: not a readable Tortoise model (its header has no 'state')")
             arrays = {name: z[name] for name in z.files if name != _HEADER}
     except ModelFileError:
         raise
@@ -225,7 +227,7 @@ def read_state_file(path: str | os.PathLike, kind: str) -> tuple[dict, object]:
         # a corrupt archive, or an array entry holding pickled objects (refused, never loaded)
         raise ModelFileError(f"{path}: not a readable Tortoise model ({exc.__class__.__name__}: {exc})") from exc
     try:
-        state = decode_state(header.get("state"), arrays)
+        state = decode_state(header["state"], arrays)
     except ValueError as exc:
         raise ModelFileError(f"{path}: corrupt model state ({exc})") from exc
     saved = header.get("library_version")

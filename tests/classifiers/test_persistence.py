@@ -102,6 +102,9 @@ def test_another_kind_or_a_newer_format_gives_one_clear_line(tmp_path):
     with pytest.raises(ModelFileError, match=f"format_version must be 1..{FORMAT_VERSION}.*got {FORMAT_VERSION + 1}.*upgrade") as info:
         load_state(path, "demo")
     assert "\n" not in str(info.value)
+    rewrite_header(path, lambda h: (h.update(format_version=FORMAT_VERSION), h.pop("state")))
+    with pytest.raises(ModelFileError, match="m.model: not a readable Tortoise model \\(its header has no 'state'\\)"):
+        load_state(path, "demo")
 
 
 def test_missing_corrupt_and_foreign_files(tmp_path):
