@@ -151,9 +151,7 @@ def local_plane_slopes(cells, centroids, heading_rad: float, half_width_cells: i
     the mean point of each cell in a level frame (z up). For every cell, the plane is fitted to
     the centroids of the cells within ``half_width_cells`` of it in both directions (a
     (2h+1) x (2h+1) block: 1.0 m^2 for h = 2 and 20 cm cells, about the slip paper's 0.8 m^2 ROI),
-    one point per cell so that near, densely seen ground does not outweigh far ground, and only
-    when the block holds seen cells on both sides of the cell along both axes (a patch at the near
-    edge of the view has ground only beyond it: its plane would be extrapolated). The slope
+    one point per cell so that near, densely seen ground does not outweigh far ground. The slope
     is ``atan(a cos(heading) + b sin(heading))`` of ``z = a x + b y + c``; NaN where fewer than
     ``min_cells`` cells with a finite centroid are in the block. Vectorised: the moments of the
     centroids are box-summed on the cells' bounding grid and all P 3x3 systems solved at once.
@@ -176,18 +174,8 @@ def local_plane_slopes(cells, centroids, heading_rad: float, half_width_cells: i
     ii, jj = cells[:, 0] - lo[0] + h + 1, cells[:, 1] - lo[1] + h + 1
     grid[ii, jj] = moments
     S = grid.cumsum(axis=0).cumsum(axis=1)
-
-    def rect(i0, i1, j0, j1):  # sums over cells [i0, i1] x [j0, j1] (grid indices, inclusive)
-        return S[i1, j1] - S[i0 - 1, j1] - S[i1, j0 - 1] + S[i0 - 1, j0 - 1]
-
-    box = rect(ii - h, ii + h, jj - h, jj + h)
+    box = S[ii + h, jj + h] - S[ii - h - 1, jj + h] - S[ii + h, jj - h - 1] + S[ii - h - 1, jj - h - 1]
     n, sx, sy, sz, sxx, sxy, syy, sxz, syz = (box[:, k] for k in range(9))
-    # seen on both sides of the cell along both axes: a plane fitted to one side of the block
-    # only (a patch at the near edge of the view) extrapolates to the cell, and is biased
-    if h > 0:
-        sides = np.stack([rect(ii - h, ii - 1, jj - h, jj + h)[:, 0], rect(ii + 1, ii + h, jj - h, jj + h)[:, 0],
-                          rect(ii - h, ii + h, jj - h, jj - 1)[:, 0], rect(ii - h, ii + h, jj + 1, jj + h)[:, 0]])
-        n = np.where((sides >= 1).all(axis=0), n, 0.0)
     A = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1), np.stack([sx, sy, n], -1)], axis=-2)
     rhs = np.stack([sxz, syz, sz], axis=-1)
     good = n >= max(int(min_cells), 3)

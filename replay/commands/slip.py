@@ -116,7 +116,7 @@ def add_arguments(parser):
     p.add_argument("log", metavar="LOG", help="traverse log folder")
     p.add_argument("--vibration-model", required=True, metavar="MODEL", help="the supervisor (tortoise vibration train)")
     p.add_argument("--threshold", type=float, default=None, help="supervisor confidence gate; None: the agent's default")
-    p.add_argument("--min-range-m", type=_positive, default=1.0, help="a prediction counts if made while the patch was this far ahead")
+    p.add_argument("--min-range-m", type=_positive, default=1.5, help="a prediction counts if made while the patch was this far ahead")
     p.add_argument("--prior", metavar="CSV", help="slip samples from earlier traverses (slip extract) to start the curves from")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 

@@ -200,7 +200,7 @@ def _mean_abs_bias(errors):
     return {"mae": float(np.mean(np.abs(e))), "bias": float(np.mean(e))}
 
 
-def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1.0,
+def risk_against_measured(run: dict, cell_m: float = 0.2, min_range_m: float = 1.5,
                           common_slip=(0.3, 0.6)) -> dict:
     """Predicted risk of the ground the rover then drove over, against the slip it measured there.
 
