@@ -26,6 +26,7 @@ from classifiers.atomic_files import atomic_dir
 from replay.evaluation.patch_roc import patch_roc
 from replay.evaluation.table1 import table1, table1_markdown, table1_rows
 from replay.reports import figures as fig
+from replay.reports import slip_section
 from replay.reports.evaluate_runs import (RunRole, adaptation_curve, describe_run, pooled_patches, run_scores,
                                           test_frames)
 from replay.reports.html import Page
@@ -257,6 +258,11 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
                                                         f"{dataset}: {terrain}, by supervisor threshold"),
                                f"{dataset}: {terrain} ROC for each supervisor threshold"))
 
+    # slip: predicted slip and risk against the slip measured later (replay/reports/slip_section.py)
+    slip_of = slip_section.slip_runs(main, order)
+    metrics["slip"] = slip_section.slip_metrics(slip_of, work)
+    slip_figs = slip_section.section_figures(slip_of, metrics["slip"], classes, figdir) if figures else []
+
     # online adaptation and pictures
     adapt_figs, belief_figs, map_figs = [], [], []
     metrics["adaptation"] = {}
@@ -278,10 +284,13 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             imgs = _log_frame_images(run, f) if pred_map is not None else None
             if imgs is None or imgs[1] is None:
                 continue
+            risk_map, whose = slip_section.belief_risk_map(run, slip_of.get(dataset, (None, None))[1], f)
             belief_figs.append((draw(fig.plot_belief, imgs[0], pred_map, imgs[1], classes,
                                                 figdir / f"belief_{dataset}_{f:06d}.png",
-                                                f"{dataset}, frame {f}: self-supervised"),
-                                f"{dataset}, frame {f}: predicted class per patch (left) and truth (right)"))
+                                                f"{dataset}, frame {f}: self-supervised", risk_map=risk_map),
+                                f"{dataset}, frame {f}: predicted class per patch (left) and truth (right)" if risk_map
+                                is None else f"{dataset}, frame {f}: predicted class per patch (left), truth (middle) "
+                                f"and predicted slip risk per patch (right; from {whose})"))
         xy, pred, truth = _map_patches(run)
         tr = run.trajectory()
         tt = run.true_trajectory()
@@ -325,6 +334,19 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
         page.figures(sweep_figs)
     page.heading("Online adaptation")
     page.figures(adapt_figs)
+    page.heading("Slip risk")
+    if metrics["slip"]["datasets"]:
+        page.paragraph("For every slip sample the rover measured (eq. 11 over a window), the risk it had predicted for "
+                       "the cells its body then crossed: each cell's latest prediction made while it was at least "
+                       f"{slip_section.MIN_RANGE_M:g} m ahead, the most frequent class among them, against the measured "
+                       "slip's class by the common thresholds 0.3 / 0.6; predicted slope and mean slip against the "
+                       "tilt-sensor slope and the measured slip (MAE, bias in brackets). Samples of a terrain with no "
+                       "curve yet, or whose cells were never seen ahead with a visual model, are not scored.")
+        page.table(slip_section.section_rows(metrics["slip"]), slip_section.SECTION_HEADER)
+        page.figures(slip_figs)
+    else:
+        page.paragraph("No self-supervised run here has measured slip samples (runs replayed before slip_samples.csv "
+                       "existed, or without learning).", note=True)
     if belief_figs or map_figs:
         page.heading("Seeing the belief")
         page.figures(belief_figs + map_figs)
