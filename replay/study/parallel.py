@@ -77,9 +77,12 @@ class Runner:
                 except OSError as exc:
                     raise OSError(f"--scheduler {self.scheduler}: cannot reach a Dask scheduler there ({exc})") from exc
             else:
+                # no dashboard, and the scheduler's HTTP server on a free local port: with the default
+                # (8787) a second study on the machine got "Port 8787 is already in use" (an error
+                # under pytest's filterwarnings) and the server listened on every interface
                 self._cluster = self._stack.enter_context(LocalCluster(
                     n_workers=self.workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                    silence_logs=40))
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"}, silence_logs=40))
                 self._client = self._stack.enter_context(Client(self._cluster))
         return self
 

@@ -43,9 +43,17 @@ def test_workers_must_be_positive():
 
 @pytest.mark.slow
 def test_dask_local_cluster_gives_the_same_results_in_order():
+    import socket
+
     # later tasks finish first; results still come back in task order
     tasks = [Task(f"t{i}", _square_after, (i, 0.3 - 0.1 * i)) for i in range(3)]
-    with Runner(workers=2, progress=False) as r:
+    busy = socket.socket()  # distributed's default HTTP port taken (another study, a dashboard): no warning
+    try:
+        busy.bind(("127.0.0.1", 8787))
+        busy.listen()
+    except OSError:
+        pass  # already taken by someone else: the same situation
+    with busy, Runner(workers=2, progress=False) as r:
         assert "local Dask cluster" in r.where
         assert r.run(tasks, "squares") == [{"x": i, "y": i * i} for i in range(3)]
         with pytest.raises(ValueError, match="t1: bad 1"):
