@@ -165,6 +165,27 @@ def test_scalar_updates_match_filterpys_general_update():
     assert np.array_equal(tracker.P, tracker.P.T)
 
 
+def test_single_entry_rows_match_filterpys_general_update():
+    """Tilt fuses pitch and roll as two one-entry rows (the other path of update_scalar): the same
+    posterior as filterpy's update of both at once with independent noise."""
+    rng = np.random.default_rng(4)
+    n = len(STATE_NAMES)
+    A = rng.normal(size=(n, n))
+    P0 = A @ A.T + np.eye(n)
+    x0 = rng.normal(size=n)
+    config = PoseConfig()
+    tracker = PoseTracker(TORTOISE, config)
+    tracker.ekf.x, tracker.ekf.P = x0.copy(), P0.copy()
+    tracker.update(Tilt(0.0, 0.1, -0.05))
+    ref = ExtendedKalmanFilter(dim_x=n, dim_z=2)
+    ref.x, ref.P = x0.copy(), P0.copy()
+    H = np.zeros((2, n))
+    H[0, STATE_NAMES.index("pitch_rad")] = H[1, STATE_NAMES.index("roll_rad")] = 1.0
+    ref.update(np.array([0.1, -0.05]), lambda _x: H, lambda x: H @ x, R=np.eye(2) * config.tilt_sigma_rad**2)
+    np.testing.assert_allclose(tracker.x, ref.x, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(tracker.P, ref.P, rtol=1e-7, atol=1e-12)
+
+
 def test_config_round_trip_and_validation():
     c = PoseConfig(slip_noise=0.05, initial_position_m=(1, 2, 3), use_position_fixes=False)
     again = PoseConfig.from_dict(json.loads(json.dumps(c.to_dict())))
