@@ -10,12 +10,15 @@ Function API (documented in ``docs/simulator.md``)::
     for event in sim.events():      # agent.events, as TraverseLog(path).events() would read them
         ...
 
-Modules, one job each: ``fields`` (smooth random fields), ``world`` (heightmap + terrain map),
+Modules, one job each: ``fields`` (smooth random fields, position-addressed), ``path`` (straight,
+gentle or curved centre lines), ``world`` (heightmap + terrain map, whole or any window),
+``camera`` (auto exposure, auto white balance),
 ``textures`` (albedo and detail), ``lighting`` (sky/sun, shadows), ``render`` (ray-cast colour,
 depth, labels), ``rangenoise`` (stereo noise, outliers, holes), ``slip`` (slip-vs-slope laws),
 ``motion`` (pose on the ground, speed control, tilt/encoder/heading/fix sensors), ``vibration``
 (44.1 kHz synthesis), ``traverse`` (one log), ``presets`` (the six-log Wingaersheek series),
-``figures`` (the pictures in the docs).
+``figures`` (the pictures in the docs), ``calibration`` (hand-trained classifier across days),
+``stereo_check`` (SGBM on rendered pairs against the true range).
 """
 
 from replay.sim.presets import PRESETS, simulate_preset
