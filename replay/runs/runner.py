@@ -2,8 +2,9 @@
 
 :func:`replay_log` drives ``TraverseLog.events()`` through a :class:`agent.TerrainAgent` and
 records everything into a run folder: ``settings.json``, ``frames.csv`` + ``frames/NNNNNN.npz``
-(one per stereo frame), optionally ``images/NNNNNN.png``, ``labels.csv``, ``trajectory.csv``,
-``true_trajectory.csv``, ``summary.json``, ``timing.json`` and ``checkpoints/``. The folder is
+(one per stereo frame), optionally ``images/NNNNNN.png`` and ``risk/NNNNNN.png``, ``labels.csv``,
+``trajectory.csv``, ``true_trajectory.csv``, ``track.csv`` (body at encoder rate), ``slip_samples.csv``,
+``summary.json``, ``timing.json`` and ``checkpoints/``. The folder is
 built in ``OUT.partial`` beside ``OUT`` and renamed onto ``OUT`` when the replay is complete;
 an interrupted replay leaves ``OUT.partial`` with its checkpoints, from which
 ``--resume`` continues.
