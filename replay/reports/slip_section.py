@@ -64,8 +64,13 @@ def pool_results(results: list[dict]) -> dict:
     """Several :func:`risk_against_measured` entries (one terrain each) pooled into one: counts and
     confusions summed, accuracy from the summed confusion, means weighted by the samples behind
     them (so the pooled MAE is the MAE over all scored samples)."""
-    if not results:
-        return {}
+    if not results:  # nothing measured: zero counts
+        from classifiers.slip_risk import RISK_CLASSES
+
+        return {"n_samples": 0, "no_prediction": 0, "scored": 0, "accuracy": None,
+                "confusion": np.zeros((3, 3), dtype=np.int64).tolist(), "classes": list(RISK_CLASSES),
+                "mean_p_high_when_measured_high": None, "mean_p_high_otherwise": None,
+                "slope_error_deg": None, "slip_error": None}
     c = np.sum([np.asarray(r["confusion"], dtype=np.int64) for r in results], axis=0)
     scored = int(c.sum())
 
