@@ -44,6 +44,9 @@ def add_train_arguments(t) -> None:
                    help="[gbdt] balanced: weight superpixels by inverse class frequency")
     g.add_argument("--cv-folds", type=int, default=6, help="[gbdt] folds of the grouped stratified cross-validation "
                                                            "that chooses among candidates (the paper's K = 6)")
+    g.add_argument("--cv-criterion", choices=("accuracy", "balanced", "pixel"), default="accuracy",
+                   help="[gbdt] what the cross-validation maximises: accuracy or balanced accuracy per superpixel, or "
+                        "pixel accuracy (superpixels weighted by their pixels: compares --n-segments on the same pixels)")
     g.add_argument("--cv-max-samples", type=int, default=30000,
                    help="[gbdt] superpixels (seeded subsample) used by the cross-validation; 0: all")
     g.add_argument("--max-train-samples", type=int, default=0,
@@ -162,7 +165,7 @@ def train(args, select) -> int:
                               ("max_iter", max_iter)) if len(v) > 1}
     fitted, report = se.choose_and_fit(model, make_samples, grid, n_splits=args.cv_folds, seed=args.seed,
                                        max_cv_samples=args.cv_max_samples or None,
-                                       max_train_samples=args.max_train_samples or None)
+                                       max_train_samples=args.max_train_samples or None, criterion=args.cv_criterion)
     if args.plots is not None:
         samples = make_samples(fitted)
         rng = np.random.default_rng(args.seed)
@@ -185,8 +188,10 @@ def train(args, select) -> int:
     print(f"trained superpixel GBDT ({', '.join(fitted.modes_)}; {fitted.n_iter_} iterations, settings {chosen}) on "
           f"{report['n_train_samples']} superpixels of {report['n_images']} images; wrote {args.out}")
     for c in report["candidates"]:
+        pix = (f", pixel {c['cv_pixel_accuracy_mean']:.4f} (std {c['cv_pixel_accuracy_std']:.4f})"
+               if "cv_pixel_accuracy_mean" in c else "")
         print(f"  CV {c['params']}: accuracy {c['cv_accuracy_mean']:.4f} (std {c['cv_accuracy_std']:.4f}), "
-              f"balanced {c['cv_balanced_accuracy_mean']:.4f} (std {c['cv_balanced_accuracy_std']:.4f})")
+              f"balanced {c['cv_balanced_accuracy_mean']:.4f} (std {c['cv_balanced_accuracy_std']:.4f}){pix}")
     if "fig11" in report:
         print(f"  Fig. 11 on the training side: CV accuracy {report['fig11']['cv_accuracy']:.4f}; plots in {args.plots}")
     return 0

@@ -42,12 +42,14 @@ DEFAULT_RESOLUTION_M_PX = 0.01
 @dataclass
 class SuperpixelSamples:
     """Feature rows of labelled superpixels: ``X`` (n, d), ``y`` (n,) class indices, ``groups``
-    (n,) the image of each row (index into ``stems``), and the per-class superpixel counts."""
+    (n,) the image of each row (index into ``stems``), ``sizes`` (n,) their pixel counts (None
+    when unknown), and the per-class superpixel counts."""
 
     X: np.ndarray
     y: np.ndarray
     groups: np.ndarray
     stems: list
+    sizes: np.ndarray | None = None
 
     def class_counts(self, n_classes: int) -> list:
         return np.bincount(self.y, minlength=n_classes).tolist()
@@ -74,7 +76,7 @@ def _image_for(model, rgb, gray):
 
 def image_samples(model, items, n_classes: int, ignore: int = 255, progress: bool = True) -> SuperpixelSamples:
     """Labelled superpixels of image folder items under ``model``'s segmentation and features."""
-    Xs, ys, gs, stems = [], [], [], []
+    Xs, ys, gs, ss, stems = [], [], [], [], []
     for i, item in enumerate(_bar(items, len(items), "images") if progress else items):
         rgb, gray, labels = load_image(item, n_classes, ignore)
         try:
@@ -86,10 +88,11 @@ def image_samples(model, items, n_classes: int, ignore: int = 255, progress: boo
         Xs.append(X[ok])
         ys.append(y[ok])
         gs.append(np.full(int(ok.sum()), i, np.int64))
+        ss.append(np.bincount(seg[seg >= 0], minlength=n)[ok])
         stems.append(item.stem)
     if not Xs:
         raise ValueError("no images to take superpixels from")
-    return SuperpixelSamples(np.concatenate(Xs), np.concatenate(ys), np.concatenate(gs), stems)
+    return SuperpixelSamples(np.concatenate(Xs), np.concatenate(ys), np.concatenate(gs), stems, np.concatenate(ss))
 
 
 def image_tiles(shape, patch_px: int):
@@ -147,7 +150,7 @@ def log_samples(model, log, frames, n_classes: int, roi_m=DEFAULT_ROI_M, resolut
                 progress: bool = True) -> SuperpixelSamples:
     """Labelled top-view superpixels of the given frames of a traverse log."""
     gt = log.ground_truth()
-    Xs, ys, gs, stems = [], [], [], []
+    Xs, ys, gs, ss, stems = [], [], [], [], []
     for i, index in enumerate(_bar(frames, len(frames), "frames") if progress else frames):
         tv = log_frame_top_view(log, index, roi_m, resolution_m_px, gt)
         if tv.labels is None:
@@ -163,10 +166,11 @@ def log_samples(model, log, frames, n_classes: int, roi_m=DEFAULT_ROI_M, resolut
         Xs.append(X[ok])
         ys.append(y[ok])
         gs.append(np.full(int(ok.sum()), i, np.int64))
+        ss.append(np.bincount(seg[seg >= 0], minlength=n)[ok])
         stems.append(f"frame{index:06d}")
     if not Xs:
         raise ValueError(f"{log.path}: no frame sees the top-view region {tuple(roi_m)} m")
-    return SuperpixelSamples(np.concatenate(Xs), np.concatenate(ys), np.concatenate(gs), stems)
+    return SuperpixelSamples(np.concatenate(Xs), np.concatenate(ys), np.concatenate(gs), stems, np.concatenate(ss))
 
 
 def write_image_predictions(model, items, out_dir, progress: bool = True) -> int:

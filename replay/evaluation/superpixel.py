@@ -23,7 +23,7 @@ from classifiers.superpixels import pixels_to_patches
 from replay.evaluation.metrics import save_figure_png
 
 __all__ = ["cross_validate", "normalised_confusion", "learning_curve", "ConfusionCounter", "save_learning_curve_png",
-           "choose_and_fit", "evaluate_images", "evaluate_log", "score_probability_maps", "FEATURE_PARAMS",
+           "choose_and_fit", "CRITERIA", "evaluate_images", "evaluate_log", "score_probability_maps", "FEATURE_PARAMS",
            "save_normalised_confusion_png", "cv_splits"]
 
 
@@ -61,12 +61,13 @@ def normalised_confusion(y_true, y_pred, n_classes: int) -> np.ndarray:
         return c / np.where(rows > 0, rows, np.nan)
 
 
-def cross_validate(model, X, y, groups=None, n_splits: int = 6, seed: int = 0, progress=None) -> dict:
+def cross_validate(model, X, y, groups=None, n_splits: int = 6, seed: int = 0, progress=None, sizes=None) -> dict:
     """Out-of-fold probabilities and per-fold scores of ``model`` (cloned and refitted per fold).
 
     Returns {"proba": (n, k) out-of-fold, "fold": (n,) fold of each sample, "fold_accuracy",
     "fold_balanced_accuracy": lists, "accuracy", "balanced_accuracy" (pooled), "confusion"
-    (counts), "confusion_normalised", "recall" per class, "n_splits", "grouped"}.
+    (counts), "confusion_normalised", "recall" per class, "n_splits", "grouped"}; with ``sizes``
+    (pixels per superpixel) also "fold_pixel_accuracy": each superpixel weighted by its pixels.
     """
     X = np.asarray(X, dtype=np.float64)
     y = np.asarray(y, dtype=np.int64)
@@ -74,7 +75,10 @@ def cross_validate(model, X, y, groups=None, n_splits: int = 6, seed: int = 0, p
     k = len(model.classes)
     proba = np.full((y.size, k), np.nan)
     fold = np.full(y.size, -1, np.int64)
-    acc, bal = [], []
+    acc, bal, pix = [], [], []
+    w = None if sizes is None else np.asarray(sizes, dtype=np.float64)
+    if w is not None and w.shape != y.shape:
+        raise ValueError(f"sizes must have one pixel count per sample ({y.size}); got shape {w.shape}")
     for f, (tr, te) in enumerate(splits):
         m = clone(model).fit(X[tr], y[tr])
         p = m.predict_proba(X[te])
@@ -84,11 +88,14 @@ def cross_validate(model, X, y, groups=None, n_splits: int = 6, seed: int = 0, p
         counter.add(y[te], p.argmax(axis=1))
         acc.append(counter.accuracy())
         bal.append(counter.balanced_accuracy())
+        if w is not None:
+            pix.append(float(np.average(p.argmax(axis=1) == y[te], weights=w[te])))
         if progress is not None:
             progress(f)
     counter = ConfusionCounter(k)
     counter.add(y, proba.argmax(axis=1))
-    return {"proba": proba, "fold": fold, "fold_accuracy": acc, "fold_balanced_accuracy": bal,
+    out_pix = {"fold_pixel_accuracy": pix} if w is not None else {}
+    return {"proba": proba, "fold": fold, "fold_accuracy": acc, "fold_balanced_accuracy": bal, **out_pix,
             "accuracy": counter.accuracy(), "balanced_accuracy": counter.balanced_accuracy(),
             "confusion": counter.counts.tolist(), "confusion_normalised": normalised_confusion(y, proba.argmax(axis=1), k),
             "recall": counter.recall(), "n_splits": len(splits), "grouped": groups is not None}
@@ -225,9 +232,12 @@ def _grid_points(grid: dict) -> list[dict]:
     return [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
 
 
+CRITERIA = {"accuracy": "fold_accuracy", "balanced": "fold_balanced_accuracy", "pixel": "fold_pixel_accuracy"}
+
+
 def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int = 6, seed: int = 0,
                    max_cv_samples: int | None = None, max_train_samples: int | None = None, tie: float = 0.001,
-                   progress: bool = True):
+                   progress: bool = True, criterion: str = "accuracy"):
     """Fit ``model`` on the training side, with settings chosen by grouped stratified CV there.
 
     ``make_samples(model)`` gives the :class:`replay.datasets.superpixel.SuperpixelSamples` of the
@@ -235,13 +245,17 @@ def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int 
     setting). ``grid`` {param: [values]} lists the candidates (any constructor parameter); every
     combination is scored by ``n_splits``-fold cross-validation grouped by image (superpixels of
     one image never on both sides), on a seeded subsample of at most ``max_cv_samples`` rows.
-    Rule, fixed before any result is seen: the highest mean CV accuracy; among those within
-    ``tie`` of it, the first in grid order (list simpler values first). The chosen model is then
+    Rule, fixed before any result is seen: the highest mean CV ``criterion``: "accuracy" (per
+    superpixel, the default), "balanced" (balanced accuracy per superpixel) or "pixel" (each
+    superpixel weighted by its pixels, which compares different segmentations on the same
+    pixels); among those within ``tie`` of it, the first in grid order (list simpler values first). The chosen model is then
     fitted on (at most ``max_train_samples`` rows of) all training samples.
 
     Returns (fitted model, report dict: candidates with CV mean/std accuracy and balanced accuracy,
     the chosen parameters, sample counts).
     """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {sorted(CRITERIA)}; got {criterion!r}")
     rng = np.random.default_rng(seed)
     points = _grid_points(grid) if grid else [{}]
     cache = {}
@@ -266,22 +280,28 @@ def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int 
             p = points[i]
             s = samples_for(p)
             rows = subsample(s, max_cv_samples)
+            if criterion == "pixel" and s.sizes is None:
+                raise ValueError("criterion 'pixel' needs the samples' superpixel sizes")
             cv = cross_validate(clone(model).set_params(**p), s.X[rows], s.y[rows], groups=s.groups[rows],
-                                n_splits=n_splits, seed=seed)
+                                n_splits=n_splits, seed=seed, sizes=None if s.sizes is None else s.sizes[rows])
             c = {"params": {k: (list(v) if isinstance(v, tuple) else v) for k, v in p.items()},
                  "cv_accuracy_mean": float(np.mean(cv["fold_accuracy"])),
                  "cv_accuracy_std": float(np.std(cv["fold_accuracy"], ddof=1)),
                  "cv_balanced_accuracy_mean": float(np.mean(cv["fold_balanced_accuracy"])),
                  "cv_balanced_accuracy_std": float(np.std(cv["fold_balanced_accuracy"], ddof=1)),
                  "n_cv_samples": int(rows.size)}
+            if "fold_pixel_accuracy" in cv:
+                c["cv_pixel_accuracy_mean"] = float(np.mean(cv["fold_pixel_accuracy"]))
+                c["cv_pixel_accuracy_std"] = float(np.std(cv["fold_pixel_accuracy"], ddof=1))
+            c["score"] = float(np.mean(cv[CRITERIA[criterion]]))
             candidates[i] = c
             if progress:
                 import sys
 
                 print(f"  CV {c['params']}: accuracy {c['cv_accuracy_mean']:.4f} (std {c['cv_accuracy_std']:.4f}), "
                       f"balanced {c['cv_balanced_accuracy_mean']:.4f}", file=sys.stderr)
-        best = max(c["cv_accuracy_mean"] for c in candidates)
-        chosen = points[next(i for i, c in enumerate(candidates) if c["cv_accuracy_mean"] >= best - tie)]
+        best = max(c["score"] for c in candidates)
+        chosen = points[next(i for i, c in enumerate(candidates) if c["score"] >= best - tie)]
     else:
         candidates = []
         chosen = points[0]
@@ -290,7 +310,8 @@ def choose_and_fit(model, make_samples, grid: dict | None = None, n_splits: int 
     rows = subsample(s, max_train_samples)
     final.fit(s.X[rows], s.y[rows])
     report = {"candidates": candidates, "chosen": {k: (list(v) if isinstance(v, tuple) else v) for k, v in chosen.items()},
-              "rule": f"highest mean {n_splits}-fold CV accuracy (grouped by image); within {tie} the first in grid order",
+              "rule": f"highest mean {n_splits}-fold CV {criterion} (grouped by image); within {tie} the first in grid order",
+              "criterion": criterion,
               "n_train_samples": int(rows.size), "n_samples": int(s.y.size), "n_images": len(s.stems),
               "class_counts": s.class_counts(len(model.classes))}
     return final, report

@@ -76,3 +76,24 @@ def test_choice_by_cv_picks_from_the_grid_and_records_it():
     chosen = [c for c in report["candidates"] if c["params"] == report["chosen"]][0]
     assert chosen["cv_accuracy_mean"] >= best - 0.001
     assert fitted.max_iter == report["chosen"]["max_iter"] and report["n_images"] == 12
+
+
+def test_pixel_criterion_weights_superpixels_by_their_pixels():
+    X, y, groups = _data()
+    sizes = np.where(y == 0, 100, 1)  # class 0 superpixels carry nearly all the pixels
+    cv = cross_validate(_model(), X, y, groups=groups, n_splits=3, sizes=sizes)
+    assert len(cv["fold_pixel_accuracy"]) == 3
+    folds = np.asarray(cv["fold"])
+    hit = cv["proba"].argmax(axis=1) == y
+    for f, value in enumerate(cv["fold_pixel_accuracy"]):
+        assert value == pytest.approx(np.average(hit[folds == f], weights=sizes[folds == f]))
+
+    def make_samples(m):
+        return SuperpixelSamples(X, y, groups, [str(g) for g in range(12)], sizes)
+
+    _, report = choose_and_fit(_model(), make_samples, {"max_iter": [2, 20]}, n_splits=3, criterion="pixel")
+    assert report["criterion"] == "pixel" and all("cv_pixel_accuracy_mean" in c for c in report["candidates"])
+    best = max(c["cv_pixel_accuracy_mean"] for c in report["candidates"])
+    assert [c for c in report["candidates"] if c["params"] == report["chosen"]][0]["cv_pixel_accuracy_mean"] >= best - 0.001
+    with pytest.raises(ValueError, match="criterion must be one of"):
+        choose_and_fit(_model(), make_samples, {"max_iter": [2, 20]}, criterion="f1")
