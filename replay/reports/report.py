@@ -153,6 +153,10 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
         raise ValueError(f"roles must have one entry per run ({len(run_paths)}); got {len(roles)}")
     if not 8 <= n_test_frames <= 25:
         raise ValueError(f"n_test_frames must be in 8..25 (the paper's range); got {n_test_frames}")
+    if belief_frames < 0:
+        raise ValueError(f"--belief-frames must be >= 0 (0: no belief pictures); got {belief_frames}")
+    if not 0.0 <= skip_fraction < 1.0:
+        raise ValueError(f"--skip-fraction must be in [0, 1); got {skip_fraction}")
     out = Path(out)
     runs, classes = _open_runs(run_paths, roles)
     main = _main_runs(runs)

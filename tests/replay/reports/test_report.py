@@ -82,6 +82,10 @@ def test_report_bad_input_is_one_line(runs, tmp_path, capsys):
     assert len(err) == 1 and "not a run folder" in err[0]
     assert main(["report", str(runs["manual"]), "--out", str(tmp_path / "r"), "--test-frames", "3"]) == 1
     assert "8..25" in capsys.readouterr().err
+    assert main(["report", str(runs["manual"]), "--out", str(tmp_path / "r"), "--belief-frames", "-1"]) == 1
+    assert "--belief-frames must be >= 0" in capsys.readouterr().err
+    assert main(["report", str(runs["manual"]), "--out", str(tmp_path / "r"), "--skip-fraction", "1"]) == 1
+    assert "--skip-fraction must be in [0, 1); got 1.0" in capsys.readouterr().err
     # --overwrite replaces an earlier report only: a folder of other work is refused and kept
     work = tmp_path / "work"
     work.mkdir()
