@@ -245,6 +245,7 @@ def _train(args) -> int:
 
     if args.method == "superpixel-gbdt":
         return visual_superpixel.train(args, _select)
+    visual_superpixel.refuse_gbdt_options(args)
     if (args.log is None) == (args.images is None):
         raise ValueError("give either --images and --labels, or --log")
     if args.log is not None:

@@ -17,7 +17,7 @@ _SVM_ONLY = ("modes", "patch_px", "samples_per_class", "kernel", "C", "patch_ker
              "texture_scales", "texture_windows", "intensity_windows", "patch_lbp_radii", "patch_context_px",
              "neighbour_weight", "prior_weight")
 
-__all__ = ["METHODS", "add_train_arguments", "is_superpixel_model", "train", "evaluate", "predict"]
+__all__ = ["METHODS", "add_train_arguments", "refuse_gbdt_options", "is_superpixel_model", "train", "evaluate", "predict"]
 
 
 def add_train_arguments(t) -> None:
@@ -90,6 +90,18 @@ def _roi(text):
     if len(roi) != 4:
         raise ValueError(f"--roi-m: expected x_min,x_max,y_min,y_max; got {text!r}")
     return tuple(roi)
+
+
+def refuse_gbdt_options(args) -> None:
+    """With ``--method svm``, a [gbdt] option given (not at its default) would be ignored: refuse it."""
+    defaults = {"superpixel_modes": None, "n_segments": "200", "compactness": 10.0, "glcm_levels": 32,
+                "glcm_distances": "1", "max_iter": "100", "learning_rate": "0.1", "max_leaf_nodes": 31,
+                "min_samples_leaf": 20, "class_weight": "none", "cv_folds": 6, "cv_criterion": "accuracy",
+                "cv_max_samples": 30000, "max_train_samples": 0, "roi_m": "0.6,2.6,-1.0,1.0",
+                "top_view_res_m": 0.01, "plots": None}
+    given = ["--" + k.replace("_", "-") for k, d in defaults.items() if getattr(args, k, d) != d]
+    if given:
+        raise ValueError(f"{', '.join(given)} apply to --method superpixel-gbdt; the SVM method (the default) ignores them")
 
 
 def _refuse_svm_options(args):

@@ -120,6 +120,10 @@ def test_bad_inputs_are_one_line(tmp_path, capsys):
     code = main(base + ["--classes", CLASSES, "--kernel", "linear", "--out", str(tmp_path / "m.npz")])
     err = capsys.readouterr().err
     assert code == 1 and "--kernel set the SVM method" in err
+    # a GBDT option with the SVM method
+    code = main(base[:2] + base[4:] + ["--classes", CLASSES, "--n-segments", "50", "--out", str(tmp_path / "m.npz")])
+    err = capsys.readouterr().err
+    assert code == 1 and "--n-segments apply to --method superpixel-gbdt" in err
     # a model whose classes do not match the evaluation labels
     assert main(base + ["--classes", CLASSES, "--n-segments", "12", *FAST, "--out", str(tmp_path / "m.npz")]) == 0
     capsys.readouterr()
