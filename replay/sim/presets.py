@@ -9,9 +9,12 @@ is derived from the series seed, so the series is reproducible as a whole.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+
+from classifiers.atomic_files import atomic_path
 
 from replay.sim.lighting import lighting_preset, vary_lighting
 
@@ -30,6 +33,23 @@ PRESETS = {
 }
 
 
+SERIES_FILE = "series.json"
+
+
+def _series_request(name, seed, length_scale, image_size, kwargs) -> dict:
+    """What determines a series' logs, as JSON (objects such as camera responses by their repr)."""
+    return json.loads(json.dumps({"preset": name, "seed": int(seed), "length_scale": float(length_scale),
+                                  "image_size": [int(v) for v in image_size],
+                                  "simulate": {k: v for k, v in sorted(kwargs.items())}}, default=repr))
+
+
+def _same_request(out_dir: Path, request: dict) -> bool:
+    try:
+        return json.loads((out_dir / SERIES_FILE).read_text()) == request
+    except (OSError, ValueError):
+        return False
+
+
 def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 1.0, image_size=(640, 480),
                     overwrite: bool = False, progress: bool = False, logs=None, **kwargs) -> list[Path]:
     """Write every log of preset ``name`` under ``out_dir`` (one sub-folder each); return their paths.
@@ -38,6 +58,10 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
     logs of the series, each exactly as the whole series would have it (same seed, same light), so
     a series can be simulated in parallel, one log per worker; other keyword arguments go to
     ``simulate_traverse`` (frame_period_s, speed_m_s, vibration_fs_hz, ...).
+
+    An interrupted series resumes: run the same request again (without ``overwrite``) and the
+    complete logs are kept, the missing ones simulated; ``out_dir/series.json`` records the
+    request, and a different request on an existing folder is refused.
     """
     from replay.sim.traverse import simulate_traverse
 
@@ -46,9 +70,17 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
     if not (0.01 <= length_scale <= 1.0):
         raise ValueError(f"length_scale must be in [0.01, 1]; got {length_scale}")
     out_dir = Path(out_dir)
-    if out_dir.exists() and not overwrite:
-        raise FileExistsError(f"{out_dir}: already exists (pass overwrite=True / --overwrite to replace it)")
     kwargs.setdefault("path", "gentle")  # a real rover driving "straight" wanders by a few degrees
+    request = _series_request(name, seed, length_scale, image_size, kwargs)
+    resume = False
+    if out_dir.exists() and not overwrite:
+        resume = _same_request(out_dir, request)
+        if not resume:
+            raise FileExistsError(f"{out_dir}: already exists and was not written by this series request "
+                                  f"({SERIES_FILE} differs or is missing); pass overwrite=True / --overwrite to replace it")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with atomic_path(out_dir / SERIES_FILE) as tmp:
+        tmp.write_text(json.dumps(request, indent=1, sort_keys=True) + "\n")
     series = PRESETS[name]
     if logs is not None:
         unknown = sorted(set(logs) - {row[0] for row in series})
@@ -64,6 +96,9 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
         light = vary_lighting(day_light[day], np.random.default_rng(children[i].spawn(1)[0]), amount=0.25)
         log_seed = int(children[i].generate_state(1)[0])
         if logs is not None and log_name not in logs:
+            continue
+        if resume and (out_dir / log_name / "manifest.json").is_file():
+            paths.append(out_dir / log_name)  # complete: logs are renamed into place only when whole
             continue
         paths.append(simulate_traverse(
             out_dir / log_name, length_m=max(length_m * length_scale, 0.5), terrains=list(terrains), lighting=light,
