@@ -12,6 +12,7 @@ are left out; with none, the section says so.
 
 from __future__ import annotations
 
+import inspect
 import os
 from pathlib import Path
 
@@ -25,8 +26,9 @@ __all__ = ["slip_runs", "slip_metrics", "pool_results", "sample_points", "plot_s
            "plot_risk_confusion", "section_figures", "belief_risk_map", "section_rows", "SECTION_HEADER",
            "MIN_RANGE_M", "COMMON_SLIP"]
 
-MIN_RANGE_M = 1.0
-"""A cell's prediction counts when it was made at least this far ahead (seen, not yet reached)."""
+MIN_RANGE_M = float(inspect.signature(risk_against_measured).parameters["min_range_m"].default)
+"""A cell's prediction counts when it was made at least this far ahead (seen, not yet reached):
+``risk_against_measured``'s default, as ``tortoise slip evaluate`` uses it."""
 COMMON_SLIP = (0.3, 0.6)
 """The paper's common slip thresholds: the measured slip's risk class (low / medium / high)."""
 RISK_NAMES = ("low", "medium", "high")

@@ -4,7 +4,7 @@ as the in-memory evaluation of the same log, the page and its figures, runs with
 The tiny 3 m log gives only ten 10 s slip samples, fewer than a slip curve needs (10 per
 terrain), so the agent here measures over 1 s windows (the replay and the in-memory run alike);
 and since its visual model comes late in so short a traverse, predictions count from 0.5 m
-ahead in the comparison (the report's 1.0 m is compared too, but scores nothing here).
+ahead in the comparison (the report's default range is compared too, but scores nothing here).
 """
 
 from __future__ import annotations
