@@ -132,9 +132,12 @@ def _replay(log_path, out, *, threshold=None, supervisor=None, visual_model=None
     log = TraverseLog.open(log_path)
     learning = visual_model is None
     config = AgentConfig(seed=seed) if threshold is None else AgentConfig(seed=seed, supervisor_threshold=threshold)
+    # a fixed classifier on chosen frames records them (settings.json then says what was replayed, and
+    # 'tortoise replay --frames' repeats it); the runner refuses frames with learning
     settings = ReplaySettings(log=str(log_path), vibration_model=None if supervisor is None else str(supervisor),
                               config=config, visual_model=None if visual_model is None else str(visual_model),
-                              learning=learning, images=images)
+                              learning=learning, images=images,
+                              frames=None if frames is None or learning else sorted({int(f) for f in frames}))
     sup = VibrationClassifier.load(supervisor) if supervisor is not None else None
     vis = VisualClassifier.load(visual_model) if visual_model is not None else None
     source = log if frames is None else FrameSubsetLog(log, frames)

@@ -38,6 +38,9 @@ def test_study_writes_a_complete_report(local_study):
         assert metrics["datasets"][name]["test_frames"] == frames
     same = [t for t in study["training"] if t["model"].endswith("hand_day2_a.model")]
     assert len(same) == 1 and set(same[0]["frames"]).isdisjoint(study["test_frames"]["day2_a"])
+    # the fixed classifiers' runs record the frames they replayed
+    replayed = json.loads((out / "runs" / "day2_a" / "hand_same" / "settings.json").read_text())
+    assert replayed["frames"] == study["test_frames"]["day2_a"] and replayed["learning"] is False
     page = (out / "report" / "index.html").read_text()
     srcs = re.findall(r"<img src='([^']+)'", page)
     assert srcs and all((out / "report" / s).is_file() for s in srcs)
