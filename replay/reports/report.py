@@ -73,7 +73,13 @@ def _main_runs(runs) -> dict:
     """{dataset: {column: run}}: per data set one run per column (self-supervised at the nominal
     threshold, or the only threshold present)."""
     table: dict = {}
+    logs: dict = {}  # data set -> (log fingerprint, the first run that replayed it)
     for run, role in runs:
+        fingerprint = run.settings.get("log_fingerprint")
+        first = logs.setdefault(role.dataset, (fingerprint, run))
+        if fingerprint != first[0]:
+            raise ValueError(f"{run.path}: replayed another log than {first[1].path} (log_fingerprint {fingerprint} "
+                             f"vs {first[0]}) though both logs are named {role.dataset!r}; report them separately")
         cols = table.setdefault(role.dataset, {})
         if role.column == "self-supervised":
             prev = cols.get(role.column)

@@ -86,6 +86,15 @@ def test_report_bad_input_is_one_line(runs, tmp_path, capsys):
     assert "--belief-frames must be >= 0" in capsys.readouterr().err
     assert main(["report", str(runs["manual"]), "--out", str(tmp_path / "r"), "--skip-fraction", "1"]) == 1
     assert "--skip-fraction must be in [0, 1); got 1.0" in capsys.readouterr().err
+    # two logs of one name (day1_a of two series): refused, not pooled as one data set
+    other = tmp_path / "other_manual"
+    shutil.copytree(runs["manual"], other)
+    settings = json.loads((other / "settings.json").read_text())
+    (other / "settings.json").write_text(json.dumps({**settings, "log_fingerprint": "0" * 16}))
+    assert main(["report", str(runs[f"ss_{THRESHOLD}"]), str(other), "--out", str(tmp_path / "r")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "replayed another log than" in err[0] and "report them separately" in err[0]
+    shutil.rmtree(other)
     # --overwrite replaces an earlier report only: a folder of other work is refused and kept
     work = tmp_path / "work"
     work.mkdir()
