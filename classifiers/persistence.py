@@ -223,12 +223,13 @@ def read_state_file(path: str | os.PathLike, kind: str) -> tuple[dict, object]:
             arrays = {name: z[name] for name in z.files if name != _HEADER}
     except ModelFileError:
         raise
-    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        # a corrupt archive, or an array entry holding pickled objects (refused, never loaded)
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile, RecursionError) as exc:
+        # a corrupt archive, an array entry holding pickled objects (refused, never loaded), or a
+        # crafted header nested too deep for the JSON parser
         raise ModelFileError(f"{path}: not a readable Tortoise model ({exc.__class__.__name__}: {exc})") from exc
     try:
         state = decode_state(header["state"], arrays)
-    except ValueError as exc:
+    except (ValueError, RecursionError) as exc:
         raise ModelFileError(f"{path}: corrupt model state ({exc})") from exc
     saved = header.get("library_version")
     if saved != library_version():

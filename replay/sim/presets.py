@@ -36,14 +36,22 @@ PRESETS = {
 SERIES_FILE = "series.json"
 
 
-def _series_request(name, seed, length_scale, image_size, kwargs) -> dict:
-    """What determines a series' logs, as JSON (objects such as camera responses by their repr)."""
-    return json.loads(json.dumps({"preset": name, "seed": int(seed), "length_scale": float(length_scale),
+def series_request(name, seed, length_scale, image_size, kwargs) -> dict:
+    """What determines a series' logs, as JSON (objects such as camera responses by their repr),
+    with the simulator's version: logs of an older simulator are not taken for this request's."""
+    from replay.sim.traverse import SIM_VERSION
+
+    kwargs = dict(kwargs)
+    kwargs.setdefault("path", "gentle")
+    return json.loads(json.dumps({"simulator_version": SIM_VERSION, "preset": name, "seed": int(seed),
+                                  "length_scale": float(length_scale),
                                   "image_size": [int(v) for v in image_size],
                                   "simulate": {k: v for k, v in sorted(kwargs.items())}}, default=repr))
 
 
-def _same_request(out_dir: Path, request: dict) -> bool:
+def same_series_request(out_dir, request: dict) -> bool:
+    """Whether ``out_dir`` was written by exactly this series request (its ``series.json``)."""
+    out_dir = Path(out_dir)
     try:
         return json.loads((out_dir / SERIES_FILE).read_text()) == request
     except (OSError, ValueError):
@@ -71,10 +79,10 @@ def simulate_preset(name: str, out_dir, seed: int = 0, *, length_scale: float = 
         raise ValueError(f"length_scale must be in [0.01, 1]; got {length_scale}")
     out_dir = Path(out_dir)
     kwargs.setdefault("path", "gentle")  # a real rover driving "straight" wanders by a few degrees
-    request = _series_request(name, seed, length_scale, image_size, kwargs)
+    request = series_request(name, seed, length_scale, image_size, kwargs)
     resume = False
     if out_dir.exists() and not overwrite:
-        resume = _same_request(out_dir, request)
+        resume = same_series_request(out_dir, request)
         if not resume:
             raise FileExistsError(f"{out_dir}: already exists and was not written by this series request "
                                   f"({SERIES_FILE} differs or is missing); pass overwrite=True / --overwrite to replace it")

@@ -26,6 +26,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from replay.reports.evaluate_runs import evenly_spaced, leading_count, test_frame_indices
+from replay.sim.presets import same_series_request, series_request
 from replay.study.parallel import Runner, Task
 
 __all__ = ["StudySettings", "run_study", "FrameSubsetLog", "test_frame_indices", "hand_training_frames"]
@@ -102,11 +103,12 @@ def hand_training_frames(labelled: list[int], n_frames: int, fraction: float | N
 
 # -- tasks (module-level functions, so that Dask can ship them to workers) ---------------------
 
-def _simulate(out_logs: str, preset: str, seed: int, length_scale: float, image_size, extra: dict, log: str) -> str:
+def _simulate(out_logs: str, preset: str, seed: int, length_scale: float, image_size, extra: dict, log: str,
+              replace: bool) -> str:
     from replay.sim import simulate_preset
 
     return str(simulate_preset(preset, out_logs, seed=seed, length_scale=length_scale, image_size=tuple(image_size),
-                               overwrite=True, progress=False, logs=(log,), **extra)[0])
+                               overwrite=replace, progress=False, logs=(log,), **extra)[0])
 
 
 def _supervisor(logs, out, seed):
@@ -171,24 +173,6 @@ def _plan_names(settings: StudySettings):
     return names, days, tuple(sweep)
 
 
-def _same_logs(out_logs: Path, names, settings: StudySettings) -> bool:
-    """Whether OUT/logs holds the series simulated with exactly these settings."""
-    wanted = {"name": settings.preset, "seed": settings.seed, "length_scale": float(settings.length_scale)}
-    for n in names:
-        m = out_logs / n / "manifest.json"
-        if not m.is_file():
-            return False
-        try:
-            prov = json.loads(m.read_text()).get("provenance", {})
-        except ValueError:
-            return False
-        pre = prov.get("preset", {}) or {}
-        params = prov.get("parameters", {}) or {}
-        if {k: pre.get(k) for k in wanted} != wanted or list(params.get("image_size", [])) != list(settings.image_size):
-            return False
-    return True
-
-
 def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool = False, progress: bool = True,
               figures: bool = True) -> dict:
     """Run the study into ``out`` (logs/, models/, runs/, report/, study.json); return the report's metrics.
@@ -210,9 +194,13 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
     log_of = {n: str(logs_dir / n) for n in names}
 
     # 1. the series
-    todo = [n for n in names if overwrite or not _same_logs(logs_dir, [n], settings)]
+    # a series written by exactly this request resumes (its complete logs kept); anything else is replaced
+    request = series_request(settings.preset, settings.seed, settings.length_scale, settings.image_size,
+                             dict(settings.simulate))
+    replace = overwrite or not same_series_request(logs_dir, request)
+    todo = [n for n in names if replace or not (logs_dir / n / "manifest.json").is_file()]
     runner.run([Task(f"simulate {n}", _simulate, (str(logs_dir), settings.preset, settings.seed, settings.length_scale,
-                                                  list(settings.image_size), dict(settings.simulate), n))
+                                                  list(settings.image_size), dict(settings.simulate), n, replace))
                 for n in todo], "simulate series")
     labelled = {n: labelled_frames(log_of[n]) for n in names}
     tests = {n: test_frame_indices(labelled[n], settings.n_test_frames, settings.manual_fraction) for n in names}
