@@ -38,20 +38,25 @@ _RISK_COLOURS = ((0.2, 0.7, 0.2), (1.0, 0.75, 0.0), (0.85, 0.1, 0.1))
 def slip_runs(main: dict, column_order=None) -> dict:
     """{data set: (column, run, slip input)} for every data set with a self-supervised (learning)
     run that has slip columns and samples; ``main`` is the report's {data set: {column: (run, role)}}.
-    Columns are tried in ``column_order`` (then by name); the first learning run with slip wins."""
+    Of several, the one that measured the most samples, then replayed the most frames (a study's
+    online replay rather than a learning agent that saw only the test frames), then the first in
+    ``column_order`` (then by name)."""
     out = {}
     for dataset in sorted(main):
         cols = main[dataset]
         order = sorted(cols, key=lambda c: (list(column_order).index(c) if column_order and c in column_order
                                             else len(column_order or ()), c))
+        best = None
         for column in order:
             run = cols[column][0]
             if not run.settings.get("learning", True):
                 continue
             data = run_slip_from_folder(run)
-            if data is not None:
-                out[dataset] = (column, run, data)
-                break
+            size = None if data is None else (len(data["samples"]), len(data["frames"]))
+            if size is not None and (best is None or size > best[0]):
+                best = (size, (column, run, data))
+        if best is not None:
+            out[dataset] = best[1]
     return out
 
 

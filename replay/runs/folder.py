@@ -116,9 +116,15 @@ class RunFolder:
         p = self.path / "slip_samples.csv"
         if not p.is_file():
             return None
+        out = []
         with open(p, newline="") as f:
-            return [SlipSample(**{k: (v if k == "terrain" else float(v)) for k, v in row.items()})
-                    for row in csv.DictReader(f)]
+            for line, row in enumerate(csv.DictReader(f), start=2):
+                try:
+                    out.append(SlipSample(**{k: (v if k == "terrain" else float(v)) for k, v in row.items()}))
+                except (TypeError, ValueError):
+                    raise ValueError(f"{p}: line {line}: expected the columns of agent.slip.SlipSample with numbers "
+                                     f"(terrain a name); got {dict(row)}") from None
+        return out
 
     def track(self) -> dict | None:
         """The tracked body origin at every wheel-encoder reading (``track.csv``: t_s, x_m, y_m) as

@@ -128,6 +128,10 @@ def test_report_shows_the_slip_section(slip, tmp_path):
 def test_report_without_slip_files(slip, tmp_path):
     old = tmp_path / "old"  # a run written before the slip files existed
     shutil.copytree(slip["run"], old)
+    with open(old / "slip_samples.csv", "a") as f:  # a damaged file: one line naming it
+        f.write("1.0,2.0,sand,steep,0.1,0.03\n")
+    with pytest.raises(ValueError, match=r"slip_samples.csv: line \d+: expected the columns"):
+        RunFolder(old).slip_samples()
     for name in ("slip_samples.csv", "track.csv"):
         (old / name).unlink()
     shutil.rmtree(old / "risk")
@@ -138,3 +142,15 @@ def test_report_without_slip_files(slip, tmp_path):
     metrics = write_report([old], out, n_test_frames=8, figures=False)
     assert metrics["slip"]["datasets"] == {} and metrics["slip"]["pooled"] is None
     assert "No self-supervised run here has measured slip samples" in (out / "index.html").read_text()
+
+
+def test_the_learning_run_that_measured_most_is_the_data_sets_slip_run(slip, tmp_path):
+    few = tmp_path / "few"  # a learning agent that saw a few frames only (a study's run without a final model)
+    shutil.copytree(slip["run"], few)
+    lines = (few / "slip_samples.csv").read_text().splitlines(keepends=True)
+    (few / "slip_samples.csv").write_text("".join(lines[:3]))
+    main = {"replay": {"self-supervised": (RunFolder(few), None),
+                       "self-supervised, online": (RunFolder(slip["run"]), None)}}
+    runs = slip_section.slip_runs(main, ["self-supervised", "self-supervised, online"])
+    assert runs["replay"][0] == "self-supervised, online"
+    assert len(runs["replay"][2]["samples"]) == len(slip["memory"]["samples"])
