@@ -189,7 +189,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     table_inputs = {c: {} for c in columns}
     pooled = {c: ([], []) for c in columns}
     sections = []
-    bar = tqdm(total=len(runs), desc="report", unit="run", disable=not progress)
+    bar = tqdm(total=sum(len(cols) for cols in main.values()), desc="report", unit="run", disable=not progress)
     for dataset in sorted(main):
         cols = main[dataset]
         frames = _frames_for(cols, n_test_frames, skip_fraction, (test_frames_of or {}).get(dataset))

@@ -237,7 +237,8 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
             path = runs / n / f"online_{thr:g}"
             online[(n, thr)] = path
             tasks.append(Task(f"{n} online {thr:g}", _replay, (log_of[n], str(path)),
-                              {"threshold": thr, "supervisor": str(sup_of[n]), "seed": settings.seed}))
+                              {"threshold": thr, "supervisor": str(sup_of[n]), "seed": settings.seed,
+                               "images": thr == NOMINAL}))  # class and risk maps for the belief pictures
     runner.run(tasks, "self-supervised replays")
 
     # 4. fixed classifiers on the test frames: self-supervised after the traverse, hand-trained
