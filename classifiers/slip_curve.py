@@ -165,7 +165,7 @@ class SlipCurve:
     def set_params(self, **params) -> "SlipCurve":
         for k, v in params.items():
             if k not in self._PARAMS:
-                raise ValueError(f"Invalid parameter {k!r} for SlipCurve; valid parameters are {', '.join(self._PARAMS)}")
+                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAMS)}; got {k!r}")
             setattr(self, k, v)
         return self
 
@@ -174,7 +174,7 @@ class SlipCurve:
 
     def _validate_params(self) -> None:
         def bad(name, expected):
-            raise ValueError(f"The {name!r} parameter of SlipCurve must be {expected}. Got {getattr(self, name)!r} instead.")
+            raise ValueError(f"SlipCurve {name} must be {expected}; got {getattr(self, name)!r}")
 
         grid = tuple(self.n_basis_grid)
         if not grid or any(not isinstance(m, numbers.Integral) or m < 1 for m in grid):

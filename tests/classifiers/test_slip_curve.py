@@ -138,11 +138,11 @@ def test_params_validation_and_not_fitted():
     assert c.get_params()["window"] is None
     c.set_params(window=50)
     assert c.window == 50
-    with pytest.raises(ValueError, match="Invalid parameter"):
+    with pytest.raises(ValueError, match="parameter must be one of"):
         c.set_params(bogus=1)
     with pytest.raises(NotFittedError):
         c.predict([1.0])
-    with pytest.raises(ValueError, match="'cv_folds' parameter of SlipCurve"):
+    with pytest.raises(ValueError, match="SlipCurve cv_folds must be"):
         SlipCurve(cv_folds=1).fit(*samples(20, 0))
     with pytest.raises(ValueError, match="at least min_samples"):
         SlipCurve().fit([1.0, 2.0], [0.1, 0.2])
