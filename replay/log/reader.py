@@ -546,8 +546,8 @@ class TraverseLog:
         if hm.shape != cm.shape or hm.dtype.kind != "f":
             raise LogFormatError(f"{path}: 'height_m' must be a float array of the class map's shape {cm.shape}; "
                                  f"got {hm.dtype} {hm.shape}")
-        if not np.all(np.isfinite(hm)):
-            raise LogFormatError(f"{path}: 'height_m' must be finite everywhere")
+        if not np.all(np.isfinite(hm[cm != 255])):
+            raise LogFormatError(f"{path}: 'height_m' must be finite wherever the class is known (not 255)")
         k = len(self.terrain_names)
         bad = (cm != 255) & (cm >= k)
         if bad.any():

@@ -43,7 +43,13 @@ def test_sigint_during_start_up_prints_one_line_and_exits_130(monkeypatch, capsy
     import replay.cli as cli
 
     def slow_imports():
+        import time
+
         os.kill(os.getpid(), signal.SIGINT)  # as if Ctrl-C landed while the command modules import
+        # the handler runs when the main thread next checks for signals: at once, or (with other
+        # threads alive, on a loaded machine) a little later; sleeping is interruptible
+        for _ in range(500):
+            time.sleep(0.01)
         raise AssertionError("the signal should have interrupted start-up")
 
     monkeypatch.setattr(cli, "build_parser", slow_imports)
