@@ -289,7 +289,8 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
                         f.unlink()
         rec = _Recorder(agent.classes, agent.config.modes)
         rec.set_state(extra["recorder"])
-        events = _resumed_events(log, settings.vibration_chunk_s, agent, done_frame, done_t)
+        events = _resumed_events(log, settings.vibration_chunk_s, agent, done_frame, done_t,
+                                 **_streams(settings))
     else:
         agent = TerrainAgent(log.rover, log.camera, log.terrain_names, supervisor if settings.learning else None,
                              settings.config, visual_model=visual_model, learning=settings.learning)
@@ -301,7 +302,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         for sub in ("frames", "checkpoints") + (("images", "risk") if settings.images else ()):
             (work / sub).mkdir(parents=True, exist_ok=True)
         rec = _Recorder(agent.classes, agent.config.modes)
-        events = log.events(vibration_chunk_s=settings.vibration_chunk_s)
+        events = log.events(vibration_chunk_s=settings.vibration_chunk_s, **_streams(settings))
     write_json(work / "settings.json", settings_dict)
 
     n_total = len(log.frames) if selected is None else len(selected)
@@ -325,8 +326,6 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         timing["reading"] += t1 - t0
         if event is None:
             break
-        if selected is not None and isinstance(event, StereoFrame) and event.index not in selected:
-            continue
         pred = agent.observe(event)
         t2 = clock()
         if pred is None:
@@ -464,12 +463,19 @@ def _checkpoint(work, agent, rec, pred, identity) -> None:
     save_checkpoint(work / "checkpoints" / f"frame_{pred.frame_index:06d}.npz", agent, identity, extra)
 
 
-def _resumed_events(log, chunk_s: float, agent: TerrainAgent, done_frame: int, done_t: float):
+def _streams(settings: ReplaySettings) -> dict:
+    """What to read of the log: a fixed classifier (no learning) needs neither the sound nor the
+    frames it is not applied to, only the pose sensors between them; they are not decoded."""
+    return {"frames": settings.frames, "vibration": settings.learning}
+
+
+def _resumed_events(log, chunk_s: float, agent: TerrainAgent, done_frame: int, done_t: float, *, frames=None,
+                    vibration: bool = True):
     """The events after frame ``done_frame``: from its time on, minus those consumed before it
     (telemetry and fixes at its time, vibration samples the agent already holds)."""
     t_next = agent.vibration_next_t_s  # None: the agent holds no vibration
     joined = False
-    for event in log.events(vibration_chunk_s=chunk_s, start_s=done_t):
+    for event in log.events(vibration_chunk_s=chunk_s, start_s=done_t, frames=frames, vibration=vibration):
         if isinstance(event, StereoFrame):
             if event.index <= done_frame:
                 continue

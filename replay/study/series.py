@@ -29,7 +29,7 @@ from replay.reports.evaluate_runs import evenly_spaced, leading_count, test_fram
 from replay.sim.presets import same_series_request, series_request
 from replay.study.parallel import Runner, Task
 
-__all__ = ["StudySettings", "run_study", "FrameSubsetLog", "test_frame_indices", "hand_training_frames"]
+__all__ = ["StudySettings", "run_study", "test_frame_indices", "hand_training_frames"]
 
 NOMINAL = 0.95
 
@@ -71,29 +71,6 @@ class StudySettings:
         return d
 
 
-class FrameSubsetLog:
-    """A traverse log seen through a subset of its stereo frames and without its vibration.
-
-    Everything else (pose sensors, camera, labels, truth) is the log's own, so a fixed classifier
-    replayed through it is scored on exactly those frames at the cost of those frames alone.
-    """
-
-    def __init__(self, log, frames):
-        self._log = log
-        self._only = sorted({int(f) for f in frames})
-        keep = set(self._only)
-        self.frames = [r for r in log.frames if r.index in keep]
-        if len(self.frames) != len(keep):
-            raise ValueError(f"{log.path}: has no frame(s) {sorted(keep - {r.index for r in log.frames})}")
-
-    def __getattr__(self, name):
-        return getattr(self._log, name)
-
-    def events(self, vibration_chunk_s: float = 1.0, start_s=None, end_s=None):
-        return self._log.events(vibration_chunk_s=vibration_chunk_s, start_s=start_s, end_s=end_s,
-                                frames=self._only, vibration=False)
-
-
 def hand_training_frames(labelled: list[int], n_frames: int, fraction: float | None) -> list[int]:
     """Evenly spaced frames among the first ``fraction`` of the labelled ones (all of them if None):
     the same start that :func:`test_frame_indices` skips, so no test frame is a training frame."""
@@ -125,6 +102,8 @@ def _hand(log, frames, out, seed):
 
 def _replay(log_path, out, *, threshold=None, supervisor=None, visual_model=None, frames=None, images=False,
             seed=0) -> dict:
+    """One replay of a log: learning from ``supervisor``, or applying the fixed ``visual_model`` to
+    ``frames`` only (None: every frame)."""
     from agent.config import AgentConfig
     from classifiers.vibration import VibrationClassifier
     from classifiers.visual import VisualClassifier
@@ -134,16 +113,13 @@ def _replay(log_path, out, *, threshold=None, supervisor=None, visual_model=None
     log = TraverseLog.open(log_path)
     learning = visual_model is None
     config = AgentConfig(seed=seed) if threshold is None else AgentConfig(seed=seed, supervisor_threshold=threshold)
-    # a fixed classifier on chosen frames records them (settings.json then says what was replayed, and
-    # 'tortoise replay --frames' repeats it); the runner refuses frames with learning
     settings = ReplaySettings(log=str(log_path), vibration_model=None if supervisor is None else str(supervisor),
                               config=config, visual_model=None if visual_model is None else str(visual_model),
                               learning=learning, images=images,
-                              frames=None if frames is None or learning else sorted({int(f) for f in frames}))
+                              frames=None if frames is None else sorted({int(f) for f in frames}))
     sup = VibrationClassifier.load(supervisor) if supervisor is not None else None
     vis = VisualClassifier.load(visual_model) if visual_model is not None else None
-    source = log if frames is None else FrameSubsetLog(log, frames)
-    replay_log(source, sup, settings, out, visual_model=vis, overwrite=True)
+    replay_log(log, sup, settings, out, visual_model=vis, overwrite=True)
     return {"run": str(out)}
 
 
@@ -249,11 +225,17 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
             roles.append(RunRole(n, "self-supervised, online", None))
         for thr in settings.thresholds if n in sweep else (NOMINAL,):
             model = online[(n, thr)] / "visual_model.npz"
-            path = runs / n / f"after_traverse_{thr:g}"
+            if model.is_file():
+                path = runs / n / f"after_traverse_{thr:g}"
+                tasks.append(Task(f"{n} after traverse {thr:g}", _replay, (log_of[n], str(path)),
+                                  {"visual_model": str(model), "frames": tests[n], "images": True,
+                                   "seed": settings.seed}))
+            else:
+                # the traverse ended without a visual model (the supervisor never labelled patches of two
+                # classes confidently): after the traverse the rover has what it had online, no prediction
+                path = online[(n, thr)]
             run_paths.append(str(path))
             roles.append(RunRole(n, "self-supervised", thr))
-            tasks.append(Task(f"{n} after traverse {thr:g}", _replay_after, (log_of[n], str(path), str(model),
-                                                                          tests[n], settings.seed, str(sup_of[n]))))
         for column, models_of in (("hand-trained, same traverse", hand_same),
                                   ("hand-trained, prior data set", hand_prior)):
             if n not in models_of:
@@ -283,18 +265,6 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
                         skip_fraction=settings.manual_fraction, overwrite=True, notes=notes,
                         title=f"Tortoise study: {settings.preset} series", progress=progress,
                         extra={"study": study}, test_frames_of=tests, figures=figures)
-
-
-def _replay_after(log_path, out, model, frames, seed, supervisor):
-    """The self-supervised classifier as it stands after the traverse, on the test frames.
-
-    When the traverse ended without a visual model (the supervisor never labelled a patch
-    confidently), the test frames are replayed by an agent that has heard nothing: every patch is
-    unclassified, which is what the rover would have had.
-    """
-    if Path(model).is_file():
-        return _replay(log_path, out, visual_model=model, frames=frames, images=True, seed=seed)
-    return _replay(log_path, out, supervisor=supervisor, frames=frames, images=True, seed=seed)
 
 
 def _relative(x, root: Path):
