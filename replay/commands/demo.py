@@ -36,9 +36,11 @@ def add_arguments(parser):
     parser.add_argument("--out", type=Path, default=Path("demo-out"),
                         help="study folder: logs/, models/, runs/, report/ (index.html, metrics.json, table1.md), study.json")
     parser.add_argument("--seed", type=int, default=0, help="seed of everything random; same seed, same metrics")
-    parser.add_argument("--length-scale", type=float, default=0.5,
-                        help="scale of the series' path lengths (1: the paper's 10-35 m, about 1 h of driving in all)")
-    parser.add_argument("--image-size", default="640x480", help="camera image size WIDTHxHEIGHT")
+    parser.add_argument("--length-scale", type=float, default=1.0,
+                        help="scale of the series' path lengths (1: the paper's 10-35 m, about 70 min of driving in all)")
+    parser.add_argument("--image-size", default="320x240",
+                        help="camera image size WIDTHxHEIGHT (the paper's camera is 640x480, which about doubles "
+                             "the study's time; 320x240 keeps the demo within 15 minutes on 2 cores)")
     parser.add_argument("--thresholds", type=_floats, default=(0.75, 0.9, 0.95, 0.975, 0.995),
                         help="supervisor thresholds of the sweep (must include 0.95, the nominal one)")
     parser.add_argument("--sweep-datasets", default=None,
