@@ -205,6 +205,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             pooled[column][0].append(truth)
             pooled[column][1].append(proba)
             dm["columns"][column] = {"run": os.path.relpath(run.path, work), "threshold": role.threshold,
+                                     "learning": bool(run.settings.get("learning", True)),
                                      "summary": {k: run.summary.get(k) for k in ("frames", "frames_with_model",
                                                                                  "retrains", "labelled_patches",
                                                                                  "pose_error")
@@ -257,8 +258,10 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
         per_thr = {}
         for thr, run in sorted(thr_runs.items()):
             truth, proba = pooled_patches(run, frames)
-            per_thr[thr] = {"curves": patch_roc(truth, proba, classes), "summary": {
-                "labelled_patches": run.summary.get("labelled_patches"), "retrains": run.summary.get("retrains")}}
+            per_thr[thr] = {"curves": patch_roc(truth, proba, classes)}
+            if run.settings.get("learning", True):  # a fixed classifier's run did not label or retrain
+                per_thr[thr]["summary"] = {"labelled_patches": run.summary.get("labelled_patches"),
+                                           "retrains": run.summary.get("retrains")}
         metrics["threshold_sweep"][dataset] = per_thr
         for terrain in classes:
             curves = {thr: v["curves"].get(terrain) for thr, v in per_thr.items()}
