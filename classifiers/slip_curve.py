@@ -96,7 +96,6 @@ def evidence_posterior(PP, Pt, tt: float, n: float, max_iter: int = 100, tol: fl
     """
     PP = np.asarray(PP, dtype=np.float64)
     Pt = np.asarray(Pt, dtype=np.float64)
-    D = PP.shape[0]
     n = float(n)
     mean_t = Pt[0] / n if n > 0 else 0.0  # column 0 is the constant: Pt[0] = sum t
     var_t = max(tt / n - mean_t**2, 1e-6) if n > 0 else 1.0

@@ -8,8 +8,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 __all__ = ["train_supervisor", "train_visual_by_hand", "labelled_frames"]
 
 
