@@ -81,8 +81,9 @@ from replay.allocator import retain_freed_memory  # noqa: E402
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tortoise",
-        description="Self-supervised terrain classification for planetary rovers: simulate "
-        "traverses, train and evaluate vibration and visual classifiers, import data.",
+        description="Self-supervised terrain classification for planetary rovers: simulate or import "
+        "traverses, replay them through the online agent (the wheel's vibration teaching the cameras), "
+        "predict slip risk, and report ROC curves and Table I. 'tortoise demo' runs the whole study.",
     )
     parser.add_argument("--debug", action="store_true", help="show full tracebacks on error")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
