@@ -53,9 +53,15 @@ def test_sigint_during_start_up_prints_one_line_and_exits_130(monkeypatch, capsy
         raise AssertionError("the signal should have interrupted start-up")
 
     monkeypatch.setattr(cli, "build_parser", slow_imports)
-    assert cli.main([]) == 130
+    # a shell starts background jobs with SIGINT ignored, and the CLI keeps an ignored signal
+    # ignored: give this test the interactive default whatever launched pytest
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert cli.main([]) == 130
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored after main()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert capsys.readouterr().err == "tortoise: interrupted (SIGINT)\n"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored after main()
 
 
 def test_sigterm_cleans_temporary_outputs_and_exits_143(monkeypatch, capsys, tmp_path):
