@@ -75,6 +75,19 @@ def frame_patches(depth_m, camera: CameraModel, T_world_body, cell_m: float = 0.
     return FramePatches(geo.patch_index, geo.cells, geo.features, geo.counts, centre, range_m)
 
 
+_ANGLES = ("roll_rad", "pitch_rad", "yaw_rad")
+
+
+def trajectory_at(trajectory: dict, t_s: float, keys) -> dict[str, float]:
+    """Columns ``keys`` of a trajectory table linearly interpolated at ``t_s`` (angles unwrapped
+    first). A time outside the table is an error (no extrapolation)."""
+    t = np.asarray(trajectory["t_s"], dtype=np.float64)
+    if t.size == 0 or not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
+        span = f"{t[0]:.3f}-{t[-1]:.3f} s" if t.size else "empty"
+        raise ValueError(f"frame time {t_s:.3f} s is outside the trajectory ({span})")
+    return {k: float(np.interp(t_s, t, np.unwrap(trajectory[k]) if k in _ANGLES else trajectory[k])) for k in keys}
+
+
 def pose_from_trajectory(trajectory: dict, t_s: float) -> np.ndarray:
     """(4, 4) ``T_world_body`` interpolated at ``t_s`` from a trajectory table.
 
@@ -82,10 +95,5 @@ def pose_from_trajectory(trajectory: dict, t_s: float) -> np.ndarray:
     ``pitch_rad``, ``yaw_rad`` (e.g. a log's ground truth); angles are unwrapped before the
     linear interpolation. A time outside the table is an error (no extrapolation).
     """
-    t = np.asarray(trajectory["t_s"], dtype=np.float64)
-    if t.size == 0 or not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
-        span = f"{t[0]:.3f}-{t[-1]:.3f} s" if t.size else "empty"
-        raise ValueError(f"frame time {t_s:.3f} s is outside the trajectory ({span})")
-    values = [np.interp(t_s, t, trajectory[k]) for k in ("x_m", "y_m", "z_m")]
-    angles = [np.interp(t_s, t, np.unwrap(trajectory[k])) for k in ("roll_rad", "pitch_rad", "yaw_rad")]
-    return T_world_body_from_pose(*values, *angles)
+    p = trajectory_at(trajectory, t_s, ("x_m", "y_m", "z_m") + _ANGLES)
+    return T_world_body_from_pose(*p.values())

@@ -111,10 +111,10 @@ class FrameTopView:
 
 
 def _tilt_at(gt: dict, t_s: float) -> tuple[float, float]:
-    t = gt["t_s"]
-    if not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
-        raise ValueError(f"frame time {t_s:.3f} s is outside the ground truth ({t[0]:.3f}-{t[-1]:.3f} s)")
-    return (float(np.interp(t_s, t, np.unwrap(gt["roll_rad"]))), float(np.interp(t_s, t, np.unwrap(gt["pitch_rad"]))))
+    from agent.perception import trajectory_at
+
+    p = trajectory_at(gt, t_s, ("roll_rad", "pitch_rad"))
+    return p["roll_rad"], p["pitch_rad"]
 
 
 def log_frame_top_view(log, index: int, roi_m=DEFAULT_ROI_M, resolution_m_px: float = DEFAULT_RESOLUTION_M_PX,

@@ -27,6 +27,7 @@ import numpy as np
 from agent.checkpoint import load_checkpoint, save_checkpoint
 from agent.config import AgentConfig
 from agent.events import StereoFrame, VibrationChunk, WheelEncoders
+from agent.perception import trajectory_at
 from agent.slip import SlipSample
 from agent.terrain_agent import FramePrediction, TerrainAgent
 from classifiers.persistence import library_version
@@ -142,12 +143,11 @@ class _Recorder:
 
 
 def _truth_pose(gt, t_s):
-    t = gt["t_s"]
-    if not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
+    """The true pose at ``t_s`` in TRAJECTORY_COLUMNS order (after frame, t_s); None outside the truth."""
+    try:
+        return list(trajectory_at(gt, t_s, TRAJECTORY_COLUMNS[2:]).values())
+    except ValueError:
         return None
-    return [float(np.interp(t_s, t, gt[k])) for k in ("x_m", "y_m", "z_m")] + [
-        float(np.interp(t_s, t, np.unwrap(gt[k]))) for k in ("roll_rad", "pitch_rad", "yaw_rad")] + [
-        float(np.interp(t_s, t, gt["speed_m_s"]))]
 
 
 def _frame_files(pred: FramePrediction, labels, k: int):
