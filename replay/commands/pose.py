@@ -14,6 +14,8 @@ import json
 import math
 import sys
 
+from replay.reports.jsonable import json_ready
+
 NAME = "pose"
 HELP = "track the pose over logs and report its error against the simulator's truth"
 DESCRIPTION = (
@@ -49,17 +51,6 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     parser.add_argument("--plot", metavar="FILE.png",
                         help="also draw the tracked and true path of the first log and the error against distance travelled")
-
-
-def _finite_or_null(o):
-    """NaN/inf (a figure with no samples) as JSON null."""
-    if isinstance(o, dict):
-        return {k: _finite_or_null(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_finite_or_null(v) for v in o]
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    return o
 
 
 def _print(report, logs, timing, config):
@@ -127,7 +118,7 @@ def run(args) -> int:
         plot_pose_errors(results, args.plot, args.distances)
     if args.json:
         doc = {"logs": [str(p) for p in args.logs], "config": config.to_dict(), **report, "timing": timing}
-        print(json.dumps(_finite_or_null(doc), indent=2))
+        print(json.dumps(json_ready(doc), indent=2))
     else:
         _print(report, args.logs, timing, config)
         if args.plot:

@@ -30,6 +30,7 @@ from replay.reports import slip_section
 from replay.reports.evaluate_runs import (RunRole, adaptation_curve, describe_run, pooled_patches, run_scores,
                                           test_frames)
 from replay.reports.html import Page
+from replay.reports.jsonable import json_ready
 from replay.runs.folder import RunFolder
 
 __all__ = ["write_report", "NOMINAL_THRESHOLD"]
@@ -37,23 +38,6 @@ __all__ = ["write_report", "NOMINAL_THRESHOLD"]
 NOMINAL_THRESHOLD = 0.95
 # columns whose per-mode ROC curves are not drawn, to keep the page readable (their numbers are in metrics.json)
 _NO_PER_MODE_FIGURES = ("self-supervised, online", "hand-trained, prior data set")
-
-
-def _json_ready(x):
-    if isinstance(x, dict):
-        return {str(k): _json_ready(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_ready(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_ready(x.tolist())
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        v = float(x)
-        return v if np.isfinite(v) else None
-    if hasattr(x, "to_dict"):
-        return _json_ready(x.to_dict())
-    return x
 
 
 def _open_runs(paths, roles):
@@ -373,7 +357,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
         if sec.get("figures"):
             page.figures([(work / f, c) for f, c in sec["figures"]])
 
-    clean = _json_ready(metrics)
+    clean = json_ready(metrics)
     (work / "metrics.json").write_text(json.dumps(clean, indent=1, sort_keys=True) + "\n")
     (work / "table1.md").write_text(f"# Table I\n\n{table_md}")
     (work / "index.html").write_text(page.render())
