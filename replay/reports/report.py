@@ -40,6 +40,11 @@ NOMINAL_THRESHOLD = 0.95
 _NO_PER_MODE_FIGURES = ("self-supervised, online", "hand-trained, prior data set")
 
 
+def _slug(column: str) -> str:
+    """A column name as part of a figure's file name."""
+    return column.replace(" ", "_").replace("(", "").replace(")", "")
+
+
 def _open_runs(paths, roles):
     runs = []
     for i, p in enumerate(paths):
@@ -198,7 +203,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             if "pose_error" in dm["columns"][column]["summary"]:
                 dm["columns"][column]["summary"]["pose_error"] = {
                     k: v for k, v in run.summary["pose_error"].items() if k != "series_xy_m"}
-            slug = f"{dataset}_{column.replace(' ', '_').replace('(', '').replace(')', '')}"
+            slug = f"{dataset}_{_slug(column)}"
             curves = scores["modes"]["fused"]["curves"]
             figs.append((draw(fig.plot_roc, curves, classes, figdir / f"roc_{slug}.png",
                                       f"{dataset}: {column}, fused"), f"{dataset}, {column}: ROC per terrain (fused)"))
@@ -224,7 +229,7 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
             continue
         curves = patch_roc(np.concatenate(ys), np.concatenate(ps), classes)
         metrics["pooled"][column] = {t: c for t, c in curves.items()}
-        slug = column.replace(" ", "_").replace("(", "").replace(")", "")
+        slug = _slug(column)
         pooled_figs.append((draw(fig.plot_roc, curves, classes, figdir / f"roc_pooled_{slug}.png",
                                          f"all data sets: {column}"), f"all data sets pooled: {column}"))
     pooled_figs.append((draw(fig.plot_table1, t1, figdir / "table1.png"), "Table I: means with 95 % intervals"))
