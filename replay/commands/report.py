@@ -28,6 +28,9 @@ def add_arguments(parser):
     parser.add_argument("--belief-frames", type=int, default=3,
                         help="test frames per data set drawn with the predicted class beside the truth (needs "
                              "runs replayed with --images and their logs)")
+    parser.add_argument("--subset", action="append", default=[], metavar="NAME=DATASET,DATASET",
+                        help="also write Table I over only these data sets (a data set is named by its log's folder, "
+                             "e.g. 'other day=day2_a,day3_a'); repeatable")
     parser.add_argument("--title", default="Tortoise evaluation report", help="title of the HTML page")
     parser.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     parser.add_argument("--json", action="store_true", help="print the Table I summary as JSON on stdout")
@@ -38,9 +41,15 @@ def run(args) -> int:
 
     from replay.reports.report import write_report
 
+    subsets = {}
+    for spec in args.subset:
+        name, sep, datasets = spec.partition("=")
+        if not sep or not name.strip() or not datasets.strip():
+            raise ValueError(f"--subset: expected NAME=DATASET,DATASET; got {spec!r}")
+        subsets[name.strip()] = [d.strip() for d in datasets.split(",") if d.strip()]
     metrics = write_report(args.runs, args.out, n_test_frames=args.test_frames, skip_fraction=args.skip_fraction,
                            belief_frames=args.belief_frames, overwrite=args.overwrite, title=args.title,
-                           progress=True)
+                           progress=True, subsets=subsets)
     t1 = metrics["table1"]
     if args.json:
         print(json.dumps({c: {k: v for k, v in t1[c].items() if k != "rows"} for c in t1}, indent=2, sort_keys=True))
@@ -50,5 +59,9 @@ def run(args) -> int:
         mean = "-" if tp["mean"] is None else f"{tp['mean']:.1f} %"
         ratio = "-" if pr["mean"] is None else f"{pr['mean']:.2f}"
         print(f"{column:40s} mean %TP {mean:>8s}  %TP/(%TP+%FP) {ratio:>5s}  ({tp['n']} data set x terrain pairs)")
+    for name, sub in metrics.get("table1_subsets", {}).items():
+        means = ", ".join(f"{c} {t['tp_pct']['mean']:.1f} %" for c, t in sub["table"].items()
+                          if t["tp_pct"]["mean"] is not None)
+        print(f"  {name} ({', '.join(sub['datasets'])}): mean %TP {means}")
     print(f"wrote {args.out / 'index.html'}, metrics.json, table1.md", file=sys.stderr)
     return 0

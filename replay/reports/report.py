@@ -134,13 +134,17 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
                  skip_fraction: float = 0.3, belief_frames: int = 3, overwrite: bool = False,
                  title: str = "Tortoise evaluation report", notes: list[str] | None = None,
                  extra: dict | None = None, progress: bool = False, test_frames_of: dict | None = None,
-                 figures: bool = True) -> dict:
+                 figures: bool = True, subsets: dict | None = None) -> dict:
     """Evaluate the run folders and write the report into ``out``; return the metrics.
 
     ``test_frames_of`` ({data set: frame indices}) fixes the test frames, as a study that chose
     them before replaying does; otherwise they are picked from each data set's runs. With
     ``figures=False`` only the numbers are written (metrics.json, table1.md, a page without
     pictures): for large sweeps whose pictures nobody will look at.
+
+    ``subsets`` ({name: [data set, ...]}) adds a Table I over each named group of data sets
+    (e.g. those whose previous data set was recorded under other light), beside the table over
+    all of them: ``metrics["table1_subsets"]``, a table each on the page and in ``table1.md``.
     """
     if not run_paths:
         raise ValueError("no run folders given")
@@ -155,14 +159,30 @@ def write_report(run_paths, out, *, roles: list[RunRole] | None = None, n_test_f
     out = Path(out)
     runs, classes = _open_runs(run_paths, roles)
     main = _main_runs(runs)
+    subsets = _check_subsets(subsets, main)
     with atomic_dir(out, replace=_replaceable_report(overwrite)) as work:
         (work / "figures").mkdir()
         return _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes,
-                      extra, progress, test_frames_of, figures)
+                      extra, progress, test_frames_of, figures, subsets)
+
+
+def _check_subsets(subsets, main) -> dict:
+    """The named groups of data sets, each non-empty and naming only data sets of the runs."""
+    out = {}
+    for name, datasets in (subsets or {}).items():
+        datasets = [str(d) for d in datasets]
+        if not datasets:
+            raise ValueError(f"subset {name!r}: names no data set")
+        unknown = sorted(set(datasets) - set(main))
+        if unknown:
+            raise ValueError(f"subset {name!r}: no runs of data set(s) {', '.join(unknown)}; "
+                             f"expected some of {', '.join(sorted(main))}")
+        out[str(name)] = sorted(set(datasets))
+    return out
 
 
 def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frames, title, notes, extra,
-           progress, test_frames_of, figures) -> dict:
+           progress, test_frames_of, figures, subsets) -> dict:
     from tqdm import tqdm
 
     def draw(plot, *args, **kwargs):
@@ -221,6 +241,13 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     t1 = table1({c: v for c, v in table_inputs.items() if v}, classes)
     metrics["table1"] = t1
     table_md = table1_markdown(t1)
+    sub_tables = {}
+    for name, datasets in subsets.items():
+        inputs = {c: {d: v for d, v in table_inputs[c].items() if d in datasets} for c in table_inputs}
+        sub_tables[name] = table1({c: v for c, v in inputs.items() if v}, classes)
+        table_md += f"\n## {name}\n\nData sets: {', '.join(datasets)}.\n\n{table1_markdown(sub_tables[name])}"
+    if subsets:
+        metrics["table1_subsets"] = {name: {"datasets": subsets[name], "table": sub_tables[name]} for name in subsets}
     pooled_figs = []
     metrics["pooled"] = {}
     for column in columns:
@@ -318,6 +345,10 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     page.paragraph("The paper (Brooks & Iagnemma, Table I, real data): self-supervised 65.0 % [43.5 - 86.5], "
                    "manual 76.6 % [60.7 - 92.5], manual on the prior data set 55.2 % [35.3 - 75.1]; "
                    "%TP/(%TP+%FP) 0.87, 0.91 and 0.68. Intervals here: Student t.", note=True)
+    for name, sub in sub_tables.items():
+        page.heading(f"Table I: {name}", level=3)
+        page.paragraph(f"The same statistics over the data sets {', '.join(subsets[name])} only.")
+        page.table(table1_rows(sub), [""] + list(sub))
     page.figures(pooled_figs)
     page.heading("Per data set")
     for dataset, dm, figs in sections:

@@ -263,8 +263,23 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
     ]
     return write_report(run_paths, out / "report", roles=roles, n_test_frames=settings.n_test_frames,
                         skip_fraction=settings.manual_fraction, overwrite=True, notes=notes,
+                        subsets=light_subsets(names, days),
                         title=f"Tortoise study: {settings.preset} series", progress=progress,
                         extra={"study": study}, test_frames_of=tests, figures=figures)
+
+
+OTHER_DAY = "previous data set from another day (changed light)"
+SAME_DAY = "previous data set from the same day"
+
+
+def light_subsets(names, days) -> dict:
+    """The data sets whose previous data set (what the 'prior data set' column trains on) was
+    recorded on another day, under other light, and those whose previous one was recorded the same
+    day: the paper finds the prior-data-set classifier "particularly degraded for the first data
+    set of each day" (Sec. IV). Empty groups are left out."""
+    other = [n for p, n in zip(names, names[1:]) if days[p] != days[n]]
+    same = [n for p, n in zip(names, names[1:]) if days[p] == days[n]]
+    return {k: v for k, v in ((OTHER_DAY, other), (SAME_DAY, same)) if v}
 
 
 def _relative(x, root: Path):
