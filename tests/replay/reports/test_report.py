@@ -141,3 +141,26 @@ def test_report_page_loads_in_a_real_browser(report, tmp_path):
     assert result["images"] > 5 and result["broken"] == []
     console = [line for line in proc.stderr.splitlines() if ":CONSOLE" in line]
     assert console == []
+
+
+def test_report_subset_tables_and_unknown_data_set(runs, tmp_path, capsys):
+    ds = RunFolder(runs["manual"]).settings["log"].rstrip("/").split("/")[-1]
+    out = tmp_path / "r"
+    assert main(["report", str(runs[f"ss_{THRESHOLD}"]), str(runs["manual"]), "--out", str(out), "--test-frames", "8",
+                 "--belief-frames", "0", "--subset", f"only this one={ds}"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    sub = metrics["table1_subsets"]["only this one"]
+    assert sub["datasets"] == [ds]
+    # a group holding every data set gives the whole table
+    assert sub["table"] == metrics["table1"]
+    assert "## only this one" in (out / "table1.md").read_text()
+    assert "Table I: only this one" in (out / "index.html").read_text()
+    capsys.readouterr()
+    bad = tmp_path / "bad"
+    assert main(["report", str(runs["manual"]), "--out", str(bad), "--test-frames", "8",
+                 "--subset", "light=nope"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "subset 'light'" in err[0] and "nope" in err[0] and ds in err[0]
+    assert not bad.exists()
+    assert main(["report", str(runs["manual"]), "--out", str(bad), "--subset", "nonsense"]) == 1
+    assert "expected NAME=DATASET,DATASET" in capsys.readouterr().err

@@ -43,3 +43,14 @@ def test_a_relative_out_reaches_the_tasks_as_an_absolute_path(tmp_path, monkeypa
     with pytest.raises(_Recorded):
         run_study("demo-out", StudySettings(thresholds=(0.95,), datasets=("day1_a", "day2_a")), runner, progress=False)
     assert runner.tasks and all(t.args[0] == str(tmp_path / "demo-out" / "logs") for t in runner.tasks)
+
+
+def test_light_subsets_group_by_the_previous_data_sets_day():
+    from replay.study.series import OTHER_DAY, SAME_DAY, light_subsets
+
+    names = ["day1_a", "day1_b", "day2_a", "day2_b", "day3_a", "day3_b"]
+    days = {n: int(n[3]) for n in names}
+    groups = light_subsets(names, days)
+    # the first data set has no previous one; the first of each later day changed light
+    assert groups == {OTHER_DAY: ["day2_a", "day3_a"], SAME_DAY: ["day1_b", "day2_b", "day3_b"]}
+    assert light_subsets(["day1_a", "day2_a"], {"day1_a": 1, "day2_a": 2}) == {OTHER_DAY: ["day2_a"]}
