@@ -118,12 +118,14 @@ def _tilt_at(gt: dict, t_s: float) -> tuple[float, float]:
 
 
 def log_frame_top_view(log, index: int, roi_m=DEFAULT_ROI_M, resolution_m_px: float = DEFAULT_RESOLUTION_M_PX,
-                       gt: dict | None = None) -> FrameTopView:
-    """The top view of frame ``index`` of a traverse log (camera model, mount, GT roll and pitch)."""
+                       gt: dict | None = None, frame=None) -> FrameTopView:
+    """The top view of frame ``index`` of a traverse log (camera model, mount, GT roll and pitch).
+
+    ``frame``: ``log.frame(index)`` when the caller has already read it (it is not read again)."""
     gt = log.ground_truth() if gt is None else gt
     if gt is None:
         raise ValueError(f"{log.path}: has no ground_truth.csv; the rover's tilt is needed for the top view")
-    frame = log.frame(index)
+    frame = log.frame(index) if frame is None else frame
     roll, pitch = _tilt_at(gt, frame.t)
     T = level_camera_pose(log.camera.T_body_camera, roll, pitch)
     view = top_view(np.asarray(frame.colour_rgb), log.camera.K, T, roi_m, resolution_m_px)
@@ -214,21 +216,22 @@ def log_frame_camera_proba(model, tv: FrameTopView, cell_m: float | None = None)
 
 
 def frame_patch_probabilities(model, log, index: int, patch_index, n_patches: int, roi_m=None,
-                              resolution_m_px: float | None = None, gt: dict | None = None):
+                              resolution_m_px: float | None = None, gt: dict | None = None, frame=None):
     """(n_patches, k) probabilities of this classifier for *another* classifier's patches of a frame.
 
     ``patch_index`` (H, W) assigns camera pixels to patches (e.g. the SVM's 20 cm world cells from
     :func:`replay.datasets.visual.log_frame_patches`); each patch gets the mean over its pixels of
     the top-view probabilities mapped back to the camera, NaN rows for patches outside the top-view
     region. So reports (Table I, ROC) can put both classifiers in columns over the same patches.
-    ``roi_m``/``resolution_m_px`` default to the model's training values.
+    ``roi_m``/``resolution_m_px`` default to the model's training values; ``frame`` is
+    ``log.frame(index)`` if the caller has read it already.
     """
     from classifiers.superpixels import pixels_to_patches
 
     src = getattr(model, "training_info_", {}).get("source", {})
     roi = tuple(src.get("roi_m", DEFAULT_ROI_M)) if roi_m is None else tuple(roi_m)
     res = float(src.get("resolution_m_px", DEFAULT_RESOLUTION_M_PX)) if resolution_m_px is None else float(resolution_m_px)
-    tv = log_frame_top_view(log, index, roi, res, gt)
+    tv = log_frame_top_view(log, index, roi, res, gt, frame)
     if not tv.view.valid.any():
         return np.full((int(n_patches), len(model.classes_)), np.nan)
     _, camera, _ = log_frame_camera_proba(model, tv)

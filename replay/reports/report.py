@@ -192,7 +192,8 @@ def _write(runs, classes, main, work, n_test_frames, skip_fraction, belief_frame
     page = Page(title, work)
     metrics: dict = {"classes": classes, "n_test_frames": n_test_frames, "skip_fraction": skip_fraction,
                      "datasets": {}, "threshold_sweep": {}, "nominal_threshold": NOMINAL_THRESHOLD}
-    order = ["self-supervised", "self-supervised, online", "hand-trained, same traverse", "hand-trained, prior data set"]
+    order = ["self-supervised", "self-supervised, online", "hand-trained, same traverse", "hand-trained, prior data set",
+             "superpixel GBDT, same traverse", "superpixel GBDT, prior data set"]
     columns = sorted({c for cols in main.values() for c in cols},
                      key=lambda c: (order.index(c) if c in order else len(order), c))
     table_inputs = {c: {} for c in columns}

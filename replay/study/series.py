@@ -7,11 +7,14 @@ For every data set (log) of the series:
 - the agent replays the log self-supervised at the nominal threshold (0.95) and, on the sweep
   data sets, at every threshold of the sweep (Figs. 8-10);
 - a visual classifier is trained by hand on labelled frames from the start of the same traverse,
-  and another on the previous data set (Table I's three columns);
+  and another on the previous data set (Table I's three columns); the slip paper's superpixel
+  GBDT is trained by hand on the same frames (two more columns, unless ``superpixel`` is off);
 - every classifier is scored on the same test frames: evenly spaced labelled frames after the
   hand-trained classifier's training frames. The self-supervised classifier is scored twice:
   as it stands after the traverse (its final model applied to the test frames, as Table I does)
-  and online (its belief when it saw each test frame).
+  and online (its belief when it saw each test frame). The superpixel GBDT is scored on the patches
+  of the same-traverse SVM's run (:mod:`replay.runs.superpixel`), so every column has the same
+  patches and truth.
 
 Stages run through :class:`replay.study.parallel.Runner` (in this process, on a local Dask
 cluster, or on an existing one); results are gathered in task order, so the report's
@@ -49,6 +52,13 @@ class StudySettings:
     manual_frames: int = 10
     n_test_frames: int = 20
     simulate: dict = field(default_factory=dict)  # extra simulator keyword arguments (e.g. camera)
+    superpixel: bool = True  # the superpixel GBDT columns (the slip paper's classifier)
+    # its top view: x_min, x_max, y_min, y_max (m, levelled body frame) and m per pixel. The
+    # region covers the ground the camera sees with range (0.5-13.5 m ahead, +-7 m: 99 % of the
+    # Wingaersheek series' test patches), not the slip paper's 0.8 m^2 slope ROI, so the GBDT is
+    # scored on the patches the SVMs are; 5 cm per pixel keeps it at 260 x 280 pixels
+    superpixel_roi_m: tuple = (0.5, 13.5, -7.0, 7.0)
+    superpixel_resolution_m_px: float = 0.05
 
     def __post_init__(self):
         if not 0.0 < self.manual_fraction < 1.0:
@@ -61,6 +71,11 @@ class StudySettings:
             raise ValueError(f"thresholds must include the nominal {NOMINAL}; got {list(self.thresholds)}")
         if any(not 0.0 < t < 1.0 for t in self.thresholds):
             raise ValueError(f"thresholds must be in (0, 1); got {list(self.thresholds)}")
+        roi = tuple(self.superpixel_roi_m)
+        if len(roi) != 4 or not (roi[0] < roi[1] and roi[2] < roi[3]):
+            raise ValueError(f"superpixel_roi_m must be (x_min, x_max, y_min, y_max) with min < max; got {list(roi)}")
+        if not self.superpixel_resolution_m_px > 0:
+            raise ValueError(f"superpixel_resolution_m_px must be > 0; got {self.superpixel_resolution_m_px}")
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -68,6 +83,7 @@ class StudySettings:
         d["thresholds"] = list(self.thresholds)
         d["sweep_datasets"] = None if self.sweep_datasets is None else list(self.sweep_datasets)
         d["datasets"] = None if self.datasets is None else list(self.datasets)
+        d["superpixel_roi_m"] = list(self.superpixel_roi_m)
         return d
 
 
@@ -98,6 +114,20 @@ def _hand(log, frames, out, seed):
     from replay.study.training import train_visual_by_hand
 
     return train_visual_by_hand(log, frames, out, seed=seed)
+
+
+def _hand_superpixel(log, frames, out, seed, roi_m, resolution_m_px):
+    from replay.study.training import train_superpixel_by_hand
+
+    return train_superpixel_by_hand(log, frames, out, seed=seed, roi_m=roi_m, resolution_m_px=resolution_m_px)
+
+
+def _superpixel_run(model, patches_run, out) -> dict:
+    """The fixed superpixel GBDT ``model`` on the frames and patches of the run ``patches_run``."""
+    from replay.runs.superpixel import write_superpixel_run
+
+    write_superpixel_run(model, patches_run, out, overwrite=True)
+    return {"run": str(out)}
 
 
 def _replay(log_path, out, *, threshold=None, supervisor=None, visual_model=None, frames=None, images=False,
@@ -193,17 +223,26 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
         for n in names:
             if days[n] == day:
                 sup_of[n] = path
-    hand_same, hand_prior = {}, {}
+    hand_same, hand_prior, sp_same, sp_prior = {}, {}, {}, {}
+    sp_args = (settings.seed, list(settings.superpixel_roi_m), settings.superpixel_resolution_m_px)
     for i, n in enumerate(names):
         hand_same[n] = models / f"hand_{n}.model"
         frames = hand_training_frames(labelled[n], settings.manual_frames, settings.manual_fraction)
         tasks.append(Task(f"hand-trained on {n}", _hand, (log_of[n], frames, str(hand_same[n]), settings.seed)))
+        if settings.superpixel:  # the same frames
+            sp_same[n] = models / f"superpixel_{n}.npz"
+            tasks.append(Task(f"superpixel GBDT on {n}", _hand_superpixel, (log_of[n], frames, str(sp_same[n]))
+                              + sp_args))
         if i > 0:
             prev = names[i - 1]
             hand_prior[n] = models / f"hand_{prev}_for_{n}.model"
             frames = hand_training_frames(labelled[prev], settings.manual_frames, None)
             tasks.append(Task(f"hand-trained on {prev}", _hand, (log_of[prev], frames, str(hand_prior[n]),
                                                                 settings.seed)))
+            if settings.superpixel:
+                sp_prior[n] = models / f"superpixel_{prev}_for_{n}.npz"
+                tasks.append(Task(f"superpixel GBDT on {prev}", _hand_superpixel,
+                                  (log_of[prev], frames, str(sp_prior[n])) + sp_args))
     training = runner.run(tasks, "train classifiers")
 
     # 3. online self-supervised replays
@@ -248,6 +287,20 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
                                "seed": settings.seed}))
     runner.run(tasks, "fixed classifiers on test frames")
 
+    # 4b. the superpixel GBDT on the same test frames and patches (those of the same-traverse SVM's run)
+    tasks = []
+    for n in names:
+        for column, models_of, sub in (("superpixel GBDT, same traverse", sp_same, "superpixel_same"),
+                                       ("superpixel GBDT, prior data set", sp_prior, "superpixel_prior")):
+            if n not in models_of:
+                continue
+            path = runs / n / sub
+            run_paths.append(str(path))
+            roles.append(RunRole(n, column, None))
+            tasks.append(Task(f"{n} {column}", _superpixel_run, (str(models_of[n]), str(runs / n / "hand_same"),
+                                                                  str(path))))
+    runner.run(tasks, "superpixel GBDT on test frames")
+
     # 5. the report
     study = {"format": "tortoise-study", "format_version": 1, "settings": settings.to_dict(),
              "datasets": names, "sweep_datasets": list(sweep), "test_frames": tests,
@@ -261,6 +314,15 @@ def run_study(out, settings: StudySettings, runner: Runner, *, overwrite: bool =
         f"{settings.manual_frames} labelled frames from the first {settings.manual_fraction:.0%} of the same traverse, "
         "or from the whole previous data set.",
     ]
+    if settings.superpixel:
+        roi = settings.superpixel_roi_m
+        notes.append(
+            "'superpixel GBDT': the slip paper's classifier (top view, SLIC superpixels, mean a*/b* and GLCM energy and "
+            "contrast, gradient-boosted trees; docs/superpixel.md) trained by hand on the same frames as the SVM of "
+            f"its column, with a top view of {roi[0]:g}-{roi[1]:g} m ahead and {roi[2]:g} to {roi[3]:g} m across at "
+            f"{100 * settings.superpixel_resolution_m_px:g} cm per pixel; scored on the same-traverse SVM's patches "
+            "(its superpixel probabilities averaged over each patch's pixels; a patch outside its top view is "
+            "unclassified). It has no per-mode curves.")
     return write_report(run_paths, out / "report", roles=roles, n_test_frames=settings.n_test_frames,
                         skip_fraction=settings.manual_fraction, overwrite=True, notes=notes,
                         subsets=light_subsets(names, days),

@@ -3,12 +3,13 @@
 - the vibration supervisor from the ground-truth terrain under the wheel of some logs (the paper
   trains it on the data sets not being tested);
 - a visual classifier "trained by hand" on the label images of chosen frames of a log (the
-  paper's manually trained baseline), with the paper's settings.
+  paper's manually trained baseline), with the paper's settings;
+- the slip paper's superpixel GBDT trained by hand on the same frames (through the top view).
 """
 
 from __future__ import annotations
 
-__all__ = ["train_supervisor", "train_visual_by_hand", "labelled_frames"]
+__all__ = ["train_supervisor", "train_visual_by_hand", "train_superpixel_by_hand", "labelled_frames"]
 
 
 def train_supervisor(log_paths, out, seed: int = 0) -> dict:
@@ -65,3 +66,35 @@ def train_visual_by_hand(log_path, frames, out, seed: int = 0, preset: str = "pa
     model.training_info_ = {"source": {"log": str(log_path), "frames": frames}, "preset": name}
     model.save(out)
     return {"model": str(out), "log": str(log_path), "frames": frames, "preset": name}
+
+
+def train_superpixel_by_hand(log_path, frames, out, seed: int = 0, roi_m=None, resolution_m_px: float | None = None) -> dict:
+    """Train the slip paper's superpixel GBDT (its default settings: ``lab,glcm`` features for
+    colour frames, 200 SLIC superpixels, 100 boosting iterations; no choice by cross-validation)
+    on the label images of ``frames`` of a log, through the top view of ``roi_m`` at
+    ``resolution_m_px`` (defaults: :mod:`replay.datasets.superpixel`'s), and save it to ``out``."""
+    import numpy as np
+
+    from classifiers.colour import is_grayscale
+    from classifiers.superpixel_gbdt import SuperpixelGBDT
+    from classifiers.superpixels import default_modes
+    from replay.datasets import superpixel as sd
+    from replay.log.reader import TraverseLog
+
+    log = TraverseLog.open(log_path)
+    frames = [int(f) for f in frames]
+    if not frames:
+        raise ValueError(f"{log_path}: no frames to train the superpixel GBDT on")
+    roi = tuple(float(v) for v in (sd.DEFAULT_ROI_M if roi_m is None else roi_m))
+    res = float(sd.DEFAULT_RESOLUTION_M_PX if resolution_m_px is None else resolution_m_px)
+    names = [str(c) for c in log.terrain_names]
+    colour = not is_grayscale(np.asarray(log.frame(frames[0]).colour_rgb))
+    model = SuperpixelGBDT(classes=names, modes=default_modes(colour), random_state=seed)
+    samples = sd.log_samples(model, log, frames, len(names), roi, res, progress=False)
+    model.fit(samples.X, samples.y)
+    model.training_info_ = {"source": {"log": str(log_path), "frames": frames, "roi_m": list(roi),
+                                       "resolution_m_px": res},
+                            "superpixels": samples.class_counts(len(names)), "seed": seed}
+    model.save(out)
+    return {"model": str(out), "log": str(log_path), "frames": frames, "method": "superpixel-gbdt",
+            "superpixels": int(samples.y.size)}
