@@ -22,7 +22,6 @@ file, ``learning`` false, ``classifier`` "SuperpixelGBDT", ``patches_from`` the 
 
 from __future__ import annotations
 
-import os
 import shutil
 import time
 from pathlib import Path
@@ -129,7 +128,7 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
         settings.update({"visual_model": str(model_path), "model_sha256": {"visual_model": file_sha256(model_path)},
                          "vibration_model": None, "learning": False, "images": bool(images),
                          "frames": [row[0] for row in frame_rows], "classifier": "SuperpixelGBDT",
-                         "patches_from": os.path.relpath(src.path, Path(out).parent),
+                         "patches_from": str(patches_run),
                          "top_view": {"roi_m": src_info.get("roi_m"), "resolution_m_px": src_info.get("resolution_m_px")}})
         write_json(work / "settings.json", settings)
         summary = {"frames": n_frames, "frames_with_model": n_frames, "first_model_frame": frame_rows[0][0] if frame_rows
