@@ -56,6 +56,8 @@ def add_arguments(parser):
                         help="local worker processes (a Dask LocalCluster when > 1; 1: all in this process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run on an existing Dask distributed cluster (e.g. tcp://host:8786) instead")
+    parser.add_argument("--no-superpixel", action="store_true",
+                        help="leave out the superpixel GBDT columns (the slip paper's classifier, docs/superpixel.md)")
     parser.add_argument("--overwrite", action="store_true",
                         help="simulate the series again even if OUT/logs holds it with the same settings")
 
@@ -68,14 +70,15 @@ def run(args) -> int:
     sweep = None if args.sweep_datasets is None else tuple(s.strip() for s in args.sweep_datasets.split(",") if s.strip())
     settings = StudySettings(seed=args.seed, length_scale=args.length_scale, image_size=parse_image_size(args.image_size),
                              thresholds=args.thresholds, sweep_datasets=sweep, manual_frames=args.manual_frames,
-                             manual_fraction=args.manual_fraction, n_test_frames=args.test_frames)
+                             manual_fraction=args.manual_fraction, n_test_frames=args.test_frames,
+                             superpixel=not args.no_superpixel)
     t0 = time.perf_counter()
     with Runner(workers=args.workers, scheduler=args.scheduler) as runner:
         print(f"running the study in {runner.where}", file=sys.stderr)
         metrics = run_study(args.out, settings, runner, overwrite=args.overwrite)
     elapsed = time.perf_counter() - t0
     print(f"\nTortoise demo (seed {args.seed}, length scale {args.length_scale:g}), {elapsed:.0f} s")
-    print(f"{'':30s} {'mean %TP [95 % CI]':>26s} {'%TP/(%TP+%FP)':>14s}   paper")
+    print(f"{'':32s} {'mean %TP [95 % CI]':>26s} {'%TP/(%TP+%FP)':>14s}   paper")
     for column, t in metrics["table1"].items():
         tp, pr = t["tp_pct"], t["precision_ratio"]
         ci = "" if tp["ci95"][0] is None else f" [{tp['ci95'][0]:.1f}-{tp['ci95'][1]:.1f}]"
@@ -83,6 +86,6 @@ def run(args) -> int:
         ratio = "-" if pr["mean"] is None else f"{pr['mean']:.2f}"
         paper = PAPER.get(column)
         ref = f"{paper[0]:.1f} % / {paper[1]:.2f}" if paper else ""
-        print(f"{column:30s} {mean:>26s} {ratio:>14s}   {ref}")
+        print(f"{column:32s} {mean:>26s} {ratio:>14s}   {ref}")
     print(f"report: {args.out / 'report' / 'index.html'} (metrics.json, table1.md beside it)")
     return 0
