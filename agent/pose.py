@@ -458,6 +458,17 @@ class PoseTracker:
             speed_std_m_s=math.sqrt(max(var_v, 0.0)), slip_std=sd[_IS],
         )
 
+    def speed_m_s(self) -> float:
+        """The tracked speed along the body x axis, v = u (1 - s): ``pose().speed_m_s`` without
+        the standard deviations (the slip meter asks at every encoder reading)."""
+        u, s = float(self.ekf.x[_IU]), float(self.ekf.x[_IS])
+        return u * (1.0 - s)
+
+    def position_xy_m(self) -> tuple[float, float]:
+        """The tracked body origin's world (x, y): ``pose().x_m, pose().y_m``."""
+        x = self.ekf.x
+        return float(x[_IX]), float(x[_IY])
+
     def T_world_body(self) -> np.ndarray:
         """(4, 4) body-to-world transform of the current estimate."""
         x = self.ekf.x.tolist()

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agent.perception import patch_centroids_reference
 from classifiers.slip_curve import SlipCurve
 from classifiers.slip_risk import RISK_CLASSES, RiskThresholds, risk_class, risk_proba, terrain_thresholds
 from classifiers.slope import PlaneFit, fit_plane_ransac, local_plane_slopes, thin_to_grid
@@ -451,8 +452,10 @@ class AgentSlip:
         k = int(np.argmax(proba))
         self._label = str(classes[k]) if float(proba[k]) >= self.threshold else None
 
-    def observe(self, event, pose) -> SlipSample | None:
-        """A tilt or wheel-encoder event with the tracked pose after it; a sample when one is measured."""
+    def observe(self, event, speed_m_s) -> SlipSample | None:
+        """A tilt or wheel-encoder event with the tracked speed along the body x axis after it
+        (``PoseTracker.speed_m_s()``; a :class:`agent.pose.Pose` is taken too); a sample when
+        one is measured."""
         from agent.events import Tilt, WheelEncoders
 
         if isinstance(event, Tilt):
@@ -460,7 +463,8 @@ class AgentSlip:
             return None
         if not isinstance(event, WheelEncoders) or self._pitch is None:
             return None
-        sample = self.meter.add(event.t, pose.speed_m_s, self._pitch, event.omega_rad_s, self._label)
+        speed = getattr(speed_m_s, "speed_m_s", speed_m_s)
+        sample = self.meter.add(event.t, speed, self._pitch, event.omega_rad_s, self._label)
         if sample is not None:
             self.samples_.append(sample)
             if self.learning:
@@ -468,21 +472,28 @@ class AgentSlip:
         return sample
 
     def predict_patches(self, depth_m, camera, T_world_body, patch_index, cells, proba, classes) -> PatchSlip:
-        """Slope, slip and risk of every patch of a frame (``proba`` (P, K) terrain probabilities)."""
+        """Slope, slip and risk of every patch of a frame (``proba`` (P, K) terrain probabilities),
+        from its depth image: back-projects every pixel for the patches' centroids, then
+        :meth:`predict_patch_centroids`. The agent passes the centroids perception computed instead."""
         T = np.asarray(T_world_body, dtype=np.float64)
         P = int(np.asarray(cells).shape[0])
-        idx = np.asarray(patch_index).ravel()
-        sel = idx >= 0
+        idx = np.asarray(patch_index)
         centroids = np.full((P, 3), np.nan)
-        if P and sel.any():
-            pc = camera.points_camera(depth_m).reshape(-1, 3)[sel]
+        if P and (idx >= 0).any():
+            pc = camera.points_camera(depth_m)
             Twc = T @ np.asarray(camera.T_body_camera)
             pw = pc @ Twc[:3, :3].T + Twc[:3, 3]
-            n = np.bincount(idx[sel], minlength=P).astype(np.float64)
-            for k in range(3):
-                centroids[:, k] = np.bincount(idx[sel], weights=pw[:, k], minlength=P) / np.where(n > 0, n, np.nan)
+            centroids = patch_centroids_reference(pw, idx, P)
+        return self.predict_patch_centroids(cells, centroids, T, proba, classes)
+
+    def predict_patch_centroids(self, cells, centroids_m, T_world_body, proba, classes) -> PatchSlip:
+        """Slope, slip and risk of every patch from the patches' cells (P, 2) and mean world
+        points ``centroids_m`` (P, 3) (:func:`agent.perception.patch_centroids`), the body pose
+        (its heading is the slope's direction) and ``proba`` (P, K) terrain probabilities."""
+        T = np.asarray(T_world_body, dtype=np.float64)
+        P = int(np.asarray(cells).shape[0])
         heading = math.atan2(T[1, 0], T[0, 0])
-        slope = local_plane_slopes(cells, centroids, heading, self.neighbourhood_cells) if P else np.zeros(0)
+        slope = local_plane_slopes(cells, centroids_m, heading, self.neighbourhood_cells) if P else np.zeros(0)
         pr = self.predictor.predict(np.nan_to_num(np.asarray(proba, dtype=np.float64), nan=0.0), slope, classes=classes) \
             if P else None
         if pr is None:

@@ -200,7 +200,7 @@ class TerrainAgent:
         else None."""
         if isinstance(event, _POSE_EVENTS):
             self.pose.observe(event)
-            self.slip.observe(event, self.pose.pose() if isinstance(event, WheelEncoders) else None)
+            self.slip.observe(event, self.pose.speed_m_s() if isinstance(event, WheelEncoders) else None)
             if isinstance(event, (WheelEncoders, PositionFix)):
                 x, y, _ = self.pose.wheel_contact_world()
                 self._wheel_xy.append((float(event.t), float(x), float(y)))
@@ -330,7 +330,7 @@ class TerrainAgent:
         clock = time.process_time
         t0 = clock()
         T = np.array(self.pose.T_world_body())
-        fp = frame_patches(frame.depth_m, self.camera, T, c.cell_m, self._rays, c.jump_m, c.outlier_rows)
+        fp = frame_patches(frame.depth_m, self.camera, T, c.cell_m, self._rays, c.jump_m, c.outlier_rows, centroids=True)
         t1 = clock()
         modes, feature_params = self._feature_modes()
         pixel_modes = [m for m in modes if m in PIXEL_MODES]
@@ -361,7 +361,7 @@ class TerrainAgent:
         if has_model and n:
             proba, mode_proba = self.model.predict_proba_patches(fp.patch_index, n, pix, patch, return_modes=True)
         t4 = clock()
-        slip = self.slip.predict_patches(frame.depth_m, self.camera, T, fp.patch_index, fp.cells, proba, self.classes)
+        slip = self.slip.predict_patch_centroids(fp.cells, fp.centroid_m, T, proba, self.classes)
         t5 = clock()
         for stage, dt in (("perception", t1 - t0), ("features", t2 - t1), ("memory_and_training", t3 - t2),
                           ("prediction", t4 - t3), ("slip", t5 - t4)):

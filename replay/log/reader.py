@@ -139,12 +139,23 @@ def _number(path: Path, lineno: int, name: str, text: str) -> float:
 
 
 def _stream_csv(path: Path, columns: tuple[str, ...], int_columns=()) -> Iterator[tuple[int, list[float]]]:
-    """Yield (line number, values) from a numeric CSV, checking width, numbers, NaN and time order."""
+    """Yield (line number, values) from a numeric CSV, checking width, numbers, NaN and time order.
+
+    A row whose fields all match the number pattern and convert to finite floats takes one
+    pass of ``map`` (the same checks as :func:`_number`, without a Python call per field: the
+    telemetry is most of a log's rows); any other row goes field by field through
+    :func:`_number`, which names the bad field.
+    """
     last_t = -math.inf
+    n_columns = len(columns)
+    match, isfinite = _NUMBER.fullmatch, math.isfinite
     for lineno, row in _rows(path):
-        if len(row) != len(columns):
+        if len(row) != n_columns:
             raise LogFormatError(f"{path}: line {lineno}: expected {len(columns)} fields ({','.join(columns)}); got {len(row)}")
-        values = [_number(path, lineno, name, text) for name, text in zip(columns, row)]
+        texts = [t.strip() for t in row]
+        values = list(map(float, texts)) if all(map(match, texts)) else None
+        if values is None or not all(map(isfinite, values)):
+            values = [_number(path, lineno, name, text) for name, text in zip(columns, row)]
         if values[0] < last_t:
             raise LogFormatError(
                 f"{path}: line {lineno}: field 't_s' goes backwards ({values[0]} after {last_t})"
@@ -436,7 +447,9 @@ class TraverseLog:
                     f"{self.path / rec.depth}: depth must be a single-channel 16-bit PNG in millimetres; "
                     f"got {raw.dtype} with shape {raw.shape}"
                 )
-            depth = np.where(raw > 0, raw.astype(np.float32) * np.float32(0.001), np.float32(np.nan))
+            depth = raw.astype(np.float32)  # the same values as np.where(raw > 0, raw * 0.001, NaN), in place
+            depth *= np.float32(0.001)
+            depth[raw == 0] = np.nan
         return StereoFrame(t=rec.t_s, index=rec.index, colour_rgb=colour, depth_m=depth)
 
     def labels(self, index: int) -> np.ndarray | None:

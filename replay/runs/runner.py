@@ -27,7 +27,7 @@ import numpy as np
 from agent.checkpoint import load_checkpoint, save_checkpoint
 from agent.config import AgentConfig
 from agent.events import StereoFrame, VibrationChunk, WheelEncoders
-from agent.perception import trajectory_at
+from agent.perception import TrajectoryInterpolator
 from agent.slip import SlipSample
 from agent.terrain_agent import FramePrediction, TerrainAgent
 from classifiers.persistence import library_version
@@ -142,10 +142,11 @@ class _Recorder:
                                 dtype=np.float64).reshape(-1, len(TRACK_COLUMNS)).tolist()
 
 
-def _truth_pose(gt, t_s):
-    """The true pose at ``t_s`` in TRAJECTORY_COLUMNS order (after frame, t_s); None outside the truth."""
+def _truth_pose(truth, t_s):
+    """The true pose at ``t_s`` in TRAJECTORY_COLUMNS order (after frame, t_s); None outside the
+    truth. ``truth``: a TrajectoryInterpolator of the ground truth (angles unwrapped once)."""
     try:
-        return list(trajectory_at(gt, t_s, TRAJECTORY_COLUMNS[2:]).values())
+        return list(truth(t_s).values())
     except ValueError:
         return None
 
@@ -259,6 +260,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
     identity = {"log": log_id, "settings": json.dumps({k: v for k, v in settings_dict.items() if k not in ("log", "vibration_model", "visual_model")}, sort_keys=True)}
     k = len(log.terrain_names)
     gt = log.ground_truth()
+    truth = None if gt is None else TrajectoryInterpolator(gt, TRAJECTORY_COLUMNS[2:])
     terrain_map = log.terrain_map()
 
     if resume is not None:
@@ -331,8 +333,8 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         if pred is None:
             timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t2 - t1
             if isinstance(event, WheelEncoders):
-                p = agent.pose.pose()
-                rec.track.append([float(event.t), float(p.x_m), float(p.y_m)])
+                x_m, y_m = agent.pose.position_xy_m()
+                rec.track.append([float(event.t), x_m, y_m])
             if agent.learning:
                 for lab in agent.pop_labels():
                     rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
@@ -340,7 +342,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
         timing["frames"] += t2 - t1
         for lab in agent.pop_labels():
             rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
-        _record_frame(work, pred, log, rec, agent, settings, gt, k)
+        _record_frame(work, pred, log, rec, agent, settings, truth, k)
         timing["writing"] += clock() - t2
         n_this_run += 1
         if bar is not None:
@@ -414,7 +416,7 @@ def _label_row(lab, gt, modes, terrain_map=None, cell_m: float = 0.2):
             + [float(p) for p in lab.proba] + [true_cls, _cell_true_class(terrain_map, lab.cell, cell_m, len(lab.proba))])
 
 
-def _record_frame(work, pred, log, rec, agent, settings, gt, k):
+def _record_frame(work, pred, log, rec, agent, settings, truth, k):
     labels = log.labels(pred.frame_index)
     name = f"{pred.frame_index:06d}"
     write_npz(work / "frames" / f"{name}.npz", **_frame_files(pred, labels, k))
@@ -432,10 +434,10 @@ def _record_frame(work, pred, log, rec, agent, settings, gt, k):
     p = agent.pose.pose()
     rec.trajectory.append([pred.frame_index, pred.t_s, p.x_m, p.y_m, p.z_m, p.roll_rad, p.pitch_rad, p.yaw_rad,
                            p.speed_m_s])
-    if gt is not None:
-        truth = _truth_pose(gt, pred.t_s)
-        if truth is not None:
-            rec.true_trajectory.append([pred.frame_index, pred.t_s] + truth)
+    if truth is not None:
+        true_pose = _truth_pose(truth, pred.t_s)
+        if true_pose is not None:
+            rec.true_trajectory.append([pred.frame_index, pred.t_s] + true_pose)
     s = rec.series
     s["frame"].append(pred.frame_index)
     s["t_s"].append(pred.t_s)

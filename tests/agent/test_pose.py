@@ -210,3 +210,13 @@ def test_the_fix_gate_rejects_a_wild_fix():
     trusting = run(events)
     trusting.observe(wild)
     assert trusting.n_fixes_rejected == 0 and trusting.pose().x_m > 1.0  # dragged metres off
+
+
+def test_the_cheap_speed_and_position_equal_the_full_pose():
+    events, _ = drive(20.0, slip=0.2)
+    tracker = PoseTracker(TORTOISE)
+    for e in events:  # at every step, not only the end: the slip meter asks after each reading
+        tracker.observe(e)
+        p = tracker.pose()
+        assert tracker.speed_m_s() == p.speed_m_s
+        assert tracker.position_xy_m() == (p.x_m, p.y_m)

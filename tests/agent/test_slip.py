@@ -215,3 +215,10 @@ def test_predict_patches_gives_slope_slip_and_risk_per_patch(predictor):
     assert inner.mean() > 0.5 and np.allclose(out.slope_deg[inner], 8.0, atol=0.5)
     assert set(out.risk_names()[inner]) <= {"medium"}  # sand at 8 deg: between 4.4 and 10.2 deg
     assert np.all(out.risk[~inner] == -1) and np.allclose(out.p_high[inner], out.proba[inner, 2])
+    # the agent's path: centroids given (perception computes them), the same prediction
+    from agent.perception import patch_centroids_reference
+
+    cent = patch_centroids_reference(pw.reshape(depth.shape + (3,)), cells_px.reshape(depth.shape), len(cells))
+    again = a.predict_patch_centroids(cells, cent, T, proba, ["sand", "rock"])
+    for name in ("slope_deg", "mean", "std", "risk", "p_high", "proba"):
+        np.testing.assert_allclose(getattr(again, name), getattr(out, name), rtol=0, atol=1e-9)
