@@ -41,6 +41,14 @@ def test_study_writes_a_complete_report(local_study):
     # the fixed classifiers' runs record the frames they replayed
     replayed = json.loads((out / "runs" / "day2_a" / "hand_same" / "settings.json").read_text())
     assert replayed["frames"] == study["test_frames"]["day2_a"] and replayed["learning"] is False
+    # the superpixel GBDT beside them: trained on the same frames, scored on the same patches
+    assert {"superpixel GBDT, same traverse", "superpixel GBDT, prior data set"} <= cols
+    sp = [t for t in study["training"] if t["model"].endswith("superpixel_day2_a.npz")]
+    assert len(sp) == 1 and sp[0]["frames"] == same[0]["frames"]
+    day2 = metrics["datasets"]["day2_a"]["columns"]
+    assert (day2["superpixel GBDT, same traverse"]["modes"]["fused"]["patches"]
+            == day2["hand-trained, same traverse"]["modes"]["fused"]["patches"] > 0)
+    assert "superpixel GBDT, prior data set" not in metrics["datasets"]["day1_a"]["columns"]
     page = (out / "report" / "index.html").read_text()
     srcs = re.findall(r"<img src='([^']+)'", page)
     assert srcs and all((out / "report" / s).is_file() for s in srcs)
