@@ -81,6 +81,9 @@ def _check_args(length_m, terrains, image_size, frame_period_s, speed_m_s, vibra
     return terrains, (w, h)
 
 
+_TELEMETRY_BLOCK_ROWS = 4096  # telemetry rows round-tripped at a time while streaming
+
+
 def _text_roundtrip(values, fmt: str) -> np.ndarray:
     """``values`` as written to a log CSV with ``fmt`` and parsed back (what the reader yields)."""
     return np.array([float(fmt % v) for v in np.asarray(values, dtype=np.float64).ravel()]).reshape(np.shape(values))
@@ -360,14 +363,18 @@ class SimulatedTraverse:
         tel, fixes = self._telemetry, self._fixes
 
         def telemetry_events():
-            t = _text_roundtrip(tel["t_s"], "%.6f")
-            cols = [_text_roundtrip(tel[k], "%.9g") for k in ("pitch_rad", "roll_rad", "yaw_rate_rad_s")]
-            omega = _text_roundtrip(tel["omega_rad_s"], "%.9g")
-            for i in range(t.size):
-                ti = float(t[i])
-                yield Tilt(t=ti, pitch_rad=float(cols[0][i]), roll_rad=float(cols[1][i]))
-                yield HeadingRate(t=ti, yaw_rate_rad_s=float(cols[2][i]))
-                yield WheelEncoders(t=ti, omega_rad_s=tuple(float(v) for v in omega[i]))
+            # round-tripped a block of rows at a time: the whole path's at once held ~0.15 GB per km
+            # (the parsed copies and, while parsing, a Python float per value)
+            for b in range(0, tel["t_s"].shape[0], _TELEMETRY_BLOCK_ROWS):
+                rows = slice(b, b + _TELEMETRY_BLOCK_ROWS)
+                t = _text_roundtrip(tel["t_s"][rows], "%.6f")
+                cols = [_text_roundtrip(tel[k][rows], "%.9g") for k in ("pitch_rad", "roll_rad", "yaw_rate_rad_s")]
+                omega = _text_roundtrip(tel["omega_rad_s"][rows], "%.9g")
+                for i in range(t.size):
+                    ti = float(t[i])
+                    yield Tilt(t=ti, pitch_rad=float(cols[0][i]), roll_rad=float(cols[1][i]))
+                    yield HeadingRate(t=ti, yaw_rate_rad_s=float(cols[2][i]))
+                    yield WheelEncoders(t=ti, omega_rad_s=tuple(float(v) for v in omega[i]))
 
         def fix_events():
             t = _text_roundtrip(fixes["t_s"], "%.6f")

@@ -98,3 +98,13 @@ def test_world_windows_agree_with_the_whole_world():
         h, w = win.class_map.shape
         assert np.array_equal(win.class_map, whole.class_map[r0:r0 + h, c0:c0 + w])
         np.testing.assert_allclose(win.height_m, whole.height_m[r0:r0 + h, c0:c0 + w], atol=1e-5)
+
+
+def test_telemetry_streamed_block_by_block_equals_the_written_log(tiny_logs, monkeypatch):
+    """The telemetry is round-tripped a block of rows at a time (memory bounded on any length);
+    block edges change nothing."""
+    from replay.sim import traverse
+
+    monkeypatch.setattr(traverse, "_TELEMETRY_BLOCK_ROWS", 7)
+    a, _, _ = tiny_logs
+    _check_stream(a, SimulatedTraverse(seed=7, **TINY), 0.7)
