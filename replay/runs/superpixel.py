@@ -113,8 +113,7 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
                 image = f"images/{name}.png"
                 if not cv2.imwrite(str(work / image), _class_map(fp.patch_index, proba)):
                     raise OSError(f"{work / image}: could not write")
-            has_model = True
-            frame_rows.append([index, float(r["t_s"]), f"frames/{name}.npz", image, int(fp.n_patches), has_model, False,
+            frame_rows.append([index, float(r["t_s"]), f"frames/{name}.npz", image, int(fp.n_patches), True, False,
                                bool(int(r["has_labels"]))])
             n_frames += 1
             n_patches += int(fp.n_patches)
