@@ -36,7 +36,7 @@ from classifiers.colour import hsv_features, intensity_features
 from classifiers.fusion import DEFAULT_FLOOR, PatchLogMeans, fuse_log_likelihoods, log_likelihoods, sum_log_likelihoods
 from classifiers.geometry import patch_geometry_features
 from classifiers.images import gray_intensity
-from classifiers.patch_context import (context_statistics, lbp_n_codes, lbp_patch_histograms, patch_adjacency,
+from classifiers.patch_context import (lbp_codes, lbp_n_codes, local_mean_std, patch_adjacency, patch_means,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.persistence import ModelFileError, load_state, save_state
@@ -45,7 +45,7 @@ from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
 
 __all__ = ["MODES", "PIXEL_MODES", "PATCH_MODES", "MODE_DIMENSIONS", "VisualClassifier", "check_feature_params",
-           "mode_dimension", "patch_texture_features", "pixel_features"]
+           "mode_dimension", "patch_texture_features", "patch_texture_feature_sets", "pixel_features"]
 
 _KIND = "VisualClassifier"
 _STATE_VERSION = 1
@@ -125,22 +125,70 @@ def patch_texture_features(image, patch_index, n_patches: int, feature_params: d
     and intensity features (:func:`~classifiers.patch_context.context_statistics`) and the
     context LBP histograms.
     """
+    return patch_texture_feature_sets(image, [(patch_index, n_patches)], feature_params, pixel)[0]
+
+
+def patch_texture_feature_sets(image, grids, feature_params: dict | None = None, pixel: dict | None = None) -> list:
+    """:func:`patch_texture_features` of one image for several patch grids ``[(patch_index,
+    n_patches), ...]`` (e.g. tile grids shifted against each other), the per-pixel fields (Haar,
+    intensity, LBP codes, context filters) computed once for all of them: one (n_patches, d)
+    array per grid, each equal to :func:`patch_texture_features` of that grid alone."""
     params = check_feature_params(feature_params)
     pixel = dict(pixel or {})
     need = [m for m in ("texture", "intensity") if m not in pixel]
     if need:
         pixel.update(pixel_features(image, need, params))
     stacked = np.concatenate([pixel["texture"], pixel["intensity"]], axis=-1)
-    blocks = [patch_feature_statistics(stacked, patch_index, n_patches)]
     radii, context = params["lbp_radii_px"], params["context_px"]
-    if radii:
-        lbp_own, lbp_context = lbp_patch_histograms(gray_intensity(image), patch_index, n_patches, radii, context)
-        blocks.append(lbp_own)
-    if context:
-        blocks.append(context_statistics(stacked, patch_index, n_patches, context))
+    codes = [lbp_codes(gray_intensity(image), r) for r in radii]  # (H, W) per radius, once
+    context_stats = np.concatenate(local_mean_std(stacked, (context,))[0], axis=2) if context else None
+    context_lbp = [_box_mean(_one_hot(c, lbp_n_codes(r)), context) for c, r in zip(codes, radii)] if context else []
+    out = []
+    for patch_index, n_patches in grids:
+        blocks = [patch_feature_statistics(stacked, patch_index, n_patches)]
         if radii:
-            blocks.append(lbp_context)
-    return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
+            blocks.append(_lbp_fractions(codes, radii, patch_index, n_patches))
+        if context:
+            blocks.append(patch_means(context_stats, patch_index, n_patches))
+            if radii:
+                blocks.append(np.hstack([patch_means(f, patch_index, n_patches) for f in context_lbp]))
+        out.append(blocks[0] if len(blocks) == 1 else np.hstack(blocks))
+    return out
+
+
+def _one_hot(codes, n_codes) -> np.ndarray:
+    return (codes[..., None] == np.arange(n_codes)).astype(np.float32)
+
+
+def _box_mean(field, window_px: int) -> np.ndarray:
+    """Mean over the ``window_px`` square centred on every pixel (reflect-101), float32, as
+    :func:`classifiers.patch_context.context_means` filters (at most 128 channels at once)."""
+    import cv2
+
+    f = np.ascontiguousarray(field, dtype=np.float32)
+    out = np.empty_like(f)
+    for j0 in range(0, f.shape[2], 128):
+        part = np.ascontiguousarray(f[..., j0:j0 + 128])
+        out[..., j0:j0 + 128] = cv2.boxFilter(part, cv2.CV_32F, (window_px, window_px),
+                                              borderType=cv2.BORDER_REFLECT_101).reshape(part.shape)
+    return out
+
+
+def _lbp_fractions(codes, radii, patch_index, n_patches: int) -> np.ndarray:
+    """(n_patches, sum(8 R + 2)): per patch the fraction of its pixels holding each LBP code
+    (NaN rows for patches without pixels), as :func:`classifiers.patch_context.lbp_histograms`."""
+    idx = np.asarray(patch_index).reshape(-1)
+    use = idx >= 0
+    size = np.bincount(idx[use], minlength=n_patches).astype(np.float64)
+    blocks = []
+    for c, r in zip(codes, radii):
+        nb = lbp_n_codes(r)
+        counts = np.bincount(idx[use] * nb + c.reshape(-1)[use], minlength=n_patches * nb)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            blocks.append(counts.reshape(n_patches, nb) / size[:, None])
+    own = np.hstack(blocks)
+    own[size == 0] = np.nan
+    return own
 
 
 def _check_modes(modes) -> tuple[str, ...]:
@@ -472,6 +520,21 @@ class VisualClassifier:
                 raise ValueError(f"points_m must be (H, W, 3) matching patch_index {np.shape(patch_index)}; got {pts.shape}")
             patch["geometry"], _ = patch_geometry_features(pts.reshape(-1, 3), np.asarray(patch_index).reshape(-1), n_patches)
         return self.predict_proba_patches(patch_index, n_patches, pix, patch, return_modes)
+
+    def predict_image_grids(self, image, grids, return_modes: bool = False) -> list:
+        """:meth:`predict_image` of one image (no depth) for several patch grids ``[(patch_index,
+        n_patches), ...]``, e.g. tile grids shifted against each other: the pixel features are
+        computed once (:func:`patch_texture_feature_sets`). One result per grid, as
+        :meth:`predict_image` gives it."""
+        self._check_fitted()
+        pix = pixel_features(image, [m for m in self.trained_modes_ if m in PIXEL_MODES], self.feature_params_)
+        grids = [(np.asarray(idx), int(n)) for idx, n in grids]
+        if "patch_texture" in self.svms_:
+            sets = patch_texture_feature_sets(image, grids, self.feature_params_, pix)
+        else:
+            sets = [None] * len(grids)
+        return [self.predict_proba_patches(idx, n, pix, {} if f is None else {"patch_texture": f}, return_modes)
+                for (idx, n), f in zip(grids, sets)]
 
     # -- persistence ---------------------------------------------------------------------------
 

@@ -117,6 +117,10 @@ def add_arguments(parser):
                         "colour,texture,geometry from a log, colour,texture for colour images, texture,intensity for "
                         "grayscale images)" + _P)
     t.add_argument("--patch-px", type=int, default=None, help="side of the square tiles used as patches when there is no depth" + _P)
+    t.add_argument("--tile-shifts", type=int, default=None,
+                   help="images: classify on N x N tile grids shifted by multiples of --patch-px / N and decide each "
+                        "--patch-px / N cell by the geometric mean of the probabilities of the tiles covering it "
+                        "(N must divide --patch-px; 1: one grid, each pixel its tile's class)" + _P)
     t.add_argument("--cell-m", type=float, default=0.2, help="side of the ground cells used as patches with depth (m)")
     t.add_argument("--samples-per-class", type=int, default=None, help="training samples per class and mode" + _P)
     t.add_argument("--kernel", choices=("poly", "linear"), default=None,
@@ -161,6 +165,8 @@ def add_arguments(parser):
     e.add_argument("--cell-m", type=float, default=None, help="ground cell side for --log (default: the model's)")
     e.add_argument("--ignore", type=int, default=255, help="label value meaning unlabelled")
     e.add_argument("--patch-px", type=int, default=None, help="tile side in px (default: the model's)")
+    e.add_argument("--tile-shifts", type=int, default=None,
+                   help="N x N shifted tile grids, cells of --patch-px / N decided (default: the model's; older models: 1)")
     e.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     e.add_argument("--plots", type=Path, help="folder for ROC and confusion PNGs")
     _add_patch_rule(e, defaults_from_model=True)
@@ -170,6 +176,8 @@ def add_arguments(parser):
     p.add_argument("--model", type=Path, required=True, help="model file written by `tortoise visual train`")
     p.add_argument("--images", type=Path, required=True, help="folder of images")
     p.add_argument("--patch-px", type=int, default=None, help="tile side in px (default: the model's)")
+    p.add_argument("--tile-shifts", type=int, default=None,
+                   help="N x N shifted tile grids, cells of --patch-px / N decided (default: the model's; older models: 1)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     _baseline_args(sub)
 
@@ -241,6 +249,7 @@ def _resolve_settings(args, grayscale: bool, has_depth: bool, default_modes: str
 
 def _train(args) -> int:
     from replay.datasets import visual as vd
+    from replay.datasets.visual_tiles import cell_px
     from replay.datasets.visual_training import balanced_progress_steps, fit_visual, fit_visual_balanced
 
     if args.method == "superpixel-gbdt":
@@ -252,6 +261,8 @@ def _train(args) -> int:
         _refuse_split_with_log(args)
         if args.decision == "balanced":
             raise ValueError("--decision balanced chooses its offsets on held-out images; it applies to --images only")
+        if args.tile_shifts not in (None, 1):
+            raise ValueError("--tile-shifts shifts image tiles; a log's patches are ground cells (use --images)")
         from classifiers.geometry import ray_planes
         from replay.log.reader import TraverseLog
 
@@ -284,9 +295,10 @@ def _train(args) -> int:
         if "geometry" in settings["modes"]:
             raise ValueError("geometry mode needs depth: train from a traverse log (--log) or drop geometry from --modes")
         patch_px = settings["patch_px"]
+        settings["predict_px"] = cell_px(patch_px, settings["tile_shifts"])
 
-        def load(it):
-            return vd.image_patches(it, len(classes), patch_px, args.ignore, args.min_labelled, args.min_purity)
+        def load(it, px=patch_px):
+            return vd.image_patches(it, len(classes), px, args.ignore, args.min_labelled, args.min_purity)
 
         def patch_sets():
             return (load(it) for it in items)
@@ -300,13 +312,14 @@ def _train(args) -> int:
     if args.decision == "balanced":
         with _bar(balanced_progress_steps(n_items, args.validation_fraction), "train") as bar:
             model, decision = fit_visual_balanced(classes, items, load, settings, args.seed, args.validation_fraction,
-                                                  progress=bar)
+                                                  progress=bar, load_cells=lambda it: load(it, settings["predict_px"]))
     else:
         with _bar(2 * n_items + 1, "train") as bar:
             model = fit_visual(classes, patch_sets, settings, args.seed, progress=bar)
     model.training_info_ = {
         "source": source, "preset": preset, "decision": args.decision, "decision_info": decision,
-        "patch_px": settings["patch_px"], "cell_m": args.cell_m, "min_labelled": args.min_labelled,
+        "patch_px": settings["patch_px"], "tile_shifts": settings["tile_shifts"] or 1,
+        "cell_m": args.cell_m, "min_labelled": args.min_labelled,
         "min_purity": args.min_purity, "ignore": args.ignore, "samples_per_class": settings["samples_per_class"],
         "pixel_rule": settings["pixel_rule"], "prior": settings["prior"],
         "prior_weight": settings["prior_weight"], "neighbour_weight": settings["neighbour_weight"],
@@ -340,9 +353,20 @@ def _print_scores(result, what, n_items):
               f"   ROC AUC {'-' if auc is None else f'{auc:.4f}'} ({per}; n={result['class_counts'][c]})")
 
 
+def _tile_sizes(args, info) -> tuple[int, int]:
+    """(tile px, decided cell px) of evaluate/predict: the options given, else the model's (a model
+    from before --tile-shifts: one grid, the tile itself)."""
+    from replay.datasets.visual_tiles import cell_px
+
+    patch_px = args.patch_px or info.get("patch_px", 32)
+    shifts = args.tile_shifts or info.get("tile_shifts", 1)
+    return patch_px, cell_px(patch_px, shifts)
+
+
 def _evaluate(args) -> int:
     from classifiers.visual import VisualClassifier
     from replay.datasets import visual as vd
+    from replay.datasets.visual_tiles import predict_patches
     from replay.evaluation.visual_images import evaluate_images
 
     if visual_superpixel.is_superpixel_model(args.model):
@@ -350,7 +374,7 @@ def _evaluate(args) -> int:
     model = VisualClassifier.load(args.model)
     info = model.training_info_
     classes = list(model.classes_)
-    patch_px = args.patch_px or info.get("patch_px", 32)
+    patch_px, predict_px = _tile_sizes(args, info)
     min_lab = args.min_labelled if args.min_labelled is not None else info.get("min_labelled", 0.5)
     min_pur = args.min_purity if args.min_purity is not None else info.get("min_purity", 0.5)
     if (args.log is None) == (args.images is None) or (args.images is not None and args.labels is None):
@@ -372,11 +396,12 @@ def _evaluate(args) -> int:
         items = _select(vd.find_images(args.images, args.labels), args)
         if not items:
             raise ValueError(f"{args.images}: no images in the '{args.split}' split")
-        sources = [(str(it.image_path), lambda it=it: vd.image_patches(it, len(classes), patch_px, args.ignore, min_lab, min_pur))
+        sources = [(str(it.image_path), lambda it=it: vd.image_patches(it, len(classes), predict_px, args.ignore, min_lab, min_pur))
                    for it in items]
     with _bar(len(sources), "evaluate") as bar:
-        result, scores = evaluate_images(model, sources, progress=bar, return_scores=True)
-    result.update({"model": str(args.model), "patch_px": patch_px})
+        result, scores = evaluate_images(model, sources, progress=bar, return_scores=True,
+                                         predict=lambda ps: predict_patches(model, ps, patch_px, predict_px, True))
+    result.update({"model": str(args.model), "patch_px": patch_px, "cell_px": predict_px})
     if args.plots:
         from replay.evaluation.metrics import save_confusion_png, save_roc_png
 
@@ -392,7 +417,8 @@ def _evaluate(args) -> int:
     if args.json:
         print(json.dumps(result, sort_keys=True))
         return 0
-    _print_scores(result, "ground cells" if args.log is not None else f"{patch_px} px tiles", len(sources))
+    what = f"{patch_px} px tiles" if predict_px == patch_px else f"{predict_px} px cells of shifted {patch_px} px tiles"
+    _print_scores(result, "ground cells" if args.log is not None else what, len(sources))
     return 0
 
 
@@ -406,10 +432,10 @@ def _predict(args) -> int:
     if Path(args.out).resolve() == Path(args.images).resolve():
         raise ValueError(f"--out {args.out} is the --images folder: predictions would replace the images; choose another folder")
     model = VisualClassifier.load(args.model)
-    patch_px = args.patch_px or model.training_info_.get("patch_px", 32)
+    patch_px, predict_px = _tile_sizes(args, model.training_info_)
     items = vd.find_images(args.images, None, require_labels=False)
     with _bar(len(items), "predict") as bar:
-        n = write_prediction_maps(model, items, patch_px, args.out, progress=bar)
+        n = write_prediction_maps(model, items, patch_px, args.out, progress=bar, predict_px=predict_px)
     print(f"wrote {n} class maps (STEM.png, 255 = no prediction) and probabilities (STEM.npy, H x W x "
           f"{len(model.classes_)}: {', '.join(model.classes_)}) to {args.out}")
     return 0

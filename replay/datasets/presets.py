@@ -55,7 +55,7 @@ VISUAL_PRESETS = {
                    "geometry where they apply (texture and intensity on grayscale images), 400 samples per "
                    "class, poly-2 SVMs, uniform prior",
         "validated": "the paper (Sec. II.C); simulated logs in docs/visual.md",
-        "options": {"modes": None, "patch_px": 32, "samples_per_class": 400, "kernel": "poly", "C": 1.0,
+        "options": {"modes": None, "patch_px": 32, "tile_shifts": 1, "samples_per_class": 400, "kernel": "poly", "C": 1.0,
                     "patch_kernel": "poly", "patch_C": 1.0, "pixel_rule": "patch", "prior": "uniform",
                     "prior_weight": 1.0, "texture_scales": "2,4,8", "texture_windows": "7,9,11",
                     "intensity_windows": "15", "patch_lbp_radii": "none", "patch_context_px": 0,
@@ -66,7 +66,7 @@ VISUAL_PRESETS = {
                    "2-16 px, windows 14-176 px) and intensity statistics, LBP histograms (radii 1, 2, 3) and "
                    "the same over a 128 px context, 2000 samples per class, training-frequency prior",
         "validated": "AI4Mars, validation inside the training images (docs/visual.md)",
-        "options": {"modes": "patch_texture", "patch_px": 32, "samples_per_class": 2000, "kernel": "poly",
+        "options": {"modes": "patch_texture", "patch_px": 32, "tile_shifts": 2, "samples_per_class": 2000, "kernel": "poly",
                     "C": 1.0, "patch_kernel": "rbf", "patch_C": 1.0, "pixel_rule": "patch", "prior": "train",
                     "prior_weight": 1.0, "texture_scales": "2,4,8,16", "texture_windows": "14,36,88,176",
                     "intensity_windows": "15", "patch_lbp_radii": "1,2,3", "patch_context_px": 128,

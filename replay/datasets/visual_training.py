@@ -10,8 +10,9 @@ fits on all the training images and folds the offsets into the prior. Nothing of
 caller evaluates on is seen.
 
 ``settings`` keys: modes (tuple), samples_per_class, kernel, C, patch_kernel, patch_C, pixel_rule,
-prior ("uniform"/"train"), prior_weight, neighbour_weight, and feature_params (from
-:func:`feature_params_from`).
+prior ("uniform"/"train"), prior_weight, neighbour_weight, feature_params (from
+:func:`feature_params_from`), and for images patch_px and predict_px (the cells decided:
+:mod:`replay.datasets.visual_tiles`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import numpy as np
 
 from classifiers.visual import PIXEL_MODES, VisualClassifier
 from replay.datasets.splits import split_items
+from replay.datasets.visual_tiles import predict_patches
 from replay.evaluation.visual_images import ImageScores, balanced_pixel_accuracy, choose_class_offsets
 
 __all__ = ["parse_ints", "feature_params_from", "training_prior", "fit_visual", "fit_visual_balanced",
@@ -121,9 +123,11 @@ def balanced_progress_steps(n_images: int, validation_fraction: float = 0.25) ->
 
 
 def fit_visual_balanced(classes, items, load, settings: dict, seed: int = 0, validation_fraction: float = 0.25,
-                        progress=None) -> tuple[VisualClassifier, dict]:
+                        progress=None, load_cells=None) -> tuple[VisualClassifier, dict]:
     """The class-balanced decision (see the module docstring). ``items`` are labelled images,
-    ``load(item)`` gives an item's ImagePatches. Returns the model fitted on all ``items`` with
+    ``load(item)`` gives an item's ImagePatches (tiles of ``settings["patch_px"]``),
+    ``load_cells(item)`` its ``settings["predict_px"]`` cells when those are finer (the
+    validation images are scored as ``predict`` will classify: :mod:`replay.datasets.visual_tiles`). Returns the model fitted on all ``items`` with
     the offsets folded into its prior, and a dict: ``offsets``, ``validation`` (the held-out
     scores with and without the offsets), ``n_fit`` / ``n_validation`` images."""
     fit_items = split_items(items, "train", validation_fraction, seed + 1, option="validation_fraction")
@@ -135,10 +139,11 @@ def fit_visual_balanced(classes, items, load, settings: dict, seed: int = 0, val
     scores = ImageScores(classes)
     if progress is not None:
         progress.set_description("train: validation images (class offsets)")
+    patch_px = settings.get("patch_px")
+    predict_px = settings.get("predict_px") or patch_px
     for it in val_items:
-        ps = load(it)
-        scores.add(ps, inner.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches,
-                                           geometry_features=ps.geometry_features))
+        ps = (load_cells or load)(it) if predict_px != patch_px else load(it)
+        scores.add(ps, predict_patches(inner, ps, patch_px, predict_px))
         if progress is not None:
             progress.update(1)
     log_p, counts = scores.validation_arrays()

@@ -111,11 +111,13 @@ class ImageScores:
         return np.concatenate(self.patch_log_proba), np.concatenate(self.patch_pixel_counts)
 
 
-def evaluate_images(model, sources, colour_check=True, progress=None, return_scores=False):
+def evaluate_images(model, sources, colour_check=True, progress=None, return_scores=False, predict=None):
     """Score ``model`` (a fitted VisualClassifier) on ``sources``: (name, loader) pairs, each
     loader returning an ImagePatches with labels. Returns :meth:`ImageScores.result` plus
     ``modes`` (and the :class:`ImageScores` with ``return_scores``); ``progress`` (a tqdm bar)
-    is advanced once per image."""
+    is advanced once per image. ``predict(ps)`` gives (fused, per-mode) probabilities of an
+    ImagePatches' patches (default: ``model.predict_image``; the cells of shifted tile grids:
+    :func:`replay.datasets.visual_tiles.predict_patches`)."""
     scores = ImageScores(model.classes_, model.trained_modes_)
     for name, load in sources:
         ps = load()
@@ -125,8 +127,11 @@ def evaluate_images(model, sources, colour_check=True, progress=None, return_sco
             continue
         if colour_check and "colour" in model.trained_modes_ and ps.grayscale:
             raise ValueError(f"{name}: grayscale image, but the model uses the colour mode")
-        proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, return_modes=True,
-                                           geometry_features=ps.geometry_features)
+        if predict is None:
+            proba, modes = model.predict_image(ps.image_rgb, ps.patch_index, ps.n_patches, return_modes=True,
+                                               geometry_features=ps.geometry_features)
+        else:
+            proba, modes = predict(ps)
         scores.add(ps, proba, modes)
         if progress is not None:
             progress.update(1)
