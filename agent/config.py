@@ -38,6 +38,13 @@ class AgentConfig:
     modes: tuple = _knob(("colour", "texture", "geometry"), "visual sensing modes learned and fused")
     cell_m: float = _knob(0.2, "side of the square ground patches (m; paper: 0.2)")
     min_windows_per_patch: int = _knob(1, "vibration windows a crossed patch needs before it can be labelled")
+    supervisor_pooling: str = _knob(
+        "evidence", "how a crossed patch's window probabilities make its verdict: 'evidence' (normalised product "
+                    "of the windows' probabilities, each to the power 1 / supervisor_pooling_windows: n windows "
+                    "count as n / that many independent looks) or 'mean' (their mean, the paper's reading)")
+    supervisor_pooling_windows: float = _knob(
+        4.0, "evidence pooling: consecutive windows of one patch per independent look (they hear the same "
+             "ground, so they are not independent; 4 chosen on held-out days, docs/agent.md)")
     samples_per_patch: int = _knob(
         24, "at most this many samples per mode drawn (seeded) from one labelled patch's stored observations, "
             "so that the cap spans many patches rather than the last one or two")
@@ -89,6 +96,12 @@ class AgentConfig:
                 bad(name, "a finite number >= 0" if name != "visual_coef0" else "a finite number")
             object.__setattr__(self, name, float(v))
         object.__setattr__(self, "supervisor_threshold", float(self.supervisor_threshold))
+        if self.supervisor_pooling not in ("evidence", "mean"):
+            bad("supervisor_pooling", "'evidence' or 'mean'")
+        v = self.supervisor_pooling_windows
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 1):
+            bad("supervisor_pooling_windows", "a finite number >= 1")
+        object.__setattr__(self, "supervisor_pooling_windows", float(v))
         if self.visual_kernel not in ("poly", "linear"):
             bad("visual_kernel", "'poly' or 'linear' (the pixel modes are compiled for these)")
         if self.visual_kernel == "poly" and self.visual_degree > 2:

@@ -8,7 +8,7 @@ Section II.D of the self-supervised paper, online. For every event, in time orde
   its own window length) -> class probabilities, each window attributed to the patch under the
   contact point of the wheel carrying the vibration sensor (``RoverGeometry.vibration_wheel``)
   at the window's mid time. When the windows move on to another patch, the windows recorded on
-  the previous one are averaged; if the top class's mean probability clears
+  the previous one are pooled (:func:`pool_windows`); if the top class's pooled probability clears
   ``supervisor_threshold`` the patch's remembered observations (:class:`memory.PatchMemory`)
   become training samples of that class (:class:`memory.TrainingBuffer`, capped per class and
   mode, oldest forgotten);
@@ -50,10 +50,32 @@ from classifiers.visual import PIXEL_MODES, VisualClassifier, patch_texture_feat
 from memory.buffers import TrainingBuffer
 from memory.patch_memory import PatchMemory, cell_keys, cells_from_keys
 
-__all__ = ["TerrainAgent", "FramePrediction", "PatchLabel", "AGENT_STATE_VERSION"]
+__all__ = ["TerrainAgent", "FramePrediction", "PatchLabel", "AGENT_STATE_VERSION", "pool_windows"]
 
 AGENT_STATE_VERSION = 1
 _POSE_EVENTS = (Tilt, WheelEncoders, HeadingRate, PositionFix)
+
+
+_LOG_FLOOR = np.log(1e-7)  # LIBSVM's smallest probability
+
+
+def pool_windows(prob_sum, log_sum, n: int, rule: str = "evidence", windows_per_look: float = 4.0) -> np.ndarray:
+    """A crossed patch's class probabilities from its ``n`` vibration windows.
+
+    ``prob_sum`` and ``log_sum`` (K,) are the sums over the windows of their probabilities and of
+    their log-probabilities (floored at 1e-7). ``"mean"``: the mean probability (the paper's
+    reading). ``"evidence"``: the normalised product of the windows' probabilities, each to the
+    power ``1 / windows_per_look`` (a log-linear opinion pool): the windows of one patch hear the
+    same ground and share its look-alike stretches, so ``n`` of them count as ``n /
+    windows_per_look`` independent looks, not ``n``. With the mean, a patch clears 0.95 only when
+    nearly every window does on its own, so patches whose windows agree at 0.8-0.9 (most of them
+    on some days) never teach the camera; docs/agent.md measures both.
+    """
+    if rule == "mean":
+        return np.asarray(prob_sum, dtype=np.float64) / n
+    z = np.asarray(log_sum, dtype=np.float64) / float(windows_per_look)
+    p = np.exp(z - z.max())
+    return p / p.sum()
 
 
 def _frozen(a, dtype=None) -> np.ndarray:
@@ -105,8 +127,9 @@ class FramePrediction:
 class PatchLabel:
     """The supervisor's verdict on one patch the wheel crossed.
 
-    ``proba`` (K,) mean vibration probabilities over the patch's ``n_windows`` windows (classes
-    in the agent's order; 0 for classes the supervisor does not know); ``class_index`` their
+    ``proba`` (K,) the patch's vibration probabilities pooled over its ``n_windows`` windows
+    (:func:`pool_windows`; classes in the agent's order; 0 for classes the supervisor does not
+    know); ``class_index`` their
     argmax; ``accepted`` whether ``confidence`` cleared the threshold and the patch had
     remembered observations, i.e. whether it became training data (``n_samples`` per mode).
     """
@@ -179,7 +202,7 @@ class TerrainAgent:
         self._vib = np.zeros((0, 0), dtype=np.float32)  # samples not yet in a whole window
         self._vib_t0 = None  # time of the first pending sample
         self._windows = deque()  # (t_mid_s, (K,) probabilities) classified, not yet attributed
-        self._cells = {}  # patch id -> [sum of window probabilities (K,), n_windows, t_last]
+        self._cells = {}  # patch id -> [sum of window probabilities (K,), n_windows, t_last, sum of their logs (K,)]
         self._labels: list[PatchLabel] = []
         self.n_frames = 0
         self.n_retrains = 0
@@ -280,14 +303,15 @@ class TerrainAgent:
         for other in [k for k in self._cells if k != key]:  # the wheel has moved on: decide
             self._decide(other)
         self.slip.set_label(proba, self.classes)  # the terrain under the wheel for the measured slip
-        entry = self._cells.setdefault(key, [np.zeros(len(self.classes)), 0, t_s])
+        entry = self._cells.setdefault(key, [np.zeros(len(self.classes)), 0, t_s, np.zeros(len(self.classes))])
         entry[0] += proba
         entry[1] += 1
         entry[2] = t_s
+        entry[3] += np.log(np.maximum(proba, 1e-300)).clip(_LOG_FLOOR)
 
     def _decide(self, key: int) -> None:
-        total, n, t_last = self._cells.pop(key)
-        mean = total / n
+        total, n, t_last, log_total = self._cells.pop(key)
+        mean = pool_windows(total, log_total, n, self.config.supervisor_pooling, self.config.supervisor_pooling_windows)
         c = int(np.argmax(mean))
         conf = float(mean[c])
         ok = n >= self.config.min_windows_per_patch and conf >= self.config.supervisor_threshold
@@ -417,6 +441,7 @@ class TerrainAgent:
             "cells_sum": np.array([v[0] for v in self._cells.values()], dtype=np.float64).reshape(-1, len(self.classes)),
             "cells_n": np.array([v[1] for v in self._cells.values()], dtype=np.int64),
             "cells_t": np.array([v[2] for v in self._cells.values()], dtype=np.float64),
+            "cells_logsum": np.array([v[3] for v in self._cells.values()], dtype=np.float64).reshape(-1, len(self.classes)),
             "counters": {"n_frames": self.n_frames, "n_retrains": self.n_retrains, "new_patches": self._new_patches,
                          "frames_since_training": self._frames_since_training, "n_windows": self.n_windows,
                          "n_rejected": self.n_rejected},
@@ -444,8 +469,13 @@ class TerrainAgent:
         agent._vib_t0 = state["vib_t0"]
         agent._windows.extend((float(t), np.array(p, dtype=np.float64))
                               for t, p in zip(state["windows_t"], state["windows_proba"]))
-        for k, s, n, t in zip(state["cells_keys"], state["cells_sum"], state["cells_n"], state["cells_t"]):
-            agent._cells[int(k)] = [np.array(s, dtype=np.float64), int(n), float(t)]
+        # checkpoints from before evidence pooling: the log of the mean stands for each window's
+        logsum = state.get("cells_logsum")
+        if logsum is None:
+            logsum = [np.log(np.maximum(np.asarray(s) / max(int(n), 1), 1e-300)).clip(_LOG_FLOOR) * int(n)
+                      for s, n in zip(state["cells_sum"], state["cells_n"])]
+        for k, s, n, t, ls in zip(state["cells_keys"], state["cells_sum"], state["cells_n"], state["cells_t"], logsum):
+            agent._cells[int(k)] = [np.array(s, dtype=np.float64), int(n), float(t), np.array(ls, dtype=np.float64)]
         cnt = state["counters"]
         agent.n_frames, agent.n_retrains = int(cnt["n_frames"]), int(cnt["n_retrains"])
         agent._new_patches, agent._frames_since_training = int(cnt["new_patches"]), int(cnt["frames_since_training"])

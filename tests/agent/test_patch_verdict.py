@@ -1,0 +1,42 @@
+"""The supervisor's verdict on a crossed patch: how its vibration windows are pooled."""
+
+import numpy as np
+import pytest
+
+from agent.config import AgentConfig
+from agent.terrain_agent import pool_windows
+
+
+def _sums(windows):
+    p = np.asarray(windows, dtype=np.float64)
+    return p.sum(axis=0), np.log(p).sum(axis=0), p.shape[0]
+
+
+def test_mean_rule_is_the_mean_of_the_windows():
+    s, ls, n = _sums([[0.9, 0.05, 0.05], [0.7, 0.2, 0.1]])
+    np.testing.assert_allclose(pool_windows(s, ls, n, "mean"), [0.8, 0.125, 0.075])
+
+
+def test_windows_that_agree_at_085_make_a_confident_patch_with_evidence_but_not_with_the_mean():
+    s, ls, n = _sums([[0.85, 0.10, 0.05]] * 8)  # 8 windows, as a 20 cm patch at 3 cm/s
+    mean = pool_windows(s, ls, n, "mean")
+    pooled = pool_windows(s, ls, n, "evidence", 4.0)  # 8 windows = 2 looks: p ~ 0.85^2
+    assert mean.max() < 0.95 <= pooled.max()
+    np.testing.assert_allclose(pooled, np.array([0.85, 0.10, 0.05]) ** 2 / np.sum(np.array([0.85, 0.10, 0.05]) ** 2))
+    assert pooled.sum() == pytest.approx(1.0)
+
+
+def test_one_window_counts_as_less_than_one_look_and_disagreement_stays_unconfident():
+    s, ls, n = _sums([[0.97, 0.02, 0.01]])
+    assert pool_windows(s, ls, n, "evidence", 4.0).max() < 0.95  # a single 0.97 window cannot label a patch
+    s, ls, n = _sums([[0.95, 0.03, 0.02], [0.03, 0.95, 0.02]] * 3)
+    assert pool_windows(s, ls, n, "evidence", 4.0).max() < 0.6
+
+
+def test_pooling_settings_are_checked():
+    assert AgentConfig().supervisor_pooling == "evidence"
+    assert AgentConfig.from_dict({"supervisor_pooling": "mean"}).supervisor_pooling == "mean"
+    with pytest.raises(ValueError, match="supervisor_pooling must be 'evidence' or 'mean'"):
+        AgentConfig(supervisor_pooling="median")
+    with pytest.raises(ValueError, match="supervisor_pooling_windows must be a finite number >= 1"):
+        AgentConfig(supervisor_pooling_windows=0.5)
