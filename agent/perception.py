@@ -134,8 +134,11 @@ class TrajectoryInterpolator:
     frame) without unwrapping the whole table each time. Same values as :func:`trajectory_at`."""
 
     def __init__(self, trajectory: dict, keys):
-        self.t = np.asarray(trajectory["t_s"], dtype=np.float64)
-        self.columns = {k: np.unwrap(trajectory[k]) if k in _ANGLES else np.asarray(trajectory[k]) for k in keys}
+        # contiguous copies: a log's columns are strided views of one table, which np.interp
+        # would copy whole at every call
+        self.t = np.ascontiguousarray(trajectory["t_s"], dtype=np.float64)
+        self.columns = {k: np.ascontiguousarray(np.unwrap(trajectory[k]) if k in _ANGLES else trajectory[k])
+                        for k in keys}
 
     def __call__(self, t_s: float) -> dict[str, float]:
         """The columns at ``t_s``; a time outside the table is an error (no extrapolation)."""

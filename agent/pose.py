@@ -37,6 +37,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 
 from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
 from agent.rover import RoverGeometry, T_world_body_from_pose
+from classifiers.jit import jit
 
 __all__ = ["PoseConfig", "PoseTracker", "Pose", "STATE_NAMES", "POSE_STATE_VERSION"]
 
@@ -209,7 +210,23 @@ class _RoverEKF(ExtendedKalmanFilter):
         self.x = _propagate(self.x, self.dt_s)
 
     def update_scalar(self, z: float, idx, h: tuple[float, ...], r: float) -> None:
-        """Fuse z = sum_k h[k] x[idx[k]] + noise of variance r (filterpy names: y, S, K)."""
+        """Fuse z = sum_k h[k] x[idx[k]] + noise of variance r (filterpy names: y, S, K).
+
+        One-entry rows and two-entry rows of ones (the gyro, the fixes) go through one compiled
+        call (:func:`_row_update`, the same operations in the same order, so the same bits as
+        :meth:`update_scalar_reference`; tested); any other row through the reference."""
+        if len(idx) == 1:
+            i0, i1, h0 = int(idx[0]), -1, float(h[0])
+        elif len(idx) == 2 and h[0] == 1.0 and h[1] == 1.0:
+            i0, i1, h0 = int(idx[0]), int(idx[1]), 1.0
+        else:
+            self.update_scalar_reference(z, idx, h, r)
+            return
+        self.x, self.P, self.y, self.S, self.K = _row_update(self.x, self.P, float(z), i0, i1, h0, float(r))
+        self.x_post, self.P_post = self.x, self.P
+
+    def update_scalar_reference(self, z: float, idx, h: tuple[float, ...], r: float) -> None:
+        """:meth:`update_scalar` in numpy operations (any row; the definition)."""
         P, x = self.P, self.x
         if len(idx) == 1:
             i, hi = idx[0], h[0]
@@ -228,6 +245,38 @@ class _RoverEKF(ExtendedKalmanFilter):
         self.P = P - g[:, None] * g[None, :]
         self.y, self.S, self.K = y, S, K
         self.x_post, self.P_post = self.x, self.P
+
+
+@jit
+def _row_update(x, P, z, i0, i1, h0, r):
+    """One scalar update, ``update_scalar_reference``'s operations element by element: row
+    h0 e_i0 (i1 < 0) or e_i0 + e_i1 (h = 1 exactly, so h x = x: the dot products are sums)."""
+    n = x.shape[0]
+    pht = np.empty(n)
+    if i1 < 0:
+        for k in range(n):
+            pht[k] = P[k, i0] * h0
+        y = z - h0 * x[i0]
+        S = h0 * pht[i0] + r
+    else:
+        for k in range(n):
+            pht[k] = P[k, i0] + P[k, i1]
+        y = z - (x[i0] + x[i1])
+        S = (pht[i0] + pht[i1]) + r
+    inv_s = 1.0 / S
+    inv_sqrt_s = 1.0 / np.sqrt(S)
+    K = np.empty(n)
+    x_new = np.empty(n)
+    g = np.empty(n)
+    for k in range(n):
+        K[k] = pht[k] * inv_s
+        x_new[k] = x[k] + K[k] * y
+        g[k] = pht[k] * inv_sqrt_s
+    P_new = np.empty((n, n))
+    for a in range(n):
+        for b in range(n):
+            P_new[a, b] = P[a, b] - g[a] * g[b]
+    return x_new, P_new, y, S, K
 
 
 def _propagate(x: np.ndarray, dt: float) -> np.ndarray:
@@ -285,6 +334,7 @@ class PoseTracker:
         if not isinstance(rover, RoverGeometry):
             raise TypeError(f"PoseTracker: rover must be a RoverGeometry; got {type(rover).__name__}")
         self.rover = rover
+        self._wheel_xyz: dict[str, np.ndarray] = {}
         self.config = PoseConfig() if config is None else config
         if not isinstance(self.config, PoseConfig):
             raise TypeError(f"PoseTracker: config must be a PoseConfig; got {type(self.config).__name__}")
@@ -477,9 +527,11 @@ class PoseTracker:
     def wheel_contact_world(self, wheel: str | None = None) -> np.ndarray:
         """World (x, y, z) of a wheel's contact point (default: the vibration wheel's)."""
         name = self.rover.vibration_wheel if wheel is None else wheel
-        if name not in self.rover.wheel_names:
-            raise ValueError(f"PoseTracker: wheel must be one of {', '.join(self.rover.wheel_names)}; got {name!r}")
-        p = self.rover.wheel_position(name)
+        p = self._wheel_xyz.get(name)  # asked at every encoder reading: the positions are fixed
+        if p is None:
+            if name not in self.rover.wheel_names:
+                raise ValueError(f"PoseTracker: wheel must be one of {', '.join(self.rover.wheel_names)}; got {name!r}")
+            p = self._wheel_xyz[name] = self.rover.wheel_position(name)
         T = self.T_world_body()
         return T[:3, :3] @ p + T[:3, 3]
 

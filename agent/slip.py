@@ -62,6 +62,18 @@ class SlipSample:
     """Distance travelled in the window (sum of v dt)."""
 
 
+def _mean_rate(rates) -> float:
+    """``float(np.mean(rates))`` of a few wheel rates, without numpy's call overhead (read at
+    every encoder reading): numpy adds fewer than 8 values one after the other from 0.0, as
+    here; from 8 on it sums pairwise, so those go to numpy."""
+    if len(rates) >= 8 or not isinstance(rates, (tuple, list)):
+        return float(np.mean(rates))
+    total = 0.0
+    for w in rates:
+        total += float(w)
+    return total / len(rates)
+
+
 class SlipMeter:
     """Windowed slip ratio (eq. 11) from tracked speed, tilt and wheel encoders.
 
@@ -95,7 +107,7 @@ class SlipMeter:
     def add(self, t_s: float, speed_m_s: float, pitch_rad: float, wheel_rate_rad_s, terrain: str | None):
         """Accumulate one reading (held until the next one); return a sample when a window closes."""
         t = float(t_s)
-        omega = float(np.mean(wheel_rate_rad_s))
+        omega = _mean_rate(wheel_rate_rad_s)
         out = None
         if self._last_t is None:
             self._reset_window(t)

@@ -7,6 +7,7 @@ import hashlib
 import io
 import json
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -17,14 +18,27 @@ __all__ = ["write_npz", "write_csv", "write_json", "file_sha256", "log_fingerpri
 def write_npz(path, compresslevel: int = 1, **arrays) -> None:
     """A compressed ``.npz`` (readable by ``np.load(allow_pickle=False)``) with fixed zip
     timestamps, so that equal arrays give equal bytes (``np.savez_compressed`` stamps the time).
-    Deflate level 1 by default: probabilities hardly compress, and level 6 took 5x the time."""
+    Deflate level 1 by default: probabilities hardly compress, and level 6 took 5x the time.
+    A member whose first 4 KB deflate to more than 85 % of their size (float32 probabilities,
+    float64 ranges: 0.90-0.94 of their size at level 1) is stored as it is: deflating it spent
+    two thirds of the writing time for a tenth of the file; the decision depends on the bytes
+    only, so equal arrays still give equal files."""
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=compresslevel) as zf:
         for name, array in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.asanyarray(array), allow_pickle=False)
-            zf.writestr(info, buf.getvalue(), compresslevel=compresslevel)
+            data = buf.getvalue()
+            info.compress_type = zipfile.ZIP_STORED if _incompressible(data) else zipfile.ZIP_DEFLATED
+            zf.writestr(info, data, compresslevel=compresslevel)
+
+
+_SAMPLE = slice(128, 128 + 4096)  # past the .npy header (128 bytes for these tables)
+
+
+def _incompressible(data: bytes) -> bool:
+    sample = data[_SAMPLE]
+    return len(sample) == 4096 and len(zlib.compress(sample, 1)) > 0.85 * len(sample)
 
 
 def _cell(v):

@@ -30,11 +30,12 @@ from agent.events import StereoFrame, VibrationChunk, WheelEncoders
 from agent.perception import TrajectoryInterpolator
 from agent.slip import SlipSample
 from agent.terrain_agent import FramePrediction, TerrainAgent
+from classifiers.jit import jit
 from classifiers.persistence import library_version
 from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_model_npz, write_npz
 
 __all__ = ["ReplaySettings", "replay_log", "check_inputs", "RUN_FORMAT", "RUN_FORMAT_VERSION", "partial_path",
-           "patch_truth"]
+           "patch_truth", "patch_truth_reference", "patch_pixel_counts"]
 
 RUN_FORMAT = "tortoise-run"
 RUN_FORMAT_VERSION = 1
@@ -74,15 +75,53 @@ def partial_path(out) -> Path:
 def patch_truth(labels, patch_index, n_patches: int, n_classes: int) -> tuple[np.ndarray, np.ndarray]:
     """Per patch the majority label of its labelled pixels (-1: none labelled) and the fraction
     of its labelled pixels that hold it."""
+    _, counts = patch_pixel_counts(patch_index, n_patches, labels, n_classes)
+    return _truth_from_counts(counts, n_patches)
+
+
+def patch_truth_reference(labels, patch_index, n_patches: int, n_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`patch_truth` in plain numpy (one bincount), the definition the compiled count is tested against."""
     idx = np.asarray(patch_index).reshape(-1)
     lab = np.asarray(labels).reshape(-1)
     use = (idx >= 0) & (lab < n_classes)
     counts = np.bincount(idx[use] * n_classes + lab[use].astype(np.int64),
                          minlength=n_patches * n_classes).reshape(n_patches, n_classes)
+    return _truth_from_counts(counts, n_patches)
+
+
+def _truth_from_counts(counts, n_patches):
     total = counts.sum(axis=1)
     best = counts.argmax(axis=1) if n_patches else np.zeros(0, np.int64)
     frac = np.where(total > 0, counts.max(axis=1, initial=0) / np.maximum(total, 1), 0.0)
     return np.where(total > 0, best, -1).astype(np.int16), frac.astype(np.float32)
+
+
+def patch_pixel_counts(patch_index, n_patches: int, labels=None, n_classes: int = 0):
+    """In one compiled pass over a frame: pixels per patch (P,) int64 and, with ``labels`` (the
+    log's label image, 255 = unlabelled), labelled pixels per patch and class (P, n_classes)
+    (None without labels)."""
+    idx = np.ascontiguousarray(patch_index, dtype=np.int64).reshape(-1)
+    n_pixels = np.zeros(int(n_patches), dtype=np.int64)
+    counts = np.zeros((int(n_patches), max(int(n_classes), 1)), dtype=np.int64)
+    lab = np.zeros(1, np.uint8) if labels is None else np.ascontiguousarray(labels, dtype=np.uint8).reshape(-1)
+    if labels is not None and lab.shape != idx.shape:
+        raise ValueError(f"labels must match patch_index's {np.shape(patch_index)}; got {np.shape(labels)}")
+    if idx.size and int(idx.max()) >= n_patches:
+        raise ValueError(f"patch_index must be in [0, n_patches={n_patches}) or -1; got {int(idx.max())}")
+    _count_patch_pixels(idx, lab, labels is not None, int(n_classes), n_pixels, counts)
+    return n_pixels, (None if labels is None else counts[:, :int(n_classes)])
+
+
+@jit
+def _count_patch_pixels(idx, lab, has_labels, n_classes, n_pixels, counts):
+    for i in range(idx.shape[0]):
+        p = idx[i]
+        if p >= 0:
+            n_pixels[p] += 1
+            if has_labels:
+                c = lab[i]
+                if c < n_classes:
+                    counts[p, c] += 1
 
 
 def check_inputs(log, supervisor, visual_model, learning: bool) -> None:
@@ -152,10 +191,11 @@ def _truth_pose(truth, t_s):
 
 
 def _frame_files(pred: FramePrediction, labels, k: int):
+    n_pixels, label_counts = patch_pixel_counts(pred.patch_index, pred.n_patches, labels, k)
     arrays = {
         "patch_id": pred.patch_id, "cell_i": pred.cells[:, 0], "cell_j": pred.cells[:, 1],
         "x_m": pred.x_m, "y_m": pred.y_m, "range_m": pred.range_m,
-        "n_pixels": np.bincount(pred.patch_index[pred.patch_index >= 0], minlength=pred.n_patches).astype(np.int32),
+        "n_pixels": n_pixels.astype(np.int32),
         "proba": pred.proba.astype(np.float32),
     }
     if pred.slip is not None:  # slope ahead, predicted slip and risk per patch (docs/slip.md)
@@ -165,7 +205,7 @@ def _frame_files(pred: FramePrediction, labels, k: int):
     for m, p in sorted(pred.mode_proba.items()):
         arrays[f"proba_{m}"] = p.astype(np.float32)
     if labels is not None:
-        arrays["truth"], arrays["truth_fraction"] = patch_truth(labels, pred.patch_index, pred.n_patches, k)
+        arrays["truth"], arrays["truth_fraction"] = _truth_from_counts(label_counts, pred.n_patches)
     return arrays
 
 

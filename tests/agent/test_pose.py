@@ -220,3 +220,24 @@ def test_the_cheap_speed_and_position_equal_the_full_pose():
         p = tracker.pose()
         assert tracker.speed_m_s() == p.speed_m_s
         assert tracker.position_xy_m() == (p.x_m, p.y_m)
+
+
+def test_compiled_row_updates_give_the_numpy_reference_bits():
+    """update_scalar's compiled path (one-entry rows, rows of two ones) against its numpy
+    definition, on a whole drive with fixes: the same x and P, bit for bit."""
+    events, _ = drive(30.0, slip=0.1, yaw_rate_rad_s=0.01)
+    fast, ref = PoseTracker(TORTOISE), PoseTracker(TORTOISE)
+    ref.ekf.update_scalar = ref.ekf.update_scalar_reference
+    for e in events:
+        fast.observe(e)
+        ref.observe(e)
+        assert fast.x.tobytes() == ref.x.tobytes() and fast.P.tobytes() == ref.P.tobytes()
+    assert fast.n_updates["position_fix"] > 20
+    # a row the compiled path does not take (two entries, not ones) still goes through numpy
+    rng = np.random.default_rng(5)
+    A = rng.normal(size=(len(STATE_NAMES), len(STATE_NAMES)))
+    for t in (fast, ref):
+        t.ekf.P = A @ A.T + np.eye(len(STATE_NAMES))
+    fast.ekf.update_scalar(0.3, [6, 8], (2.0, -0.5), 1e-4)
+    ref.ekf.update_scalar_reference(0.3, [6, 8], (2.0, -0.5), 1e-4)
+    assert fast.x.tobytes() == ref.x.tobytes() and fast.P.tobytes() == ref.P.tobytes()

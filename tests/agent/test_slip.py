@@ -222,3 +222,13 @@ def test_predict_patches_gives_slope_slip_and_risk_per_patch(predictor):
     again = a.predict_patch_centroids(cells, cent, T, proba, ["sand", "rock"])
     for name in ("slope_deg", "mean", "std", "risk", "p_high", "proba"):
         np.testing.assert_allclose(getattr(again, name), getattr(out, name), rtol=0, atol=1e-9)
+
+
+def test_the_meter_mean_wheel_rate_is_numpys_mean():
+    from agent.slip import _mean_rate
+
+    rng = np.random.default_rng(7)
+    for n in (1, 4, 6, 9):
+        for _ in range(200):
+            w = tuple(float(v) for v in rng.normal(3.0, 2.0, n) * 10.0 ** rng.integers(-4, 4, n))
+            assert _mean_rate(w) == float(np.mean(w))
