@@ -16,6 +16,7 @@ temporary folder first (not timed); quick mode a 3 m one at 160x120.
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -80,9 +81,11 @@ def run(quick: bool, seed: int) -> dict:
         settings = ReplaySettings(log=str(log_path), vibration_model=str(tmp / "vib.model"),
                                   config=AgentConfig(seed=seed))
         with threadpool_limits(1):
+            load0 = os.getloadavg()[0]  # CPU time still grows on a loaded machine (caches, memory bandwidth)
             c0, w0 = time.process_time(), time.perf_counter()
             replay_log(log, sup, settings, tmp / "run")
             cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+            load1 = os.getloadavg()[0]
         import json
 
         timing = json.loads((tmp / "run" / "timing.json").read_text())
@@ -121,6 +124,7 @@ def run(quick: bool, seed: int) -> dict:
         "traverse": f"{length:g} m, {size[0]}x{size[1]}, {n} frames, {log.duration_s:.0f} s of driving",
         "replay_cpu_s": cpu,
         "replay_wall_s": wall,
+        "load_average_1min": [round(load0, 2), round(load1, 2)],  # at the replay's start and end
         "real_time_factor_cpu_x": log.duration_s / cpu,
         "cpu_per_frame_ms": 1000 * cpu / n,
         "stage_cpu_s": timing["stage_cpu_s"],
