@@ -64,16 +64,18 @@ def pool_windows(prob_sum, log_sum, n: int, rule: str = "evidence", windows_per_
 
     ``prob_sum`` and ``log_sum`` (K,) are the sums over the windows of their probabilities and of
     their log-probabilities (floored at 1e-7). ``"mean"``: the mean probability (the paper's
-    reading). ``"evidence"``: the normalised product of the windows' probabilities, each to the
-    power ``1 / windows_per_look`` (a log-linear opinion pool): the windows of one patch hear the
-    same ground and share its look-alike stretches, so ``n`` of them count as ``n /
-    windows_per_look`` independent looks, not ``n``. With the mean, a patch clears 0.95 only when
-    nearly every window does on its own, so patches whose windows agree at 0.8-0.9 (most of them
-    on some days) never teach the camera; docs/agent.md measures both.
+    reading). ``"evidence"``: a log-linear opinion pool, the normalised geometric mean of the
+    windows' probabilities raised to the number of independent looks ``max(1, n /
+    windows_per_look)``: the windows of one patch hear the same ground and share its look-alike
+    stretches, so ``n`` of them count as ``n / windows_per_look`` looks, not ``n``, and never as
+    less than one (a patch crossed by one window gets that window's probability). With the mean,
+    a patch clears 0.95 only when nearly every window does on its own, so patches whose windows
+    agree at 0.8-0.9 (most of them on some days) never teach the camera; docs/agent.md measures
+    both.
     """
     if rule == "mean":
         return np.asarray(prob_sum, dtype=np.float64) / n
-    z = np.asarray(log_sum, dtype=np.float64) / float(windows_per_look)
+    z = np.asarray(log_sum, dtype=np.float64) / n * max(1.0, n / float(windows_per_look))
     p = np.exp(z - z.max())
     return p / p.sum()
 

@@ -26,9 +26,12 @@ def test_windows_that_agree_at_085_make_a_confident_patch_with_evidence_but_not_
     assert pooled.sum() == pytest.approx(1.0)
 
 
-def test_one_window_counts_as_less_than_one_look_and_disagreement_stays_unconfident():
+def test_few_windows_count_as_one_look_and_disagreement_stays_unconfident():
     s, ls, n = _sums([[0.97, 0.02, 0.01]])
-    assert pool_windows(s, ls, n, "evidence", 4.0).max() < 0.95  # a single 0.97 window cannot label a patch
+    np.testing.assert_allclose(pool_windows(s, ls, n, "evidence", 4.0), [0.97, 0.02, 0.01])  # one window: its own
+    s, ls, n = _sums([[0.99, 0.005, 0.005], [0.90, 0.05, 0.05]])  # two windows: one look, their geometric mean
+    pooled = pool_windows(s, ls, n, "evidence", 4.0)
+    assert 0.90 < pooled.max() < 0.99
     s, ls, n = _sums([[0.95, 0.03, 0.02], [0.03, 0.95, 0.02]] * 3)
     assert pool_windows(s, ls, n, "evidence", 4.0).max() < 0.6
 
