@@ -68,15 +68,20 @@ def training_prior(patch_counts, weight: float = 1.0) -> np.ndarray:
 
 
 def _staged(patch_sets, progress):
-    """patch_sets (a callable) whose two traversals advance ``progress`` with a stage name."""
+    """patch_sets (a callable) whose two traversals advance ``progress`` with a stage name and
+    the labelled patches (the patch modes' candidate samples) seen so far in that pass."""
     if progress is None:
         return patch_sets
     passes = iter(("train: counting labels", "train: features and samples"))
 
     def gen():
         progress.set_description(next(passes, "train: images"))
+        n_labelled = 0
         for ps in patch_sets():
             yield ps
+            if ps.patch_label is not None:
+                n_labelled += int(np.count_nonzero(ps.patch_label >= 0))
+            progress.set_postfix_str(f"{n_labelled} labelled patches", refresh=False)
             progress.update(1)
 
     return gen
@@ -108,7 +113,8 @@ def fit_visual(classes, patch_sets, settings: dict, seed: int = 0, progress=None
                              random_state=seed)
     if progress is not None:
         n = sum(len(y) for _, y in samples.values())
-        progress.set_description(f"train: fitting SVMs ({', '.join(samples)}; {n} samples)")
+        progress.set_description(f"train: fitting SVMs ({', '.join(samples)})")
+        progress.set_postfix_str(f"{n} samples", refresh=False)
         progress.refresh()
     model.fit(samples)
     if progress is not None:

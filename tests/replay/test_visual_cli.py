@@ -98,6 +98,12 @@ def test_grayscale_images_default_to_the_gray_no_depth_preset(tmp_path, capsys):
     model = VisualClassifier.load(tmp_path / "m.pkl")
     assert model.feature_params["lbp_radii_px"] == (1, 2, 3) and model.feature_params["context_px"] == 128
     assert model.class_prior_ is not None  # the training frequencies
+    assert model.training_info_["tile_shifts"] == 2  # classes decided per 8 px cell from 4 shifted 16 px grids
+    assert main(["visual", "evaluate", "--model", str(tmp_path / "m.pkl"), "--images", str(images),
+                 "--labels", str(labels), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["cell_px"] == 8 and result["n_patches"] == 2 * 36  # 6 x 6 cells (the first row half labelled)
+    assert result["pixel_coverage"] == 1.0 and result["pixel_accuracy"] >= 0.9
     # the paper's settings on request: texture and intensity on grayscale images, uniform prior
     assert main(["visual", "train", "--images", str(images), "--labels", str(labels), "--classes", CLASSES,
                  "--preset", "paper", "--patch-px", "16", "--samples-per-class", "30",
