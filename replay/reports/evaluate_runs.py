@@ -32,7 +32,7 @@ class RunRole:
 
 def describe_run(run: RunFolder) -> RunRole:
     """The data set and column of a run, from its settings: self-supervised runs by threshold,
-    fixed classifiers by the model file's name."""
+    fixed classifiers by the model file's name (superpixel GBDT run folders as such)."""
     s = run.settings
     dataset = _log_name(s["log"])
     if s.get("learning", True):
@@ -40,6 +40,8 @@ def describe_run(run: RunFolder) -> RunRole:
         return RunRole(dataset, "self-supervised", thr)
     model = str(s.get("visual_model") or "fixed")
     stem = model.replace("\\", "/").rsplit("/", 1)[-1].rsplit(".", 1)[0]
+    if s.get("classifier") == "SuperpixelGBDT":
+        return RunRole(dataset, f"superpixel GBDT ({stem})", None)
     return RunRole(dataset, f"hand-trained ({stem})", None)
 
 

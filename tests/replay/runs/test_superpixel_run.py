@@ -109,3 +109,10 @@ def test_report_puts_the_superpixel_columns_beside_the_svm(runs, tmp_path):
     assert sp["modes"]["fused"]["patches"] == svm["modes"]["fused"]["patches"] > 0  # the same patches
     assert 0 < sp["modes"]["fused"]["coverage"] < 1 and list(sp["modes"]) == ["fused"]
     assert json.loads((tmp_path / "report" / "metrics.json").read_text())["table1"].keys() == metrics["table1"].keys()
+
+
+def test_without_roles_the_report_names_the_superpixel_column(runs):
+    from replay.reports.evaluate_runs import describe_run
+
+    assert describe_run(RunFolder(runs["out"])).column == "superpixel GBDT (sp)"
+    assert describe_run(RunFolder(runs["source"])).column == "hand-trained (manual)"
