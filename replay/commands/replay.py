@@ -41,6 +41,11 @@ def add_arguments(parser):
                         "(class index in the log's terrain order, 255 = no prediction)")
     parser.add_argument("--visual-model", type=Path, help="a fixed visual classifier to apply (with --no-learning)")
     parser.add_argument("--no-learning", action="store_true", help="do not learn: apply --visual-model only")
+    parser.add_argument("--patches-from", type=Path, metavar="RUN",
+                        help="with --no-learning and a superpixel GBDT --visual-model ('tortoise visual train "
+                             "--method superpixel-gbdt'): score it on the patches of RUN, a --no-learning run of the "
+                             "same LOG (its frames, cells and truth; the GBDT's superpixel probabilities are averaged "
+                             "per cell), so 'tortoise report' compares the two on the same patches")
     parser.add_argument("--frames", help="with --no-learning: only these frames, e.g. 0,4,10-20,30-90:5 "
                         "(inclusive ranges, optional step; default all)")
     parser.add_argument("--checkpoint-every", type=int, default=0, metavar="N",
@@ -75,6 +80,48 @@ def _config(args):
     return config.replace(**changes)
 
 
+def _load_visual(path):
+    from classifiers.persistence import ModelFileError
+    from classifiers.visual import VisualClassifier
+
+    try:
+        return VisualClassifier.load(path)
+    except ModelFileError as exc:
+        if "'SuperpixelGBDT'" in str(exc):
+            raise ValueError(f"{path}: a superpixel GBDT classifies a top view, not the agent's cells: give "
+                             "--patches-from RUN (a --no-learning run of the same log) to score it on RUN's patches") from None
+        raise
+
+
+def _superpixel_run(args) -> int:
+    """A fixed superpixel GBDT on the patches of another run of the same log."""
+    from replay.runs.files import log_fingerprint
+    from replay.runs.folder import RunFolder
+    from replay.runs.superpixel import write_superpixel_run
+
+    if not args.no_learning or args.visual_model is None:
+        raise ValueError("--patches-from needs --no-learning and --visual-model (a superpixel GBDT model)")
+    for name in ("frames", "resume", "config", "threshold", "cap", "modes", "seed"):
+        if getattr(args, name) is not None:
+            raise ValueError(f"--{name.replace('_', '-')} does not apply with --patches-from (the frames, cells "
+                             "and settings are those of RUN)")
+    if args.checkpoint_every:
+        raise ValueError("--checkpoint-every does not apply with --patches-from")
+    src = RunFolder(args.patches_from)
+    fp = log_fingerprint(args.log)
+    if src.settings.get("log_fingerprint") != fp:
+        raise ValueError(f"{args.patches_from}: replayed another log than {args.log} (log_fingerprint "
+                         f"{src.settings.get('log_fingerprint')!r}, expected {fp!r})")
+    summary = write_superpixel_run(args.visual_model, args.patches_from, args.out, overwrite=args.overwrite,
+                                   images=bool(args.images))
+    if args.json:
+        print(json.dumps(summary, indent=1))
+        return 0
+    print(f"wrote {args.out}: {summary['frames']} frames of {args.patches_from}, {summary['patches_predicted']} of "
+          f"{summary['patches']} patches predicted (the rest lie outside the GBDT's top view)")
+    return 0
+
+
 def run(args) -> int:
     if args.print_config:
         from agent.config import describe_config
@@ -84,7 +131,6 @@ def run(args) -> int:
     if args.log is None or args.out is None:
         raise ValueError("give LOG and --out (and --vibration-model, or --visual-model with --no-learning)")
     from classifiers.vibration import VibrationClassifier
-    from classifiers.visual import VisualClassifier
     from replay.log.reader import TraverseLog
     from replay.runs.runner import ReplaySettings, replay_log
 
@@ -95,6 +141,8 @@ def run(args) -> int:
         raise ValueError("--no-learning needs --visual-model (the classifier to apply)")
     if learning and args.visual_model is not None:
         raise ValueError("--visual-model is applied with --no-learning only (the learning agent trains its own)")
+    if args.patches_from is not None:
+        return _superpixel_run(args)
     config = _config(args)
     log = TraverseLog.open(args.log)
     frames = None
@@ -105,7 +153,7 @@ def run(args) -> int:
             raise ValueError("--frames applies to --no-learning replays (learning needs every frame)")
         frames = parse_frames(args.frames, [r.index for r in log.frames])
     supervisor = VibrationClassifier.load(args.vibration_model) if learning else None
-    visual = VisualClassifier.load(args.visual_model) if args.visual_model is not None else None
+    visual = _load_visual(args.visual_model) if args.visual_model is not None else None
     settings = ReplaySettings(log=str(args.log), vibration_model=None if supervisor is None else str(args.vibration_model),
                               config=config, visual_model=None if visual is None else str(args.visual_model),
                               learning=learning, images=bool(args.images), frames=frames)

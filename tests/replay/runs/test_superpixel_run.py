@@ -116,3 +116,20 @@ def test_without_roles_the_report_names_the_superpixel_column(runs):
 
     assert describe_run(RunFolder(runs["out"])).column == "superpixel GBDT (sp)"
     assert describe_run(RunFolder(runs["source"])).column == "hand-trained (manual)"
+
+
+def test_replay_command_scores_a_superpixel_model_on_another_runs_patches(runs, inputs, tmp_path, capsys):
+    log, gbdt, source = str(inputs["replay"]), str(runs["gbdt"]), str(runs["source"])
+    out = tmp_path / "cli_run"
+    assert main(["replay", log, "--visual-model", gbdt, "--no-learning", "--patches-from", source,
+                 "--images", "--out", str(out)]) == 0
+    assert _digest(out) == _digest(runs["out"])  # what the library writes
+    capsys.readouterr()
+    # without --patches-from the command says what to give, in one line
+    assert main(["replay", log, "--visual-model", gbdt, "--no-learning", "--out", str(tmp_path / "x")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--patches-from RUN" in err[0]
+    assert main(["replay", log, "--visual-model", gbdt, "--no-learning", "--patches-from", source,
+                 "--frames", "10", "--out", str(tmp_path / "x")]) == 1
+    assert "--frames does not apply with --patches-from" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
