@@ -64,7 +64,8 @@ VISUAL_PRESETS = {
     "gray-no-depth": {
         "summary": "grayscale images without depth (e.g. NAVCAM): one RBF SVM per 32 px tile on Haar (scales "
                    "2-16 px, windows 14-176 px) and intensity statistics, LBP histograms (radii 1, 2, 3) and "
-                   "the same over a 128 px context, 2000 samples per class, training-frequency prior",
+                   "the same over a 128 px context, 2000 samples per class, training-frequency prior; classes decided "
+                   "per 16 px cell from the 4 half-tile-shifted tile grids",
         "validated": "AI4Mars, validation inside the training images (docs/visual.md)",
         "options": {"modes": "patch_texture", "patch_px": 32, "tile_shifts": 2, "samples_per_class": 2000, "kernel": "poly",
                     "C": 1.0, "patch_kernel": "rbf", "patch_C": 1.0, "pixel_rule": "patch", "prior": "train",
