@@ -39,9 +39,10 @@ class AgentConfig:
     cell_m: float = _knob(0.2, "side of the square ground patches (m; paper: 0.2)")
     min_windows_per_patch: int = _knob(1, "vibration windows a crossed patch needs before it can be labelled")
     supervisor_pooling: str = _knob(
-        "evidence", "how a crossed patch's window probabilities make its verdict: 'evidence' (their normalised "
+        "mean", "how a crossed patch's window probabilities make its verdict: 'evidence' (their normalised "
                     "geometric mean to the power max(1, n / supervisor_pooling_windows): n windows count as that "
-                    "many independent looks) or 'mean' (their mean, the paper's reading)")
+                    "many independent looks; more labels, not a better camera classifier on the simulated series, "
+                "docs/agent.md) or 'mean' (their mean, the paper's reading)")
     supervisor_pooling_windows: float = _knob(
         4.0, "evidence pooling: consecutive windows of one patch per independent look (they hear the same "
              "ground, so they are not independent; 4 chosen on held-out days, docs/agent.md)")

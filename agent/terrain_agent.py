@@ -59,7 +59,7 @@ _POSE_EVENTS = (Tilt, WheelEncoders, HeadingRate, PositionFix)
 _LOG_FLOOR = np.log(1e-7)  # LIBSVM's smallest probability
 
 
-def pool_windows(prob_sum, log_sum, n: int, rule: str = "evidence", windows_per_look: float = 4.0) -> np.ndarray:
+def pool_windows(prob_sum, log_sum, n: int, rule: str = "mean", windows_per_look: float = 4.0) -> np.ndarray:
     """A crossed patch's class probabilities from its ``n`` vibration windows.
 
     ``prob_sum`` and ``log_sum`` (K,) are the sums over the windows of their probabilities and of
@@ -70,8 +70,9 @@ def pool_windows(prob_sum, log_sum, n: int, rule: str = "evidence", windows_per_
     stretches, so ``n`` of them count as ``n / windows_per_look`` looks, not ``n``, and never as
     less than one (a patch crossed by one window gets that window's probability). With the mean,
     a patch clears 0.95 only when nearly every window does on its own, so patches whose windows
-    agree at 0.8-0.9 (most of them on some days) never teach the camera; docs/agent.md measures
-    both.
+    agree at 0.8-0.9 (most of them on some days) never teach the camera. Evidence pooling labels
+    more patches but did not make a better camera classifier on the simulated series, so the
+    mean stays the default (docs/agent.md, Quality).
     """
     if rule == "mean":
         return np.asarray(prob_sum, dtype=np.float64) / n

@@ -37,8 +37,8 @@ def test_few_windows_count_as_one_look_and_disagreement_stays_unconfident():
 
 
 def test_pooling_settings_are_checked():
-    assert AgentConfig().supervisor_pooling == "evidence"
-    assert AgentConfig.from_dict({"supervisor_pooling": "mean"}).supervisor_pooling == "mean"
+    assert AgentConfig().supervisor_pooling == "mean"  # the paper's reading (docs/agent.md, Quality)
+    assert AgentConfig.from_dict({"supervisor_pooling": "evidence"}).supervisor_pooling == "evidence"
     with pytest.raises(ValueError, match="supervisor_pooling must be 'evidence' or 'mean'"):
         AgentConfig(supervisor_pooling="median")
     with pytest.raises(ValueError, match="supervisor_pooling_windows must be a finite number >= 1"):
