@@ -43,3 +43,40 @@ def test_pooling_settings_are_checked():
         AgentConfig(supervisor_pooling="median")
     with pytest.raises(ValueError, match="supervisor_pooling_windows must be a finite number >= 1"):
         AgentConfig(supervisor_pooling_windows=0.5)
+
+
+@pytest.fixture(scope="module")
+def traverse(tmp_path_factory):
+    from classifiers.vibration import VibrationClassifier
+    from replay.log.reader import TraverseLog
+    from tests.replay.runs.inputs import agent_inputs
+
+    paths = agent_inputs(tmp_path_factory)
+    log = TraverseLog.open(paths["replay"])
+    return log, VibrationClassifier.load(paths["vib"]), list(log.events())
+
+
+def test_evidence_pooling_resumes_exactly_and_old_states_still_load(traverse):
+    from agent.events import StereoFrame
+    from agent.terrain_agent import TerrainAgent
+    from tests.replay.runs.inputs import THRESHOLD
+
+    log, sup, events = traverse
+    config = AgentConfig(supervisor_threshold=THRESHOLD, supervisor_pooling="evidence")
+    a = TerrainAgent(log.rover, log.camera, log.terrain_names, sup, config)
+    split = [i for i, e in enumerate(events) if isinstance(e, StereoFrame)][12]
+    for e in events[:split + 1]:
+        a.observe(e)
+    a.pop_labels()
+    state = a.get_state()
+    assert state["cells_logsum"].shape == state["cells_sum"].shape
+    b = TerrainAgent.from_state(state)
+    old = dict(state)
+    del old["cells_logsum"]  # a checkpoint written before evidence pooling
+    c = TerrainAgent.from_state(old)
+    for e in events[split + 1:]:
+        a.observe(e), b.observe(e), c.observe(e)
+    la, lb, lc = a.pop_labels(), b.pop_labels(), c.pop_labels()
+    assert la and [(x.patch_id, x.confidence) for x in la] == [(x.patch_id, x.confidence) for x in lb]
+    assert [x.patch_id for x in la] == [x.patch_id for x in lc]
+    assert all(x.confidence >= THRESHOLD for x in la if x.accepted)
