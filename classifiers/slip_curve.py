@@ -52,6 +52,8 @@ from collections import deque
 import numpy as np
 from sklearn.exceptions import NotFittedError
 
+from classifiers.params import ParamsMixin
+
 __all__ = ["SlipCurve", "gaussian_design", "basis_centres", "evidence_posterior", "NotFittedError"]
 
 _KIND = "SlipCurve"
@@ -127,7 +129,7 @@ def _kfold(n: int, n_folds: int, seed) -> list[np.ndarray]:
     return [np.sort(f) for f in np.array_split(order, n_folds)]
 
 
-class SlipCurve:
+class SlipCurve(ParamsMixin):
     """Slip ratio as a function of slope (degrees) for one terrain; batch or online.
 
     Parameters
@@ -156,17 +158,7 @@ class SlipCurve:
         self.random_state = random_state
 
     # -- scikit-learn parameter protocol --------------------------------------------------
-    _PARAMS = ("n_basis_grid", "sigma_grid_deg", "cv_folds", "window", "min_samples", "random_state")
-
-    def get_params(self, deep: bool = True) -> dict:
-        return {k: getattr(self, k) for k in self._PARAMS}
-
-    def set_params(self, **params) -> "SlipCurve":
-        for k, v in params.items():
-            if k not in self._PARAMS:
-                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAMS)}; got {k!r}")
-            setattr(self, k, v)
-        return self
+    _PARAM_NAMES = ("n_basis_grid", "sigma_grid_deg", "cv_folds", "window", "min_samples", "random_state")
 
     def __repr__(self) -> str:
         return f"SlipCurve(window={self.window}, cv_folds={self.cv_folds}, random_state={self.random_state})"

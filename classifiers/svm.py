@@ -44,6 +44,7 @@ import numpy as np
 from scipy import sparse
 from sklearn.exceptions import NotFittedError
 
+from classifiers.params import ParamsMixin
 from classifiers.persistence import load_state, save_state
 
 __all__ = [
@@ -230,7 +231,7 @@ def standardisation(X: np.ndarray, standardize: bool = True,
     return mean, scale, float(gamma), Xs
 
 
-class LibsvmClassifier:
+class LibsvmClassifier(ParamsMixin):
     """C-SVC with LIBSVM probability estimates, feature standardisation and a numpy predictor.
 
     Parameters
@@ -293,32 +294,8 @@ class LibsvmClassifier:
 
     # -- scikit-learn plumbing -----------------------------------------------------------------
 
-    def get_params(self, deep: bool = True) -> dict:
-        return {
-            "kernel": self.kernel,
-            "degree": self.degree,
-            "C": self.C,
-            "gamma": self.gamma,
-            "coef0": self.coef0,
-            "standardize": self.standardize,
-            "tol": self.tol,
-            "cache_size_mb": self.cache_size_mb,
-            "probability": self.probability,
-            "n_threads": self.n_threads,
-            "random_state": self.random_state,
-        }
-
-    def set_params(self, **params) -> "LibsvmClassifier":
-        valid = self.get_params()
-        for key, value in params.items():
-            if key not in valid:
-                raise ValueError(f"set_params: parameter must be one of {', '.join(valid)}; got {key!r}")
-            setattr(self, key, value)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"LibsvmClassifier({args})"
+    _PARAM_NAMES = ("kernel", "degree", "C", "gamma", "coef0", "standardize", "tol", "cache_size_mb",
+                    "probability", "n_threads", "random_state")
 
     def _validate_params(self) -> None:
         def bad(name, expected):

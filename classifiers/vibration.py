@@ -31,6 +31,7 @@ import numbers
 
 import numpy as np
 
+from classifiers.params import ParamsMixin
 from classifiers.persistence import ModelFileError, load_state, save_state
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.vibration_features import (
@@ -121,7 +122,7 @@ def _as_grid(name, value) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
 
-class VibrationClassifier:
+class VibrationClassifier(ParamsMixin):
     """Welch log-PSD features of vibration windows, a LIBSVM poly-2 SVM, confidence gating.
 
     Parameters
@@ -207,18 +208,6 @@ class VibrationClassifier:
         "cv_max_windows", "threshold", "search_backend", "random_state",
     )
 
-    def get_params(self, deep: bool = True) -> dict:
-        return {name: getattr(self, name) for name in self._PARAM_NAMES}
-
-    def set_params(self, **params) -> "VibrationClassifier":
-        for key, value in params.items():
-            if key not in self._PARAM_NAMES:
-                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAM_NAMES)}; got {key!r}")
-            setattr(self, key, value)
-        return self
-
-    def __repr__(self) -> str:
-        return "VibrationClassifier(" + ", ".join(f"{k}={v!r}" for k, v in self.get_params().items()) + ")"
 
     # -- derived configuration -----------------------------------------------------------------
 

@@ -39,6 +39,7 @@ from classifiers.images import gray_intensity
 from classifiers.patch_context import (lbp_codes, lbp_n_codes, local_mean_std, patch_adjacency, patch_means,
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
+from classifiers.params import ParamsMixin
 from classifiers.persistence import ModelFileError, load_state, save_state
 from classifiers.pixel_svm import PixelSVM, compilable
 from classifiers.svm import LibsvmClassifier, NotFittedError
@@ -201,7 +202,7 @@ def _check_modes(modes) -> tuple[str, ...]:
     return modes
 
 
-class VisualClassifier:
+class VisualClassifier(ParamsMixin):
     """Per-mode SVMs over colour, texture, intensity and geometry, fused per patch.
 
     Parameters
@@ -250,21 +251,6 @@ class VisualClassifier:
     _PARAM_NAMES = ("classes", "modes", "kernel", "degree", "C", "gamma", "coef0", "floor", "feature_params",
                     "class_prior", "neighbour_weight", "random_state")
 
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor's arguments as given (``deep`` is accepted for scikit-learn: no
-        parameter is itself an estimator)."""
-        return {k: getattr(self, k) for k in self._PARAM_NAMES}
-
-    def set_params(self, **params) -> "VisualClassifier":
-        """Set constructor arguments (takes effect at the next ``fit``); returns the classifier."""
-        for key, value in params.items():
-            if key not in self._PARAM_NAMES:
-                raise ValueError(f"set_params: parameter must be one of {', '.join(self._PARAM_NAMES)}; got {key!r}")
-            setattr(self, key, value)
-        return self
-
-    def __repr__(self) -> str:
-        return "VisualClassifier(" + ", ".join(f"{k}={v!r}" for k, v in self.get_params().items()) + ")"
 
     # -- training ------------------------------------------------------------------------------
 
