@@ -39,6 +39,7 @@ __all__ = [
     "current_umask",
     "save_state",
     "load_state",
+    "load_learner",
     "encode_state",
     "decode_state",
     "write_state_file",
@@ -250,3 +251,14 @@ def save_state(path: str | os.PathLike, kind: str, state: dict) -> None:
 def load_state(path: str | os.PathLike, kind: str) -> dict:
     """Read a model of ``kind`` saved by :func:`save_state` (see :func:`read_state_file`)."""
     return read_state_file(path, kind)[1]
+
+
+def load_learner(cls, path: str | os.PathLike, kind: str):
+    """``cls.from_state`` of the model of ``kind`` at ``path``; a state that reads but does not
+    rebuild (hand-edited, or another tool's) is a one-line :class:`ModelFileError` naming the file."""
+    state = load_state(path, kind)
+    try:
+        return cls.from_state(state)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        what = f"missing entry {exc}" if isinstance(exc, KeyError) else f"{exc.__class__.__name__}: {exc}"
+        raise ModelFileError(f"{path}: not a valid {kind} model ({what})") from None

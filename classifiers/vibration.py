@@ -32,7 +32,7 @@ import numbers
 import numpy as np
 
 from classifiers.params import ParamsMixin
-from classifiers.persistence import ModelFileError, load_state, save_state
+from classifiers.persistence import load_learner, save_state
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.vibration_features import (
     PAPER_BAND_HZ,
@@ -539,9 +539,4 @@ class VibrationClassifier(ParamsMixin):
 
     @classmethod
     def load(cls, path) -> "VibrationClassifier":
-        state = load_state(path, _KIND)
-        try:
-            return cls.from_state(state)
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:  # a hand-edited or foreign state
-            what = f"missing entry {exc}" if isinstance(exc, KeyError) else f"{exc.__class__.__name__}: {exc}"
-            raise ModelFileError(f"{path}: not a valid {_KIND} model ({what})") from None
+        return load_learner(cls, path, _KIND)

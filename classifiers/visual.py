@@ -40,7 +40,7 @@ from classifiers.patch_context import (lbp_codes, lbp_n_codes, local_mean_std, p
                                       smooth_log_likelihoods)
 from classifiers.patches import patch_feature_statistics
 from classifiers.params import ParamsMixin
-from classifiers.persistence import ModelFileError, load_state, save_state
+from classifiers.persistence import load_learner, save_state
 from classifiers.pixel_svm import PixelSVM, compilable
 from classifiers.svm import LibsvmClassifier, NotFittedError
 from classifiers.texture import DEFAULT_SCALES_PX, DEFAULT_WINDOWS_PX, haar_features
@@ -566,9 +566,4 @@ class VisualClassifier(ParamsMixin):
 
     @classmethod
     def load(cls, path) -> "VisualClassifier":
-        state = load_state(path, _KIND)
-        try:
-            return cls.from_state(state)
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:  # a hand-edited or foreign state
-            what = f"missing entry {exc}" if isinstance(exc, KeyError) else f"{exc.__class__.__name__}: {exc}"
-            raise ModelFileError(f"{path}: not a valid {_KIND} model ({what})") from None
+        return load_learner(cls, path, _KIND)
