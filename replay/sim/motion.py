@@ -182,7 +182,8 @@ def simulate_motion(world: World, rover: RoverGeometry, length_m: float, speed_m
             break
         x += v * cosp[i] * dt
         s_est += (s - s_est) * dt / tau
-    X, OM, V, S = X[:n], OM[:n], V[:n], S[:n]
+    # copies, not views: the buffers have room for 5x the nominal duration (~0.1 GB per km kept otherwise)
+    X, OM, V, S = X[:n].copy(), OM[:n].copy(), V[:n].copy(), S[:n].copy()
     t = np.arange(n) * dt
     idx = np.minimum((X * inv_step + 0.5).astype(int), last)
     px, py, heading, kappa = path.at(X)

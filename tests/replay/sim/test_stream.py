@@ -108,3 +108,12 @@ def test_telemetry_streamed_block_by_block_equals_the_written_log(tiny_logs, mon
     monkeypatch.setattr(traverse, "_TELEMETRY_BLOCK_ROWS", 7)
     a, _, _ = tiny_logs
     _check_stream(a, SimulatedTraverse(seed=7, **TINY), 0.7)
+
+
+def test_trajectory_holds_no_oversized_buffers():
+    """The motion's per-step arrays are made in buffers with room for 5x the nominal duration;
+    the trajectory keeps copies of the used part, not views of the buffers (~0.1 GB per km)."""
+    tr = SimulatedTraverse(seed=1, **dict(TINY, length_m=0.5)).trajectory
+    for name in ("s_m", "speed_m_s", "omega_rad_s", "slip", "t_s"):
+        a = getattr(tr, name)
+        assert a.base is None or a.base.size == a.size, name
