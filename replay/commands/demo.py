@@ -87,5 +87,9 @@ def run(args) -> int:
         paper = PAPER.get(column)
         ref = f"{paper[0]:.1f} % / {paper[1]:.2f}" if paper else ""
         print(f"{column:32s} {mean:>26s} {ratio:>14s}   {ref}")
+    for name, sub in metrics.get("table1_subsets", {}).items():
+        means = ", ".join(f"{c} {t['tp_pct']['mean']:.1f}" for c, t in sub["table"].items()
+                          if t["tp_pct"]["mean"] is not None and not c.startswith("superpixel"))
+        print(f"  {name} ({', '.join(sub['datasets'])}): mean %TP {means}")
     print(f"report: {args.out / 'report' / 'index.html'} (metrics.json, table1.md beside it)")
     return 0

@@ -53,6 +53,13 @@ def test_study_writes_a_complete_report(local_study):
     srcs = re.findall(r"<img src='([^']+)'", page)
     assert srcs and all((out / "report" / s).is_file() for s in srcs)
     assert (out / "report" / "table1.md").read_text().startswith("# Table I")
+    # the first data set of each later day met other light than its previous data set's: a Table I of its own
+    from replay.study.series import OTHER_DAY
+
+    sub = metrics["table1_subsets"][OTHER_DAY]
+    assert sub["datasets"] == ["day2_a", "day3_a"]
+    rows = sub["table"]["hand-trained, prior data set"]["rows"]
+    assert rows and {r["dataset"] for r in rows} <= {"day2_a", "day3_a"}
 
 
 @pytest.mark.slow
