@@ -3,9 +3,11 @@
 Simulates the series (six traverses over three days, light changing by day), trains the vibration
 supervisor of each traverse on the other days' traverses, replays every traverse with
 self-supervision (and, on the sweep traverse, at every supervisor threshold), trains the two
-hand-trained baselines (start of the same traverse; previous data set), scores all of them on the
-same test frames and writes the report (Table I, ROC per terrain, threshold sweep, online
-adaptation, belief pictures) into OUT/report. See docs/report.md.
+hand-trained baselines (start of the same traverse; previous data set) and the slip paper's
+superpixel GBDT on the same frames, scores all of them on the same test frames and writes the
+report (Table I, also over the data sets whose previous data set was recorded under another
+day's light; ROC per terrain, threshold sweep, online adaptation, belief pictures) into
+OUT/report. See docs/report.md.
 """
 
 from __future__ import annotations
