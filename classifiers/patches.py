@@ -12,7 +12,8 @@ import numpy as np
 
 from classifiers.jit import jit
 
-__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_means", "patch_feature_statistics"]
+__all__ = ["ground_cells", "cell_patch_index", "tile_patch_index", "patch_means", "patch_feature_statistics",
+           "paint_patches", "patch_class_map"]
 
 
 def ground_cells(points_xy_m, cell_m: float = 0.2, origin_xy_m=(0.0, 0.0)) -> np.ndarray:
@@ -180,3 +181,22 @@ def patch_feature_statistics(features, patch_index, n_patches: int) -> np.ndarra
     mean = _per_pixel(sums, counts)
     mean_sq = _per_pixel(sums_sq, counts)
     return np.hstack([mean, np.sqrt(np.maximum(mean_sq - mean * mean, 0.0))])
+
+
+def paint_patches(patch_index, patch_values) -> np.ndarray:
+    """uint8 image of each pixel's patch value (class or risk index; negative = none), 255 where
+    the pixel has no patch (-1) or its patch no value: how class and risk maps are written."""
+    idx = np.asarray(patch_index)
+    values = np.asarray(patch_values)
+    if not values.size:
+        return np.full(idx.shape, 255, np.uint8)
+    per_patch = np.where(values >= 0, values, 255).astype(np.uint8)
+    return np.where(idx >= 0, per_patch[np.maximum(idx, 0)], 255).astype(np.uint8)
+
+
+def patch_class_map(patch_index, proba) -> np.ndarray:
+    """The class map of per-patch probabilities (n_patches, k; a NaN row = no prediction): each
+    pixel its patch's most probable class, 255 where nothing was predicted."""
+    proba = np.asarray(proba)
+    ok = np.isfinite(proba).all(axis=1)
+    return paint_patches(patch_index, np.where(ok, np.nan_to_num(proba).argmax(axis=1), -1))

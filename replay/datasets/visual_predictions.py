@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 
+from classifiers.patches import patch_class_map
+
 __all__ = ["pixel_maps", "write_prediction_maps"]
 
 
@@ -18,10 +20,8 @@ def pixel_maps(proba, patch_index) -> tuple[np.ndarray, np.ndarray]:
     """(class map uint8 (H, W), probabilities float32 (H, W, k)) from per-patch probabilities
     (n_patches, k; NaN rows: no prediction) and the image's patch index (-1: no patch)."""
     proba = np.asarray(proba)
-    ok = np.isfinite(proba).all(axis=1)
-    patch_class = np.where(ok, np.nan_to_num(proba).argmax(axis=1), 255).astype(np.uint8)
     idx = np.asarray(patch_index)
-    class_map = np.where(idx >= 0, patch_class[np.maximum(idx, 0)], 255).astype(np.uint8)
+    class_map = patch_class_map(idx, proba)
     pixel_proba = np.where((idx >= 0)[..., None], proba[np.maximum(idx, 0)], np.nan).astype(np.float32)
     return class_map, pixel_proba
 

@@ -31,6 +31,7 @@ from agent.perception import TrajectoryInterpolator
 from agent.slip import SlipSample
 from agent.terrain_agent import FramePrediction, TerrainAgent
 from classifiers.jit import jit
+from classifiers.patches import paint_patches
 from classifiers.persistence import library_version
 from replay.runs.files import file_sha256, log_fingerprint, write_csv, write_json, write_model_npz, write_npz
 
@@ -211,19 +212,14 @@ def _frame_files(pred: FramePrediction, labels, k: int):
 
 def _risk_map(pred: FramePrediction) -> np.ndarray:
     """Per pixel its patch's slip risk (0 low, 1 medium, 2 high), 255 where unknown or no patch."""
-    idx = pred.patch_index
     risk = pred.slip.risk if pred.slip is not None else np.zeros(0, np.int8)
-    if risk.shape[0] != pred.n_patches or not pred.n_patches:
-        return np.full(idx.shape, 255, np.uint8)
-    patch_risk = np.where(risk >= 0, risk, 255).astype(np.uint8)
-    return np.where(idx >= 0, patch_risk[np.maximum(idx, 0)], 255).astype(np.uint8)
+    if risk.shape[0] != pred.n_patches:
+        return paint_patches(pred.patch_index, ())
+    return paint_patches(pred.patch_index, risk)
 
 
 def _class_map(pred: FramePrediction) -> np.ndarray:
-    cls = pred.predicted_class()
-    patch_class = np.where(cls >= 0, cls, 255).astype(np.uint8)
-    idx = pred.patch_index
-    return np.where(idx >= 0, patch_class[np.maximum(idx, 0)], 255).astype(np.uint8)
+    return paint_patches(pred.patch_index, pred.predicted_class())
 
 
 def _summary(agent: TerrainAgent, rec: _Recorder, log) -> dict:

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from classifiers.atomic_files import atomic_dir
+from classifiers.patches import patch_class_map
 
 __all__ = ["write_superpixel_run"]
 
@@ -39,15 +40,6 @@ _PATCH_COLUMNS = ("patch_id", "cell_i", "cell_j", "x_m", "y_m", "range_m", "n_pi
 def _replaceable_run(path: Path) -> None:
     if not (path / "settings.json").is_file():
         raise FileExistsError(f"{path}: exists and is not a run folder (no settings.json); refusing to replace it")
-
-
-def _class_map(patch_index: np.ndarray, proba: np.ndarray) -> np.ndarray:
-    """Per pixel its patch's most probable class, 255 where no patch or no prediction."""
-    ok = np.isfinite(proba).all(axis=1)
-    cls = np.where(ok, np.nan_to_num(proba).argmax(axis=1), 255).astype(np.uint8)
-    if not cls.size:
-        return np.full(patch_index.shape, 255, np.uint8)
-    return np.where(patch_index >= 0, cls[np.maximum(patch_index, 0)], 255).astype(np.uint8)
 
 
 def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = False, images: bool = True) -> dict:
@@ -80,8 +72,14 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
     config = src.settings["config"]
     cell_m, jump_m, rows = float(config["cell_m"]), float(config["jump_m"]), int(config["outlier_rows"])
     rays = camera_ray_planes(log.camera)
-    gt = _tilt_table(src.path / "true_trajectory.csv") or log.ground_truth()
-    poses = {int(r["frame"]): r for r in _csv_rows(src.path / "trajectory.csv")}
+    # the true tilt at the run's frames (the log's ground truth interpolated at each frame time,
+    # exactly what the top view asks of it) without parsing the whole ground truth again
+    true = src.true_trajectory()
+    gt = true if true is not None and len(true["t_s"]) else log.ground_truth()
+    track = src.trajectory()
+    if track is None:
+        raise ValueError(f"{src.path / 'trajectory.csv'}: missing; the run's poses are needed to cut its frames again")
+    poses = {int(f): i for i, f in enumerate(track["frame"])}
     src_info = getattr(model, "training_info_", {}).get("source", {})
     replace = _replaceable_run if overwrite else False
     n_frames, n_patches, n_predicted, frame_rows = 0, 0, 0, []
@@ -91,11 +89,11 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
             (work / "images").mkdir()
         for r in src.frames():
             index = int(r["frame"])
-            pose = poses.get(index)
-            if pose is None:
+            row = poses.get(index)
+            if row is None:
                 raise ValueError(f"{src.path / 'trajectory.csv'}: has no pose for frame {index}")
-            T = T_world_body_from_pose(*(float(pose[c]) for c in ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad",
-                                                                    "yaw_rad")))
+            T = T_world_body_from_pose(*(float(track[c][row]) for c in ("x_m", "y_m", "z_m", "roll_rad", "pitch_rad",
+                                                                          "yaw_rad")))
             frame = log.frame(index)
             fp = frame_patches(frame.depth_m, log.camera, T, cell_m, rays, jump_m, rows)
             table = src.frame(index)
@@ -111,7 +109,7 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
             image = ""
             if images:
                 image = f"images/{name}.png"
-                if not cv2.imwrite(str(work / image), _class_map(fp.patch_index, proba)):
+                if not cv2.imwrite(str(work / image), patch_class_map(fp.patch_index, proba)):
                     raise OSError(f"{work / image}: could not write")
             frame_rows.append([index, float(r["t_s"]), f"frames/{name}.npz", image, int(fp.n_patches), True, False,
                                bool(int(r["has_labels"]))])
@@ -139,24 +137,3 @@ def write_superpixel_run(model_path, patches_run, out, *, overwrite: bool = Fals
         write_json(work / "timing.json", {"note": "timings of this process only (not reproducible)",
                                           "wall_s": time.perf_counter() - wall0, "cpu_s": time.process_time() - cpu0})
     return summary
-
-
-def _csv_rows(path: Path) -> list[dict]:
-    import csv
-
-    if not path.is_file():
-        raise ValueError(f"{path}: missing; the run's poses are needed to cut its frames again")
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def _tilt_table(path: Path) -> dict | None:
-    """The true roll and pitch at the run's frames (``true_trajectory.csv``: the log's ground
-    truth interpolated at each frame time, exactly what the top view asks of it), without parsing
-    the whole ground truth again; None when the run has no such table."""
-    if not path.is_file():
-        return None
-    rows = _csv_rows(path)
-    if not rows:
-        return None
-    return {c: np.array([float(r[c]) for r in rows]) for c in ("t_s", "roll_rad", "pitch_rad")}

@@ -148,3 +148,14 @@ def test_context_means_of_more_channels_than_opencv_takes_at_once():
     n = rows * cols
     expected = patch_means(brute_box_mean(field.astype(np.float64), 3), idx, n)
     np.testing.assert_allclose(context_means(field, idx, n, 3), expected, atol=1e-6)
+
+
+def test_class_and_risk_maps_paint_each_pixel_with_its_patch():
+    from classifiers.patches import paint_patches, patch_class_map
+
+    idx = np.array([[0, 0, 1], [-1, 2, 2]])
+    assert paint_patches(idx, np.array([2, -1, 0])).tolist() == [[2, 2, 255], [255, 0, 0]]
+    assert paint_patches(idx, ()).tolist() == [[255] * 3] * 2  # no values: nothing painted
+    proba = np.array([[0.1, 0.9], [np.nan, np.nan], [0.7, 0.3]])
+    m = patch_class_map(idx, proba)
+    assert m.dtype == np.uint8 and m.tolist() == [[1, 1, 255], [255, 0, 0]]
