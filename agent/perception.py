@@ -152,10 +152,6 @@ class TrajectoryInterpolator:
 def trajectory_at(trajectory: dict, t_s: float, keys) -> dict[str, float]:
     """Columns ``keys`` of a trajectory table linearly interpolated at ``t_s`` (angles unwrapped
     first). A time outside the table is an error (no extrapolation)."""
-    t = np.asarray(trajectory["t_s"], dtype=np.float64)
-    if t.size == 0 or not (t[0] - 1e-9 <= t_s <= t[-1] + 1e-9):
-        span = f"{t[0]:.3f}-{t[-1]:.3f} s" if t.size else "empty"
-        raise ValueError(f"frame time {t_s:.3f} s is outside the trajectory ({span})")
     return TrajectoryInterpolator(trajectory, keys)(t_s)
 
 

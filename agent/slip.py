@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agent.perception import patch_centroids_reference
 from classifiers.slip_curve import SlipCurve
 from classifiers.slip_risk import RISK_CLASSES, RiskThresholds, risk_class, risk_proba, terrain_thresholds
 from classifiers.slope import PlaneFit, fit_plane_ransac, local_plane_slopes, thin_to_grid
@@ -444,7 +443,7 @@ class AgentSlip:
 
     The :class:`agent.terrain_agent.TerrainAgent` calls :meth:`observe` for every pose event
     (after its pose tracker), :meth:`set_label` with each supervisor window it attributes to the
-    ground under the wheel, and :meth:`predict_patches` for every frame. Samples measured with a
+    ground under the wheel, and :meth:`predict_patch_centroids` for every frame (the centroids perception computes). Samples measured with a
     confident label refit that terrain's curve (``learning``); ``samples_`` keeps them all.
     """
 
@@ -466,8 +465,7 @@ class AgentSlip:
 
     def observe(self, event, speed_m_s) -> SlipSample | None:
         """A tilt or wheel-encoder event with the tracked speed along the body x axis after it
-        (``PoseTracker.speed_m_s()``; a :class:`agent.pose.Pose` is taken too); a sample when
-        one is measured."""
+        (``PoseTracker.speed_m_s()``); a sample when one is measured."""
         from agent.events import Tilt, WheelEncoders
 
         if isinstance(event, Tilt):
@@ -475,28 +473,12 @@ class AgentSlip:
             return None
         if not isinstance(event, WheelEncoders) or self._pitch is None:
             return None
-        speed = getattr(speed_m_s, "speed_m_s", speed_m_s)
-        sample = self.meter.add(event.t, speed, self._pitch, event.omega_rad_s, self._label)
+        sample = self.meter.add(event.t, speed_m_s, self._pitch, event.omega_rad_s, self._label)
         if sample is not None:
             self.samples_.append(sample)
             if self.learning:
                 self.predictor.update(sample.terrain, sample.slope_deg, sample.slip)
         return sample
-
-    def predict_patches(self, depth_m, camera, T_world_body, patch_index, cells, proba, classes) -> PatchSlip:
-        """Slope, slip and risk of every patch of a frame (``proba`` (P, K) terrain probabilities),
-        from its depth image: back-projects every pixel for the patches' centroids, then
-        :meth:`predict_patch_centroids`. The agent passes the centroids perception computed instead."""
-        T = np.asarray(T_world_body, dtype=np.float64)
-        P = int(np.asarray(cells).shape[0])
-        idx = np.asarray(patch_index)
-        centroids = np.full((P, 3), np.nan)
-        if P and (idx >= 0).any():
-            pc = camera.points_camera(depth_m)
-            Twc = T @ np.asarray(camera.T_body_camera)
-            pw = pc @ Twc[:3, :3].T + Twc[:3, 3]
-            centroids = patch_centroids_reference(pw, idx, P)
-        return self.predict_patch_centroids(cells, centroids, T, proba, classes)
 
     def predict_patch_centroids(self, cells, centroids_m, T_world_body, proba, classes) -> PatchSlip:
         """Slope, slip and risk of every patch from the patches' cells (P, 2) and mean world

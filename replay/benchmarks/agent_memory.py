@@ -108,21 +108,13 @@ print(json.dumps(out))
 def train_supervisor(out_dir: Path, fs_hz: float, length_m: float, seed: int) -> Path:
     """A vibration model trained on a separate short traverse (another seed and terrain order),
     as ``tortoise simulate`` + ``tortoise vibration train`` would make it; returns its path."""
-    from replay.datasets.presets import vibration_preset
-    from replay.datasets.vibration import classifier_for_sources, sources_from_paths, window_table
     from replay.sim import simulate_traverse
+    from replay.study.training import train_supervisor as train
 
     log = simulate_traverse(out_dir / "supervisor_log", length_m=length_m, terrains=["grass", "sand", "rock"],
                             seed=seed + 1000, image_size=(32, 24), vibration_fs_hz=fs_hz)
-    sources = sources_from_paths([log])
-    _, options = vibration_preset("auto", sources[0].fs_hz)
-    options["channels"] = None
-    clf = classifier_for_sources(sources, options, seed=seed)
-    table = window_table(clf, sources)
-    table = table.subset(table.labelled)
-    clf.fit(table.X, table.y, groups=table.groups)
     path = out_dir / "supervisor.model"
-    clf.save(path)
+    train([log], path, seed=seed)
     return path
 
 

@@ -168,14 +168,13 @@ def test_agent_slip_measures_labels_refits_and_resumes():
     from agent.events import Tilt, WheelEncoders
     from agent.slip import AgentSlip
 
-    class Pose:
-        speed_m_s = 0.1 * 0.3 * (1 - 0.4)
+    speed_m_s = 0.1 * 0.3 * (1 - 0.4)  # the tracked speed: wheel rim speed with 40 % slip
 
     def run(agent, t0, t1):
         for k in range(int(t0 * 25), int(t1 * 25)):
             t = k / 25.0
             agent.observe(Tilt(t, math.radians(6.0), 0.0), None)
-            agent.observe(WheelEncoders(t, (0.3, 0.3)), Pose())
+            agent.observe(WheelEncoders(t, (0.3, 0.3)), speed_m_s)
 
     a = AgentSlip(0.1, threshold=0.9)
     a.set_label(np.array([0.05, 0.95]), ["sand", "rock"])
@@ -210,18 +209,15 @@ def test_predict_patches_gives_slope_slip_and_risk_per_patch(predictor):
     cells, inv = np.unique(keys, axis=0, return_inverse=True)
     cells_px[np.flatnonzero(ok)] = inv.ravel()
     proba = np.tile([[1.0, 0.0]], (len(cells), 1))
-    out = a.predict_patches(depth, CAM, T, cells_px.reshape(depth.shape), cells, proba, ["sand", "rock"])
+    from agent.perception import patch_centroids_reference
+
+    # the patches' mean world points, as perception computes them (here from every pixel)
+    cent = patch_centroids_reference(pw.reshape(depth.shape + (3,)), cells_px.reshape(depth.shape), len(cells))
+    out = a.predict_patch_centroids(cells, cent, T, proba, ["sand", "rock"])
     inner = np.isfinite(out.slope_deg)
     assert inner.mean() > 0.5 and np.allclose(out.slope_deg[inner], 8.0, atol=0.5)
     assert set(out.risk_names()[inner]) <= {"medium"}  # sand at 8 deg: between 4.4 and 10.2 deg
     assert np.all(out.risk[~inner] == -1) and np.allclose(out.p_high[inner], out.proba[inner, 2])
-    # the agent's path: centroids given (perception computes them), the same prediction
-    from agent.perception import patch_centroids_reference
-
-    cent = patch_centroids_reference(pw.reshape(depth.shape + (3,)), cells_px.reshape(depth.shape), len(cells))
-    again = a.predict_patch_centroids(cells, cent, T, proba, ["sand", "rock"])
-    for name in ("slope_deg", "mean", "std", "risk", "p_high", "proba"):
-        np.testing.assert_allclose(getattr(again, name), getattr(out, name), rtol=0, atol=1e-9)
 
 
 def test_the_meter_mean_wheel_rate_is_numpys_mean():
