@@ -40,6 +40,7 @@ __all__ = [
     "save_state",
     "load_state",
     "load_learner",
+    "model_kind",
     "encode_state",
     "decode_state",
     "write_state_file",
@@ -251,6 +252,24 @@ def save_state(path: str | os.PathLike, kind: str, state: dict) -> None:
 def load_state(path: str | os.PathLike, kind: str) -> dict:
     """Read a model of ``kind`` saved by :func:`save_state` (see :func:`read_state_file`)."""
     return read_state_file(path, kind)[1]
+
+
+def model_kind(path: str | os.PathLike) -> str | None:
+    """The ``kind`` a Tortoise model file says it holds (e.g. "VisualClassifier"), read from its
+    header without loading the state; None when the file is not a readable model (loading it then
+    gives the full error)."""
+    try:
+        with open(path, "rb") as f:
+            if f.read(4) != _ZIP_MAGIC:
+                return None
+        with open(path, "rb") as f, np.load(f, allow_pickle=False) as z:
+            if _HEADER not in z.files:
+                return None
+            header = json.loads(str(z[_HEADER][()]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, RecursionError):
+        return None
+    kind = header.get("kind") if isinstance(header, dict) else None
+    return kind if isinstance(kind, str) else None
 
 
 def load_learner(cls, path: str | os.PathLike, kind: str):

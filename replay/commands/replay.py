@@ -81,16 +81,13 @@ def _config(args):
 
 
 def _load_visual(path):
-    from classifiers.persistence import ModelFileError
+    from classifiers.persistence import model_kind
     from classifiers.visual import VisualClassifier
 
-    try:
-        return VisualClassifier.load(path)
-    except ModelFileError as exc:
-        if "'SuperpixelGBDT'" in str(exc):
-            raise ValueError(f"{path}: a superpixel GBDT classifies a top view, not the agent's cells: give "
-                             "--patches-from RUN (a --no-learning run of the same log) to score it on RUN's patches") from None
-        raise
+    if model_kind(path) == "SuperpixelGBDT":
+        raise ValueError(f"{path}: a superpixel GBDT classifies a top view, not the agent's cells: give "
+                         "--patches-from RUN (a --no-learning run of the same log) to score it on RUN's patches")
+    return VisualClassifier.load(path)
 
 
 def _superpixel_run(args) -> int:

@@ -193,3 +193,12 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     finally:
         os.umask(mask)
     assert (tmp_path / "f.txt").stat().st_mode & 0o777 == 0o644
+
+
+def test_model_kind_reads_the_header_only(tmp_path):
+    from classifiers.persistence import model_kind, save_state
+
+    save_state(tmp_path / "m.npz", "SomeKind", {"w": np.arange(3.0)})
+    assert model_kind(tmp_path / "m.npz") == "SomeKind"
+    (tmp_path / "junk").write_bytes(b"not a model")
+    assert model_kind(tmp_path / "junk") is None and model_kind(tmp_path / "absent") is None
