@@ -45,57 +45,68 @@ def _accumulate_patch_products(p, idx, floor, max_run, counts, mantissa, exponen
     The product is a mantissa times a power of two, rescaled exactly by 2^500 before it can
     underflow, so that one ``log`` per patch and class (in :func:`_finish_patch_means`)
     replaces one per pixel and class; the result equals the mean of the logs to rounding.
-    Consecutive pixels of the same patch (runs along image rows) are first multiplied together
-    in registers, at most ``max_run`` of them (so that their product stays above 2^-399), for
-    three classes without a round trip through memory per pixel.
+    Consecutive pixels of the same patch (runs along image rows) are first multiplied together,
+    at most ``max_run`` of them (so that their product stays above 2^-399): in registers for two
+    and three classes (no round trip through memory per pixel), in a small array otherwise.
     """
     k = p.shape[1]
-    if k != 3:  # any number of classes: pixel by pixel
-        one = np.empty(k)
+    run = np.empty(k)
+    current = -1
+    n_run = 0
+    if k == 2 or k == 3:
+        three = k == 3
+        r0 = r1 = r2 = 1.0
         for i in range(p.shape[0]):
             b = idx[i]
             if b < 0:
                 continue
-            finite = True
-            for c in range(k):
-                finite = finite and np.isfinite(p[i, c])
-            if not finite:
+            v0 = p[i, 0]
+            v1 = p[i, 1]
+            v2 = p[i, 2] if three else 1.0
+            if not (np.isfinite(v0) and np.isfinite(v1) and np.isfinite(v2)):
                 continue
-            for c in range(k):
-                v = p[i, c]
-                one[c] = v if v > floor else floor
-            _fold_into_patch(b, one, 1, counts, mantissa, exponent)
+            if b != current or n_run == max_run:
+                if n_run:
+                    run[0] = r0
+                    run[1] = r1
+                    if three:
+                        run[2] = r2
+                    _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
+                current = b
+                n_run = 0
+                r0 = r1 = r2 = 1.0
+            r0 *= v0 if v0 > floor else floor
+            r1 *= v1 if v1 > floor else floor
+            r2 *= v2 if v2 > floor else floor
+            n_run += 1
+        if n_run:
+            run[0] = r0
+            run[1] = r1
+            if three:
+                run[2] = r2
+            _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
         return
-    run = np.empty(3)
-    current = -1
-    n_run = 0
-    r0 = r1 = r2 = 1.0
-    for i in range(p.shape[0]):
+    for i in range(p.shape[0]):  # any other number of classes
         b = idx[i]
         if b < 0:
             continue
-        v0 = p[i, 0]
-        v1 = p[i, 1]
-        v2 = p[i, 2]
-        if not (np.isfinite(v0) and np.isfinite(v1) and np.isfinite(v2)):
+        finite = True
+        for c in range(k):
+            finite = finite and np.isfinite(p[i, c])
+        if not finite:
             continue
         if b != current or n_run == max_run:
             if n_run:
-                run[0] = r0
-                run[1] = r1
-                run[2] = r2
                 _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
             current = b
             n_run = 0
-            r0 = r1 = r2 = 1.0
-        r0 *= v0 if v0 > floor else floor
-        r1 *= v1 if v1 > floor else floor
-        r2 *= v2 if v2 > floor else floor
+            for c in range(k):
+                run[c] = 1.0
+        for c in range(k):
+            v = p[i, c]
+            run[c] *= v if v > floor else floor
         n_run += 1
     if n_run:
-        run[0] = r0
-        run[1] = r1
-        run[2] = r2
         _fold_into_patch(current, run, n_run, counts, mantissa, exponent)
 
 

@@ -316,9 +316,23 @@ class PatchMemory:
         gone = behind(self._keys)
         n = int(np.count_nonzero(gone))
         if n:
-            gone_keys = self._keys[gone]
             self._remove_keys(np.flatnonzero(gone))
-            self._drop_rows(lambda ch: np.isin(ch.key, gone_keys))
+            # every stored row's patch is in the index, so the rows to drop are those whose
+            # patch is behind: one pass over all chunks' rows (np.isin per chunk took 5 ms a frame)
+            chunks = list(self._chunks)
+            drop = behind(np.concatenate([ch.key for ch in chunks]))
+            ends = np.cumsum([ch.key.size for ch in chunks])
+            starts = ends - np.array([ch.key.size for ch in chunks])
+            dropped = np.concatenate([[0], np.cumsum(drop)])
+            kept = deque()
+            for ch, a, b in zip(chunks, starts.tolist(), ends.tolist()):
+                k = int(dropped[b] - dropped[a])
+                if k == 0:
+                    kept.append(ch)
+                elif k < b - a:
+                    ch.keep(~drop[a:b])
+                    kept.append(ch)
+            self._chunks = kept
         return n
 
     # -- state -------------------------------------------------------------------------------

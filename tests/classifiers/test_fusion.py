@@ -18,12 +18,13 @@ def test_geometric_mean_per_patch():
     assert counts.tolist() == [2, 1, 0]
 
 
-def test_patch_means_equal_the_mean_of_floored_logs_even_for_large_patches():
+@pytest.mark.parametrize("k", [1, 2, 3, 5])  # registers for 2 and 3 classes, an array otherwise
+def test_patch_means_equal_the_mean_of_floored_logs_even_for_large_patches(k):
     rng = np.random.default_rng(8)
-    p = random_proba(20000, 3, 9)
+    p = random_proba(20000, k, 9)
     p[rng.random(p.shape) < 0.2] = 1e-9  # below the floor: counted as the floor
-    p[:7000] = [1e-6, 1e-6, 1.0]  # one patch of 7000 pixels at the floor: the product is 1e-42000
-    p[7000:7010, 1] = np.nan  # pixels with a non-finite probability are skipped
+    p[:7000] = 1e-6  # one patch of 7000 pixels at the floor: the product is 1e-42000
+    p[7000:7010, k - 1] = np.nan  # pixels with a non-finite probability are skipped
     others = rng.integers(-1, 49, 13000)
     idx = np.concatenate([np.zeros(7000, int), np.where(others == 0, 49, others)])  # patch 0: the floor pixels only
     ll, counts = patch_log_likelihoods(p, idx, 50)
@@ -32,7 +33,7 @@ def test_patch_means_equal_the_mean_of_floored_logs_even_for_large_patches():
         logs = np.log(np.maximum(p[ok & (idx == b)], 1e-6))
         np.testing.assert_allclose(ll[b], logs.mean(axis=0), rtol=1e-12)
         assert counts[b] == len(logs)
-    np.testing.assert_allclose(ll[0, :2], np.log(1e-6), rtol=1e-12)
+    np.testing.assert_allclose(ll[0], np.log(1e-6), rtol=1e-12)
     with pytest.raises(ValueError, match="floor"):
         patch_log_likelihoods(p, idx, 50, floor=1e-40)
 
