@@ -526,13 +526,27 @@ class PoseTracker:
 
     def wheel_contact_world(self, wheel: str | None = None) -> np.ndarray:
         """World (x, y, z) of a wheel's contact point (default: the vibration wheel's)."""
+        return self._contact(self.pose_tuple(), wheel)
+
+    def pose_tuple(self) -> tuple[float, float, float, float, float, float]:
+        """The current (x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad), for :meth:`contact_of_pose`."""
+        x = self.ekf.x.tolist()
+        return x[_IX], x[_IY], x[_IZ], x[_IROLL], x[_IPITCH], x[_IYAW]
+
+    def contact_of_pose(self, pose: tuple, wheel: str | None = None) -> tuple[float, float]:
+        """World (x, y) of a wheel's contact point for a :meth:`pose_tuple` recorded earlier:
+        exactly what :meth:`wheel_contact_world` gave then."""
+        p = self._contact(pose, wheel)
+        return float(p[0]), float(p[1])
+
+    def _contact(self, pose: tuple, wheel: str | None) -> np.ndarray:
         name = self.rover.vibration_wheel if wheel is None else wheel
-        p = self._wheel_xyz.get(name)  # asked at every encoder reading: the positions are fixed
+        p = self._wheel_xyz.get(name)  # the positions are fixed
         if p is None:
             if name not in self.rover.wheel_names:
                 raise ValueError(f"PoseTracker: wheel must be one of {', '.join(self.rover.wheel_names)}; got {name!r}")
             p = self._wheel_xyz[name] = self.rover.wheel_position(name)
-        T = self.T_world_body()
+        T = T_world_body_from_pose(*pose)
         return T[:3, :3] @ p + T[:3, 3]
 
     # -- checkpoints -----------------------------------------------------------------------

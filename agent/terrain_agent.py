@@ -46,6 +46,7 @@ from agent.perception import camera_ray_planes, frame_patches
 from agent.pose import PoseTracker
 from agent.rover import CameraModel, RoverGeometry
 from agent.slip import AgentSlip, PatchSlip
+from agent.wheel_track import WheelTrack
 from classifiers.visual import PIXEL_MODES, VisualClassifier, patch_texture_features, pixel_features
 from memory.buffers import TrainingBuffer
 from memory.patch_memory import PatchMemory, cell_keys, cells_from_keys
@@ -201,7 +202,7 @@ class TerrainAgent:
         self.model = visual_model
         self._rng = np.random.default_rng(seeds[1])
         self._rays = camera_ray_planes(camera)
-        self._wheel_xy = deque(maxlen=256)  # (t_s, x_m, y_m) of the vibration wheel's contact point
+        self._wheel_xy = WheelTrack(lambda pose: self.pose.contact_of_pose(pose), maxlen=256)  # the vibration wheel's contact point
         self._vib = np.zeros((0, 0), dtype=np.float32)  # samples not yet in a whole window
         self._vib_t0 = None  # time of the first pending sample
         self._windows = deque()  # (t_mid_s, (K,) probabilities) classified, not yet attributed
@@ -228,8 +229,7 @@ class TerrainAgent:
             self.pose.observe(event)
             self.slip.observe(event, self.pose.speed_m_s() if isinstance(event, WheelEncoders) else None)
             if isinstance(event, (WheelEncoders, PositionFix)):
-                x, y, _ = self.pose.wheel_contact_world()
-                self._wheel_xy.append((float(event.t), float(x), float(y)))
+                self._wheel_xy.append_pose(event.t, self.pose.pose_tuple())
                 while self._windows and self._windows[0][0] <= event.t:  # the pose now covers them
                     self._window(*self._windows.popleft())
             return None
@@ -295,8 +295,7 @@ class TerrainAgent:
         if not self._wheel_xy:
             x, y, _ = self.pose.wheel_contact_world()
             return float(x), float(y)
-        h = np.asarray(self._wheel_xy)
-        return float(np.interp(t_s, h[:, 0], h[:, 1])), float(np.interp(t_s, h[:, 0], h[:, 2]))
+        return self._wheel_xy.at(t_s)
 
     def _window(self, t_s: float, proba: np.ndarray) -> None:
         self.n_windows += 1
@@ -435,7 +434,7 @@ class TerrainAgent:
             "model": None if self.model is None else self.model.get_state(),
             "supervisor": None if self.supervisor is None else self.supervisor.get_state(),
             "rng": self._rng.bit_generator.state,
-            "wheel_xy": np.array(self._wheel_xy, dtype=np.float64).reshape(-1, 3),
+            "wheel_xy": self._wheel_xy.points(),
             "vib": self._vib.copy(),
             "vib_t0": self._vib_t0,
             "windows_t": np.array([w[0] for w in self._windows], dtype=np.float64),
@@ -467,7 +466,7 @@ class TerrainAgent:
         agent.memory = PatchMemory.from_state(state["memory"])
         agent.buffer = TrainingBuffer.from_state(state["buffer"])
         agent._rng.bit_generator.state = dict(state["rng"])
-        agent._wheel_xy.extend(tuple(float(v) for v in row) for row in np.asarray(state["wheel_xy"]))
+        agent._wheel_xy.extend_points(np.asarray(state["wheel_xy"]).reshape(-1, 3))
         agent._vib = np.array(state["vib"], dtype=np.float32)
         agent._vib_t0 = state["vib_t0"]
         agent._windows.extend((float(t), np.array(p, dtype=np.float64))
