@@ -12,6 +12,7 @@ import os
 import struct
 import sys
 import tempfile
+import threading
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +59,20 @@ def png_info(path) -> PngInfo:
     return PngInfo(width, height, depth, colour)
 
 
+_SINKS: dict[tuple[int, int], object] = {}
+
+
+def _sink():
+    """The file for libpng's messages of this process and thread (made once: a temporary file
+    per image cost 0.5 ms of a replay's frame; keyed by process id too, as a forked child must
+    not share its parent's)."""
+    key = (os.getpid(), threading.get_ident())
+    sink = _SINKS.get(key)
+    if sink is None:
+        sink = _SINKS[key] = tempfile.TemporaryFile()
+    return sink
+
+
 def imread_quietly(path, flags) -> tuple[object, str]:
     """``cv2.imread`` with libpng's own messages ("libpng error: ...", written by C code straight
     to file descriptor 2) caught instead of printed; returns (image or None, those messages).
@@ -71,19 +86,21 @@ def imread_quietly(path, flags) -> tuple[object, str]:
         fd = sys.stderr.fileno() if sys.stderr is not None else 2
     except (AttributeError, OSError, ValueError):  # a captured stderr (pytest, io.StringIO): fd 2 is the C one
         fd = 2
-    with tempfile.TemporaryFile() as sink:
-        saved = os.dup(fd)
+    sink = _sink()
+    sink.seek(0)
+    sink.truncate()
+    saved = os.dup(fd)
+    try:
+        os.dup2(sink.fileno(), fd)
         try:
-            os.dup2(sink.fileno(), fd)
-            try:
-                image = cv2.imread(str(path), flags)
-            except cv2.error as exc:
-                image, reason = None, str(exc).strip().splitlines()[-1]
-            else:
-                reason = ""
-        finally:
-            os.dup2(saved, fd)
-            os.close(saved)
-        sink.seek(0)
-        messages = sink.read(2000).decode("utf-8", "replace").strip()
+            image = cv2.imread(str(path), flags)
+        except cv2.error as exc:
+            image, reason = None, str(exc).strip().splitlines()[-1]
+        else:
+            reason = ""
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+    sink.seek(0)
+    messages = sink.read(2000).decode("utf-8", "replace").strip()
     return image, "; ".join(x for x in (reason, " ".join(messages.split())) if x)

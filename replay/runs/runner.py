@@ -357,35 +357,37 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
     stopped = False
     n_this_run = 0
     it = iter(events)
+    t0 = clock()  # one clock read per stage boundary: a pose event is two (reading, pose)
     while True:
-        t0 = clock()
         event = next(it, None)
         t1 = clock()
         timing["reading"] += t1 - t0
         if event is None:
             break
         pred = agent.observe(event)
-        t2 = clock()
         if pred is None:
-            timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t2 - t1
             if isinstance(event, WheelEncoders):
                 x_m, y_m = agent.pose.position_xy_m()
                 rec.track.append([float(event.t), x_m, y_m])
             if agent.learning:
                 for lab in agent.pop_labels():
                     rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
+            t0 = clock()
+            timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t0 - t1
             continue
+        t2 = clock()
         timing["frames"] += t2 - t1
         for lab in agent.pop_labels():
             rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
         _record_frame(work, pred, log, rec, agent, settings, truth, k)
-        timing["writing"] += clock() - t2
         n_this_run += 1
         if bar is not None:
             bar.update(1)
         done = len(rec.frames)
         if checkpoint_every and done % checkpoint_every == 0:
             _checkpoint(work, agent, rec, pred, identity)
+        t0 = clock()
+        timing["writing"] += t0 - t2
         if stop_after_frames is not None and n_this_run >= stop_after_frames:
             stopped = True
             break
