@@ -44,6 +44,7 @@ import numpy as np
 from scipy import sparse
 from sklearn.exceptions import NotFittedError
 
+from classifiers.jit import jit
 from classifiers.params import ParamsMixin
 from classifiers.persistence import load_state, save_state
 
@@ -58,6 +59,27 @@ __all__ = [
 ]
 
 _KIND = "LibsvmClassifier"
+
+
+@jit
+def _csr_rows_into_problem(l, x_val, x_ind, x_rowptr, prob_val, prob_ind, prob_rowptr, indx_start):
+    """Copy CSR rows into LIBSVM's node array: what ``libsvm.svm.csr_to_problem_jit`` does, for
+    libsvm-official to call instead of its own, which numba compiles afresh (0.3 s) in every
+    process that trains (it is not cached); this one is, with the project's other kernels."""
+    for i in range(l):
+        b1, e1 = x_rowptr[i], x_rowptr[i + 1]
+        b2 = prob_rowptr[i]
+        for j in range(b1, e1):
+            prob_ind[j - b1 + b2] = x_ind[j] + indx_start
+            prob_val[j - b1 + b2] = x_val[j]
+
+
+def _use_cached_csr_copy() -> None:
+    """Point libsvm-official's CSR copy at :func:`_csr_rows_into_problem` (if it uses numba)."""
+    import libsvm.svm as libsvm_svm
+
+    if getattr(libsvm_svm, "jit_enabled", False) and hasattr(libsvm_svm, "csr_to_problem_jit"):
+        libsvm_svm.csr_to_problem_jit = _csr_rows_into_problem
 _STATE_VERSION = 1
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
 _KERNEL_CODES = {"linear": 0, "poly": 1, "rbf": 2}
@@ -356,6 +378,8 @@ class LibsvmClassifier(ParamsMixin):
     def fit(self, X, y) -> "LibsvmClassifier":
         """Train on X (n, d) and labels y (n,) of any hashable type (at least two classes)."""
         from libsvm import svmutil
+
+        _use_cached_csr_copy()
 
         self._validate_params()
         X = self._check_X(X, fitting=True)

@@ -161,3 +161,26 @@ def test_without_probability_votes_like_libsvm(tmp_path):
     assert np.array_equal(LibsvmClassifier.load(tmp_path / "m.pkl").predict(X), model.predict(X))
     prob_model = LibsvmClassifier(random_state=0).fit(X, y)
     assert np.array_equal(prob_model.predict(X), prob_model.predict_libsvm(X))
+
+
+def test_libsvm_problem_from_the_cached_csr_copy_equals_libsvm_s_own_copy():
+    import libsvm.svm as libsvm_svm
+    from scipy import sparse
+
+    from classifiers.svm import _csr_rows_into_problem, _use_cached_csr_copy
+
+    X = np.random.default_rng(0).normal(size=(50, 4))
+    X[X < -0.5] = 0.0  # CSR drops these: rows of different lengths
+    y = np.arange(50) % 2 * 1.0
+    _use_cached_csr_copy()
+    assert libsvm_svm.csr_to_problem_jit is _csr_rows_into_problem
+    ours = libsvm_svm.svm_problem(y, sparse.csr_matrix(X))
+    libsvm_svm.jit_enabled, saved = False, libsvm_svm.jit_enabled
+    try:
+        theirs = libsvm_svm.svm_problem(y, sparse.csr_matrix(X))  # libsvm's plain numpy copy
+    finally:
+        libsvm_svm.jit_enabled = saved
+    np.testing.assert_array_equal(ours.x_space["index"], theirs.x_space["index"])
+    used = ours.x_space["index"] >= 0  # (a row's terminator node has index -1 and no value)
+    np.testing.assert_array_equal(ours.x_space["value"][used], theirs.x_space["value"][used])
+    np.testing.assert_array_equal(ours.rowptr, theirs.rowptr)
