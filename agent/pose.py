@@ -222,8 +222,29 @@ class _RoverEKF(ExtendedKalmanFilter):
         else:
             self.update_scalar_reference(z, idx, h, r)
             return
-        self.x, self.P, self.y, self.S, self.K = _row_update(self.x, self.P, float(z), i0, i1, h0, float(r))
+        self._row(float(z), i0, i1, h0, float(r))
+
+    def update_two_scalars(self, z0: float, i0: int, z1: float, i1: int, r: float) -> None:
+        """Two one-entry rows of coefficient 1 and variance r (tilt's pitch, then roll): the same
+        as two :meth:`update_scalar` calls, in one compiled call."""
+        K = self._gain()
+        self.y, self.S = _two_rows_update(self.x, self.P, float(z0), int(i0), float(z1), int(i1), float(r), K)
+        self.K = K
         self.x_post, self.P_post = self.x, self.P
+
+    def _row(self, z: float, i0: int, i1: int, h0: float, r: float) -> None:
+        K = self._gain()
+        self.y, self.S = _row_update(self.x, self.P, z, i0, i1, h0, r, K)
+        self.K = K
+        self.x_post, self.P_post = self.x, self.P
+
+    def _gain(self) -> np.ndarray:
+        """The gain's array, reused (the compiled updates write x, P and K in place: no new
+        arrays per reading; ``predict`` makes fresh x and P, which the updates then change)."""
+        K = getattr(self, "_K_buf", None)
+        if K is None or K.shape[0] != self.x.shape[0]:
+            K = self._K_buf = np.empty(self.x.shape[0])
+        return K
 
     def update_scalar_reference(self, z: float, idx, h: tuple[float, ...], r: float) -> None:
         """:meth:`update_scalar` in numpy operations (any row; the definition)."""
@@ -248,9 +269,10 @@ class _RoverEKF(ExtendedKalmanFilter):
 
 
 @jit
-def _row_update(x, P, z, i0, i1, h0, r):
-    """One scalar update, ``update_scalar_reference``'s operations element by element: row
-    h0 e_i0 (i1 < 0) or e_i0 + e_i1 (h = 1 exactly, so h x = x: the dot products are sums)."""
+def _row_update(x, P, z, i0, i1, h0, r, K):
+    """One scalar update in place (x, P; the gain into K), ``update_scalar_reference``'s
+    operations element by element: row h0 e_i0 (i1 < 0) or e_i0 + e_i1 (h = 1 exactly, so
+    h x = x: the dot products are sums). Returns (y, S)."""
     n = x.shape[0]
     pht = np.empty(n)
     if i1 < 0:
@@ -265,18 +287,22 @@ def _row_update(x, P, z, i0, i1, h0, r):
         S = (pht[i0] + pht[i1]) + r
     inv_s = 1.0 / S
     inv_sqrt_s = 1.0 / np.sqrt(S)
-    K = np.empty(n)
-    x_new = np.empty(n)
     g = np.empty(n)
     for k in range(n):
         K[k] = pht[k] * inv_s
-        x_new[k] = x[k] + K[k] * y
+        x[k] = x[k] + K[k] * y
         g[k] = pht[k] * inv_sqrt_s
-    P_new = np.empty((n, n))
     for a in range(n):
         for b in range(n):
-            P_new[a, b] = P[a, b] - g[a] * g[b]
-    return x_new, P_new, y, S, K
+            P[a, b] = P[a, b] - g[a] * g[b]
+    return y, S
+
+
+@jit
+def _two_rows_update(x, P, z0, i0, z1, i1, r, K):
+    """:func:`_row_update` of the row e_i0 (measurement z0), then of e_i1 (z1), both variance r."""
+    _row_update(x, P, z0, i0, -1, 1.0, r, K)
+    return _row_update(x, P, z1, i1, -1, 1.0, r, K)
 
 
 def _propagate(x: np.ndarray, dt: float) -> np.ndarray:
@@ -444,8 +470,7 @@ class PoseTracker:
         if kind == "tilt":
             pitch = _finite("Tilt.pitch_rad", event.pitch_rad, t)
             roll = _finite("Tilt.roll_rad", event.roll_rad, t)
-            ekf.update_scalar(pitch, (_IPITCH,), (1.0,), self._tilt_var)
-            ekf.update_scalar(roll, (_IROLL,), (1.0,), self._tilt_var)
+            ekf.update_two_scalars(pitch, _IPITCH, roll, _IROLL, self._tilt_var)
         elif kind == "heading_rate":
             ekf.update_scalar(_finite("HeadingRate.yaw_rate_rad_s", event.yaw_rate_rad_s, t), *self._gyro_row)
         elif kind == "wheel_encoders":

@@ -223,16 +223,21 @@ def test_the_cheap_speed_and_position_equal_the_full_pose():
 
 
 def test_compiled_row_updates_give_the_numpy_reference_bits():
-    """update_scalar's compiled path (one-entry rows, rows of two ones) against its numpy
-    definition, on a whole drive with fixes: the same x and P, bit for bit."""
+    """update_scalar's compiled path (one-entry rows, rows of two ones; tilt's two rows in one
+    call, in place) against its numpy definition, on a whole drive with fixes: the same x, P and
+    last gain, bit for bit."""
     events, _ = drive(30.0, slip=0.1, yaw_rate_rad_s=0.01)
     fast, ref = PoseTracker(TORTOISE), PoseTracker(TORTOISE)
     ref.ekf.update_scalar = ref.ekf.update_scalar_reference
+    ref.ekf.update_two_scalars = lambda z0, i0, z1, i1, r: (ref.ekf.update_scalar_reference(z0, (i0,), (1.0,), r),
+                                                          ref.ekf.update_scalar_reference(z1, (i1,), (1.0,), r))
     for e in events:
         fast.observe(e)
         ref.observe(e)
         assert fast.x.tobytes() == ref.x.tobytes() and fast.P.tobytes() == ref.P.tobytes()
-    assert fast.n_updates["position_fix"] > 20
+        if fast.ekf.K is not None and ref.ekf.K is not None and np.ndim(ref.ekf.K) == 1:
+            assert fast.ekf.K.tobytes() == ref.ekf.K.tobytes() and fast.ekf.y == ref.ekf.y
+    assert fast.n_updates["position_fix"] > 20 and fast.n_updates["tilt"] > 100
     # a row the compiled path does not take (two entries, not ones) still goes through numpy
     rng = np.random.default_rng(5)
     A = rng.normal(size=(len(STATE_NAMES), len(STATE_NAMES)))
