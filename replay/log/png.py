@@ -8,6 +8,7 @@ of OpenCV's pixel-limit assertion or a wrong-kind image reaching the classifiers
 
 from __future__ import annotations
 
+import atexit
 import os
 import struct
 import sys
@@ -69,8 +70,16 @@ def _sink():
     key = (os.getpid(), threading.get_ident())
     sink = _SINKS.get(key)
     if sink is None:
+        if not _SINKS:
+            atexit.register(_close_sinks)
         sink = _SINKS[key] = tempfile.TemporaryFile()
     return sink
+
+
+def _close_sinks() -> None:
+    for sink in _SINKS.values():
+        sink.close()
+    _SINKS.clear()
 
 
 def imread_quietly(path, flags) -> tuple[object, str]:
