@@ -454,6 +454,9 @@ class PoseTracker:
             raise TypeError(
                 f"PoseTracker.update: expected a Tilt, WheelEncoders, HeadingRate or PositionFix event; got {type(event).__name__}"
             )
+        self._update(event, kind)
+
+    def _update(self, event, kind: str) -> None:
         t = _finite(f"{type(event).__name__}.t", event.t)
         if self.t_s is None:
             self.t_s = t
@@ -508,10 +511,11 @@ class PoseTracker:
         """``predict(event.t)`` then ``update(event)``; vibration chunks and stereo frames are ignored."""
         if isinstance(event, (VibrationChunk, StereoFrame)):
             return
-        if _kind(event) is None:
+        kind = _kind(event)
+        if kind is None:
             raise TypeError(f"PoseTracker.observe: not a sensor event: {type(event).__name__}")
         self.predict(event.t)
-        self.update(event)
+        self._update(event, kind)
 
 
     # -- results ---------------------------------------------------------------------------

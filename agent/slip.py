@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agent.events import Tilt, WheelEncoders
 from classifiers.slip_curve import SlipCurve
 from classifiers.slip_risk import RISK_CLASSES, RiskThresholds, risk_class, risk_proba, terrain_thresholds
 from classifiers.slope import PlaneFit, fit_plane_ransac, local_plane_slopes, thin_to_grid
@@ -466,8 +467,6 @@ class AgentSlip:
     def observe(self, event, speed_m_s) -> SlipSample | None:
         """A tilt or wheel-encoder event with the tracked speed along the body x axis after it
         (``PoseTracker.speed_m_s()``); a sample when one is measured."""
-        from agent.events import Tilt, WheelEncoders
-
         if isinstance(event, Tilt):
             self._pitch = float(event.pitch_rad)
             return None

@@ -74,15 +74,20 @@ class PatchRecall:
 
 @dataclass
 class _Chunk:
-    """One frame's stored observations (rows) and pixel samples."""
+    """One frame's stored observations (rows) and pixel samples.
+
+    A forgotten row is first only marked (its key set to ``_DEAD``, which no patch id takes);
+    the chunk's arrays are compacted once more than half its rows are dead (copying the arrays
+    at every forgetting took most of the memory's time), so nothing reads a dead row."""
 
     frame: int
-    key: np.ndarray  # (n,) int64 patch ids
+    key: np.ndarray  # (n,) int64 patch ids (_DEAD: forgotten)
     t_s: float
     range_m: np.ndarray  # (n,)
     patch: dict  # mode -> (n, d) float64
     pix_obs: np.ndarray  # (m,) int64 row of each pixel sample
     pix: dict  # mode -> (m, d) float32
+    n_dead: int = 0
 
     def keep(self, keep_rows: np.ndarray) -> None:
         new_row = np.cumsum(keep_rows) - 1
@@ -92,6 +97,32 @@ class _Chunk:
         self.patch = {m: v[keep_rows] for m, v in self.patch.items()}
         self.pix_obs = new_row[self.pix_obs[pk]]
         self.pix = {m: v[pk] for m, v in self.pix.items()}
+        self.n_dead = 0
+
+    def forget(self, rows: np.ndarray) -> bool:
+        """Forget the live rows where ``rows`` (bool, (n,)) is True; False if none is left."""
+        k = int(np.count_nonzero(rows))
+        if k == 0:
+            return True
+        alive = self.key.size - self.n_dead - k
+        if alive == 0:
+            return False
+        self.key[rows] = _DEAD
+        self.n_dead += k
+        if 2 * self.n_dead > self.key.size:
+            self.keep(self.key != _DEAD)
+        return True
+
+    def compacted(self) -> "_Chunk":
+        """This chunk without its dead rows (itself when it has none)."""
+        if self.n_dead == 0:
+            return self
+        c = _Chunk(self.frame, self.key, self.t_s, self.range_m, self.patch, self.pix_obs, self.pix, self.n_dead)
+        c.keep(self.key != _DEAD)
+        return c
+
+
+_DEAD = np.iinfo(np.int64).min  # a forgotten row's key: cell i = -2^31, 430 000 km from the origin
 
 
 class PatchMemory:
@@ -148,11 +179,11 @@ class PatchMemory:
 
     @property
     def n_observations(self) -> int:
-        return int(sum(c.key.size for c in self._chunks))
+        return int(sum(c.key.size - c.n_dead for c in self._chunks))
 
     @property
     def n_pixel_samples(self) -> int:
-        return int(sum(c.pix_obs.size for c in self._chunks))
+        return int(sum(np.count_nonzero(c.key[c.pix_obs] != _DEAD) for c in self._chunks))
 
     def keys(self) -> np.ndarray:
         """Sorted patch ids held (a copy)."""
@@ -253,15 +284,7 @@ class PatchMemory:
         self._keys, self._last_range, self._n_obs = self._keys[keep], self._last_range[keep], self._n_obs[keep]
 
     def _drop_rows(self, drop_fn) -> None:
-        kept = deque()
-        for c in self._chunks:
-            drop = drop_fn(c)
-            if not drop.any():
-                kept.append(c)
-            elif not drop.all():
-                c.keep(~drop)
-                kept.append(c)
-        self._chunks = kept
+        self._chunks = deque(c for c in self._chunks if c.forget(drop_fn(c)))
 
     def recall(self, key: int, forget: bool = True) -> PatchRecall | None:
         """All observations of patch ``key`` (oldest first), or None if it has none; with
@@ -317,28 +340,19 @@ class PatchMemory:
         n = int(np.count_nonzero(gone))
         if n:
             self._remove_keys(np.flatnonzero(gone))
-            # every stored row's patch is in the index, so the rows to drop are those whose
+            # every live stored row's patch is in the index, so the rows to drop are those whose
             # patch is behind: one pass over all chunks' rows (np.isin per chunk took 5 ms a frame)
             chunks = list(self._chunks)
-            drop = behind(np.concatenate([ch.key for ch in chunks]))
-            ends = np.cumsum([ch.key.size for ch in chunks])
-            starts = ends - np.array([ch.key.size for ch in chunks])
-            dropped = np.concatenate([[0], np.cumsum(drop)])
-            kept = deque()
-            for ch, a, b in zip(chunks, starts.tolist(), ends.tolist()):
-                k = int(dropped[b] - dropped[a])
-                if k == 0:
-                    kept.append(ch)
-                elif k < b - a:
-                    ch.keep(~drop[a:b])
-                    kept.append(ch)
-            self._chunks = kept
+            keys = np.concatenate([ch.key for ch in chunks])
+            drop = behind(keys) & (keys != _DEAD)
+            ends = np.cumsum([ch.key.size for ch in chunks]).tolist()
+            self._chunks = deque(ch for ch, a, b in zip(chunks, [0] + ends[:-1], ends) if ch.forget(drop[a:b]))
         return n
 
     # -- state -------------------------------------------------------------------------------
 
     def get_state(self) -> dict:
-        chunks = list(self._chunks)
+        chunks = [c.compacted() for c in self._chunks]
         modes_patch = sorted({m for c in chunks for m in c.patch})
         modes_pix = sorted({m for c in chunks for m in c.pix})
         return {

@@ -87,6 +87,53 @@ def test_state_round_trip_continues_identically():
         np.testing.assert_array_equal(ra.range_m, rb.range_m)
 
 
+def _recall_arrays(rec):
+    if rec is None:
+        return None
+    return [rec.t_s, rec.range_m, rec.frame, rec.pixel_observation, *rec.pixel_features.values(),
+            *rec.patch_features.values()]
+
+
+def test_forgotten_rows_marked_then_compacted_are_never_seen(monkeypatch):
+    """Forgetting marks rows dead and compacts a chunk only when most of it is dead: recalls,
+    counts and the saved state equal those of compacting at every forgetting."""
+    import memory.patch_memory as pm
+
+    def drive(mem):
+        out = []
+        rng = np.random.default_rng(7)
+        for step in range(60):  # driving +x at 0.1 m per frame, seeing 0.4-3.4 m ahead, wheel 0.4 m ahead
+            x = 0.1 * step
+            i0 = int(np.floor((x + 0.4) / 0.2))
+            cells = np.array([[i, j] for i in range(i0, i0 + 15) for j in range(-2, 3)])
+            idx = np.repeat(np.arange(len(cells)), 4).reshape(2, -1)
+            feats = {"colour": rng.random(idx.shape + (3,), dtype=np.float32)}
+            mem.store(step, float(step), cells, 0.4 + 0.2 * (cells[:, 0] - i0), idx, feats,
+                      {"geometry": rng.random((len(cells), 4))})
+            mem.forget_behind(x, 0.0, 0.0)
+            out.append(sum(c.n_dead for c in mem._chunks) > 0)
+            out.append(_recall_arrays(mem.recall(int(cell_keys([[i0, step % 5 - 2]])[0]))))
+            out.append((mem.n_patches, mem.n_observations, mem.n_pixel_samples))
+        return out, mem.get_state()
+
+    lazy, lazy_state = drive(PatchMemory(forget_behind_m=0.3, range_step_m=0.3, seed=1))
+    eager_forget = pm._Chunk.forget
+    monkeypatch.setattr(pm._Chunk, "forget",
+                        lambda c, rows: eager_forget(c, rows) and (c.keep(c.key != pm._DEAD) or True))
+    eager, eager_state = drive(PatchMemory(forget_behind_m=0.3, range_step_m=0.3, seed=1))
+    assert any(lazy[::3]) and not any(eager[::3])  # dead rows held (lazy) / none (eager)
+    assert any(r is not None for r in lazy[1::3])
+    for a, b in list(zip(lazy, eager))[1::3] + list(zip(lazy, eager))[2::3]:
+        if isinstance(a, tuple) or a is None:
+            assert a == b
+        else:
+            for u, v in zip(a, b):
+                np.testing.assert_array_equal(u, v)
+    for k in ("key", "range_m", "pix_obs", "chunk_rows", "chunk_pixels"):
+        np.testing.assert_array_equal(lazy_state[k], eager_state[k])
+    np.testing.assert_array_equal(lazy_state["pix"]["colour"], eager_state["pix"]["colour"])
+
+
 def test_bad_arguments():
     with pytest.raises(ValueError, match="pixels_per_observation"):
         PatchMemory(pixels_per_observation=0)
