@@ -16,7 +16,8 @@ the high-water mark of its own address space): ``resource.getrusage(RUSAGE_SELF)
 child started by ``subprocess`` is at least the parent's peak at the time of the start (Linux keeps
 the larger of the two across ``exec``), and this parent has just trained a vibration model; it is
 reported as well (``ru_maxrss_mb``), with the parent's own peak. Every ``1/SAMPLES`` of the stream each process records its resident
-memory now (``/proc/self/statm``); the agent process also records its bounded stores: patch memory
+memory now (``/proc/self/statm``, and split into anonymous and file-backed pages,
+``RssAnon``/``RssFile``); the agent process also records its bounded stores: patch memory
 bytes and patches, training-buffer samples, slip samples, pending vibration windows and cells.
 The children use glibc's default malloc (no ``MALLOC_*`` settings, no ``replay.allocator``), as a
 library user's loop has it. (The simulator alone is no longer measured separately: its process
@@ -63,6 +64,19 @@ def peak_mb():  # this process's own high-water mark since exec (VmHWM; ru_maxrs
 
 def ru_maxrss_mb():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+def kinds_mb():  # resident now, by kind: anonymous (heap, arrays) and file-backed (libraries' code and data)
+    with open("/proc/self/status") as f:
+        d = {k: int(v.split()[0]) / 1024.0 for k, v in (ln.split(":", 1) for ln in f) if k in ("RssAnon", "RssFile")}
+    return {"anon_mb": round(d.get("RssAnon", 0.0), 1), "file_mb": round(d.get("RssFile", 0.0), 1)}
+
+def huge_pages_mb():  # transparent huge pages mapped now (they make resident whole 2 MB spans)
+    with open("/proc/self/smaps_rollup") as f:
+        d = {k: int(v.split()[0]) / 1024.0 for k, v in (ln.split(":", 1) for ln in f if ":" in ln and " kB" in ln)}
+    return {"anon_huge_mb": round(d.get("AnonHugePages", 0.0), 1), "file_huge_mb": round(d.get("FilePmdMapped", 0.0), 1)}
+
+def row(frames):
+    return {"frame": frames, "rss_mb": round(rss_now_mb(), 1), "peak_rss_mb": round(peak_mb(), 1), **kinds_mb()}
 """
 
 # the event source: builds the traverse, writes its events to stdout (fd 1), its figures to a file
@@ -91,9 +105,9 @@ with EventWriter(pipe, header) as writer:
         if isinstance(e, StereoFrame):
             frames += 1
             if frames % every == 0:
-                trace.append({"frame": frames, "rss_mb": round(rss_now_mb(), 1), "peak_rss_mb": round(peak_mb(), 1)})
+                trace.append(row(frames))
 pipe.close()
-trace.append({"frame": frames, "rss_mb": round(rss_now_mb(), 1), "peak_rss_mb": round(peak_mb(), 1)})
+trace.append(dict(row(frames), **huge_pages_mb()))
 out = {"build_s": round(build_s, 1), "rss_after_build_mb": round(rss_build, 1), "frames": frames,
        "events": writer.n_events, "peak_rss_mb": peak_mb(), "ru_maxrss_mb": ru_maxrss_mb(), "wall_s": round(time.perf_counter() - t0, 1),
        "cpu_s": round(time.process_time() - c0, 1), "trace": trace}
@@ -120,8 +134,7 @@ rss_start = peak_mb()
 every = max(1, int(hd["n_frames"]) // samples)
 trace, frames, accepted, mem_max = [], 0, 0, 0
 def sample():
-    trace.append({"frame": frames, "rss_mb": round(rss_now_mb(), 1), "peak_rss_mb": round(peak_mb(), 1),
-                  "memory_mb": round(agent.memory.nbytes() / 2**20, 2), "memory_patches": agent.memory.n_patches,
+    trace.append({**row(frames), "memory_mb": round(agent.memory.nbytes() / 2**20, 2), "memory_patches": agent.memory.n_patches,
                   "buffer_samples": len(agent.buffer), "slip_samples": len(agent.slip.samples_),
                   "pending_windows": len(agent._windows), "pending_cells": len(agent._cells),
                   "retrains": agent.n_retrains})
@@ -135,6 +148,7 @@ for e in reader:
         if frames % every == 0:
             sample()
 sample()
+trace[-1].update(huge_pages_mb())
 out = {"rss_after_start_mb": round(rss_start, 1), "frames": frames, "events": reader.n_events,
        "peak_rss_mb": peak_mb(), "ru_maxrss_mb": ru_maxrss_mb(), "wall_s": round(time.perf_counter() - t0, 1),
        "cpu_s": round(time.process_time() - c0, 1), "trace": trace,
@@ -206,6 +220,9 @@ def run(quick: bool, seed: int) -> dict:
                 res[f"cpu_s_{k}"] = r["cpu_s"]
                 res[f"wall_s_{k}"] = r["wall_s"]
                 res[f"rss_mb_along_{k}"] = [row["rss_mb"] for row in r["trace"]]
+                res[f"anon_mb_along_{k}"] = [row["anon_mb"] for row in r["trace"]]
+                res[f"file_mb_along_{k}"] = [row["file_mb"] for row in r["trace"]]
+                res[f"huge_pages_mb_end_{k}"] = r["trace"][-1]["anon_huge_mb"] + r["trace"][-1]["file_huge_mb"]
             res[f"rss_after_build_mb_simulator_{key}"] = s["rss_after_build_mb"]
             res[f"rss_after_start_mb_agent_{key}"] = a["rss_after_start_mb"]
             k = f"agent_{key}"
