@@ -175,6 +175,16 @@ def _sigmoid_from_exp(e, r):
             r[q, b] = _clipped_sigmoid(e[q, b])
 
 
+@jit
+def _two_classes_from_exp(e, out):
+    """``out`` (2, n) = (r, 1 - r) with r = :func:`_clipped_sigmoid` of ``e`` (1, n): two
+    classes need no coupling (one pass instead of a sigmoid pass, a copy and a subtraction)."""
+    for b in range(e.shape[1]):
+        r = _clipped_sigmoid(e[0, b])
+        out[0, b] = r
+        out[1, b] = 1.0 - r
+
+
 @jit(fma=True)
 def _couple3(x, from_exp, out):
     """LIBSVM's ``multiclass_probability`` for three classes, into ``out`` (3, n), from ``x``
@@ -547,27 +557,25 @@ class PixelSVM:
             X = X.astype(np.float64)
         chunk = int(min(chunk, n))
         e = np.empty((self.n_pairs_, chunk))
-        r = np.empty_like(e) if k != 3 else None
+        r = np.empty_like(e) if k > 3 else None
         out = np.empty((k, chunk))
         pair_i, pair_j = _pair_arrays(k)
         for start in range(0, n, chunk):
             m = min(chunk, n - start)
             if m < chunk:  # the last chunk: buffers of its own size (contiguous, as the others)
                 e, out = np.empty((self.n_pairs_, m)), np.empty((k, m))
-                r = np.empty_like(e) if k != 3 else None
+                r = np.empty_like(e) if k > 3 else None
             # Platt's A f + B in the same product, then numpy's vectorised exp
             self._forms(X, True, e, start)
             with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
                 np.exp(e, out=e)
             if k == 3:
                 _couple3(e, True, out)
+            elif k == 2:
+                _two_classes_from_exp(e, out)
             else:
                 _sigmoid_from_exp(e, r)
-                if k == 2:
-                    out[0] = r[0]
-                    np.subtract(1.0, r[0], out=out[1])
-                else:
-                    _couple_general(r, k, pair_i, pair_j, out)
+                _couple_general(r, k, pair_i, pair_j, out)
             yield start, out
 
     def predict_proba_image(self, features: np.ndarray) -> np.ndarray:
