@@ -12,29 +12,35 @@ simulator is only its event source, like a live rover or a log.
 
 The figure is the agent process's peak resident memory at the two lengths; the simulator
 process's peak is reported next to it. The peak is the process's ``VmHWM`` (``/proc/self/status``,
-the high-water mark of its own address space): ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of a
-child started by ``subprocess`` is at least the parent's peak at the time of the start (Linux keeps
-the larger of the two across ``exec``), and this parent has just trained a vibration model; it is
-reported as well (``ru_maxrss_mb``), with the parent's own peak. Every ``1/SAMPLES`` of the stream each process records its resident
-memory now (``/proc/self/statm``, and split into anonymous and file-backed pages,
-``RssAnon``/``RssFile``); the agent process also records its bounded stores: patch memory
-bytes and patches, training-buffer samples, slip samples, pending vibration windows and cells.
-The children use glibc's default malloc (no ``MALLOC_*`` settings, no ``replay.allocator``), as a
-library user's loop has it. (The simulator alone is no longer measured separately: its process
-is the simulator alone, over the whole length.)
+the high-water mark of its own address space): ``resource.getrusage(RUSAGE_SELF).ru_maxrss`` of
+a child started by ``subprocess`` is at least the parent's peak at the start (Linux keeps the
+larger of the two across ``exec``), and this parent has just trained a vibration model; it is
+reported as well (``ru_maxrss_mb``), with the parent's own peak. Every ``1/SAMPLES`` of the
+stream each process records its resident memory now (``/proc/self/statm``, and split into
+anonymous and file-backed pages, ``RssAnon``/``RssFile``); the agent process also records its
+bounded stores: patch memory bytes and patches, training-buffer samples, slip samples, pending
+vibration windows and cells.
+
+The children use glibc's default malloc (no ``MALLOC_*`` settings, no ``replay.allocator``), as
+a library user's loop has it. Each child compiles its numba kernels into an empty cache of its
+own (``numba_cache`` "cold"): numba's compiler leaves memory resident in the process that
+compiled, so a child that found the kernels compiled by the child before it would look smaller
+for that alone (docs/agent.md, Memory). The simulator alone is no longer measured separately:
+its process is the simulator alone, over the whole length.
 
 The supervisor is a ``VibrationClassifier`` trained first, in the parent, on a separate short
 simulated traverse (another seed and terrain order) at the same vibration rate, with the
 settings ``tortoise vibration train`` would use. Full mode: 100 m and 1000 m, straight path,
 64x48 images, 8 kHz vibration (the rover's nominal 3 cm/s and 2 s frame period: the 1 km is
 ~17,000 frames and ~2.6 M events; at 640x480 and 44.1 kHz it would take many hours). Quick mode
-(a smoke run, used by a test): 0.5 m and 1 m, 32x24, 8 kHz; its figures show the structure, not
-the bound.
+(a smoke run, used by a test): 0.5 m and 1 m, 32x24, 8 kHz, numba's shared cache; its figures
+show the structure, not the bound.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -46,10 +52,13 @@ DESCRIPTION = ("peak RSS of a learning agent fed a 100 m and a 1 km traverse str
                "over a pipe, no log written (quick: 0.5 m / 1 m, tiny images)")
 
 SAMPLES = 8  # growth samples along each stream
+# numba_cache "cold": every child compiles its kernels into its own empty cache (NUMBA_CACHE_DIR),
+# so no measured process finds them compiled by one run before it ("shared": numba's usual place,
+# the modules' __pycache__, warm or not as earlier runs left it)
 FULL = {"lengths_m": (100.0, 1000.0), "image_size": (64, 48), "vibration_fs_hz": 8000.0, "path": "straight",
-        "supervisor_m": 12.0}
+        "supervisor_m": 12.0, "numba_cache": "cold"}
 QUICK = {"lengths_m": (0.5, 1.0), "image_size": (32, 24), "vibration_fs_hz": 8000.0, "path": "straight",
-         "supervisor_m": 1.0}
+         "supervisor_m": 1.0, "numba_cache": "shared"}  # quick: fast (compiling in every child takes ~10 s)
 
 _COMMON = r"""
 import json, os, resource, sys, time
@@ -177,18 +186,32 @@ def _last_line(path: Path) -> str:
     return lines[-1] if lines else "(no message)"
 
 
+def _child_env(numba_cache: str, cache_dir: Path) -> dict:
+    """The children's environment: the parent's, and for a "cold" numba cache an empty cache of their own
+    (numba's compiler keeps ~100 MB resident in the process that compiles, so a child that finds
+    its kernels compiled by an earlier child would look ~100 MB smaller)."""
+    if numba_cache not in ("cold", "shared"):
+        raise ValueError(f"numba_cache must be 'cold' or 'shared'; got {numba_cache!r}")
+    env = dict(os.environ)
+    if numba_cache == "cold":
+        cache_dir.mkdir()
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    return env
+
+
 def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path) -> tuple[dict, dict]:
     """One length: a simulator process piping its events into an agent process; (agent, simulator) figures."""
     w, h = cfg["image_size"]
     tag = f"{length_m:g}m"
     sim_result, sim_err, agent_err = tmp / f"simulator_{tag}.json", tmp / f"simulator_{tag}.err", tmp / f"agent_{tag}.err"
+    env = {who: _child_env(cfg["numba_cache"], tmp / f"numba_cache_{who}_{tag}") for who in ("simulator", "agent")}
     with open(sim_err, "w") as se, open(agent_err, "w") as ae:
         sim = subprocess.Popen([sys.executable, "-c", _SIMULATOR, str(length_m), str(w), str(h),
                                 str(cfg["vibration_fs_hz"]), cfg["path"], str(seed), str(SAMPLES), str(sim_result)],
-                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=se)
+                               stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=se, env=env["simulator"])
         try:
             agent = subprocess.Popen([sys.executable, "-c", _AGENT, str(model), str(SAMPLES)],
-                                     stdin=sim.stdout, stdout=subprocess.PIPE, stderr=ae, text=True)
+                                     stdin=sim.stdout, stdout=subprocess.PIPE, stderr=ae, text=True, env=env["agent"])
         finally:
             sim.stdout.close()  # the agent holds the read end now: it sees the end if the simulator dies
         out, _ = agent.communicate()
@@ -203,7 +226,7 @@ def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path) -> tu
 def run(quick: bool, seed: int) -> dict:
     cfg = QUICK if quick else FULL
     res = {"image_size": "x".join(map(str, cfg["image_size"])), "vibration_fs_hz": cfg["vibration_fs_hz"],
-           "path": cfg["path"], "layout": "simulator process | pipe | agent process"}
+           "path": cfg["path"], "layout": "simulator process | pipe | agent process", "numba_cache": cfg["numba_cache"]}
     with tempfile.TemporaryDirectory(prefix="tortoise-agent-memory-") as tmp:
         model = train_supervisor(Path(tmp), cfg["vibration_fs_hz"], cfg["supervisor_m"], seed)
         res["parent_ru_maxrss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
