@@ -53,8 +53,10 @@ DESCRIPTION = ("peak RSS of a learning agent fed a 100 m and a 1 km traverse str
 
 SAMPLES = 8  # growth samples along each stream
 # numba_cache "cold": every child compiles its kernels into its own empty cache (NUMBA_CACHE_DIR),
-# so no measured process finds them compiled by one run before it ("shared": numba's usual place,
-# the modules' __pycache__, warm or not as earlier runs left it)
+# so no measured process finds them compiled by one run before it; "warm": one empty cache for the
+# run, filled by an unmeasured warm-up run of the shortest length, so every measured child loads
+# its kernels (any it compiles anew counts against it); "shared": numba's usual place, the
+# modules' __pycache__, warm or not as earlier runs left it
 FULL = {"lengths_m": (100.0, 1000.0), "image_size": (64, 48), "vibration_fs_hz": 8000.0, "path": "straight",
         "supervisor_m": 12.0, "numba_cache": "cold"}
 QUICK = {"lengths_m": (0.5, 1.0), "image_size": (32, 24), "vibration_fs_hz": 8000.0, "path": "straight",
@@ -187,24 +189,27 @@ def _last_line(path: Path) -> str:
 
 
 def _child_env(numba_cache: str, cache_dir: Path) -> dict:
-    """The children's environment: the parent's, and for a "cold" numba cache an empty cache of their own
-    (numba's compiler keeps ~100 MB resident in the process that compiles, so a child that finds
-    its kernels compiled by an earlier child would look ~100 MB smaller)."""
-    if numba_cache not in ("cold", "shared"):
-        raise ValueError(f"numba_cache must be 'cold' or 'shared'; got {numba_cache!r}")
+    """The children's environment: the parent's, with numba's cache at ``cache_dir`` for "cold"
+    (an empty cache of the child's own: it compiles) and "warm" (one cache for every child of
+    the run, filled by a warm-up run first: every measured child loads its kernels). Numba's
+    compiler keeps ~100 MB resident in the process that compiles, so a child that finds its
+    kernels compiled by an earlier child would look ~100 MB smaller than one that compiles."""
+    if numba_cache not in ("cold", "warm", "shared"):
+        raise ValueError(f"numba_cache must be 'cold', 'warm' or 'shared'; got {numba_cache!r}")
     env = dict(os.environ)
-    if numba_cache == "cold":
-        cache_dir.mkdir()
+    if numba_cache != "shared":
+        cache_dir.mkdir(exist_ok=numba_cache == "warm")
         env["NUMBA_CACHE_DIR"] = str(cache_dir)
     return env
 
 
-def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path) -> tuple[dict, dict]:
+def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path, tag: str | None = None) -> tuple[dict, dict]:
     """One length: a simulator process piping its events into an agent process; (agent, simulator) figures."""
     w, h = cfg["image_size"]
-    tag = f"{length_m:g}m"
+    tag = tag or f"{length_m:g}m"
     sim_result, sim_err, agent_err = tmp / f"simulator_{tag}.json", tmp / f"simulator_{tag}.err", tmp / f"agent_{tag}.err"
-    env = {who: _child_env(cfg["numba_cache"], tmp / f"numba_cache_{who}_{tag}") for who in ("simulator", "agent")}
+    env = {who: _child_env(cfg["numba_cache"], tmp / ("numba_cache" if cfg["numba_cache"] == "warm" else
+                                                      f"numba_cache_{who}_{tag}")) for who in ("simulator", "agent")}
     with open(sim_err, "w") as se, open(agent_err, "w") as ae:
         sim = subprocess.Popen([sys.executable, "-c", _SIMULATOR, str(length_m), str(w), str(h),
                                 str(cfg["vibration_fs_hz"]), cfg["path"], str(seed), str(SAMPLES), str(sim_result)],
@@ -230,6 +235,9 @@ def run(quick: bool, seed: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="tortoise-agent-memory-") as tmp:
         model = train_supervisor(Path(tmp), cfg["vibration_fs_hz"], cfg["supervisor_m"], seed)
         res["parent_ru_maxrss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
+        if cfg["numba_cache"] == "warm":  # fill the run's cache: the shortest length once, not measured
+            a, _ = measure(min(cfg["lengths_m"]), cfg, seed, model, Path(tmp), tag="warm-up")
+            res["warm_up_peak_rss_mb_agent"] = round(a["peak_rss_mb"], 1)
         for L in cfg["lengths_m"][::-1]:  # the longest first: the one that matters most
             a, s = measure(L, cfg, seed, model, Path(tmp))
             key = f"{L:g}m"
