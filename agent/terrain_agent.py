@@ -42,7 +42,7 @@ import numpy as np
 
 from agent.config import AgentConfig
 from agent.events import HeadingRate, PositionFix, StereoFrame, Tilt, VibrationChunk, WheelEncoders
-from agent.perception import camera_ray_planes, frame_patches
+from agent.perception import T_world_camera, camera_ray_planes, frame_patches
 from agent.pose import PoseTracker
 from agent.rover import CameraModel, RoverGeometry
 from agent.slip import AgentSlip, PatchSlip
@@ -246,6 +246,51 @@ class TerrainAgent:
         out, self._labels = self._labels, []
         return out
 
+    def warm_up(self, seed: int = 0) -> dict:
+        """Prepare, before the first event, the compiled code a traverse may need later.
+
+        The visual classifier's kernels are specialised by the number of classes a model was
+        trained on, so a traverse whose third terrain first gets labelled after an hour would
+        compile (or load from numba's cache) the three-class kernels then: seconds of stall,
+        longer than a frame period, and, when compiling, tens of MB the compiler keeps. This
+        runs a throwaway agent with the same settings over two synthetic frames (random colours,
+        ``seed``), training it with 2, 3, ..., K classes and classifying the frames each time. This agent's state, outputs and random numbers are
+        untouched: a warmed-up agent gives the same bytes as one that is not.
+
+        Returns ``{"cpu_s": ..., "classes_per_mode": {k: {mode: classes its SVM was trained
+        on}}}`` for k = 2..K (empty for a non-learning agent: a fixed model has one class count,
+        compiled on the first frame).
+        """
+        if not self.learning:
+            return {"cpu_s": 0.0, "classes_per_mode": {}}
+        t0 = time.process_time()
+        rng = np.random.default_rng(seed)
+        scratch = TerrainAgent(self.rover, self.camera, self.classes, self.supervisor, self.config)
+        T = np.array(scratch.pose.T_world_body())
+        frames = _synthetic_frames(self.camera, T, rng)
+        c = self.config
+        rows = {}
+        for frame in frames:  # training rows: every mode's features of both frames
+            fp = frame_patches(frame.depth_m, self.camera, T, c.cell_m, scratch._rays, c.jump_m, c.outlier_rows)
+            pix, patch = scratch._features(frame.colour_rgb, fp)
+            for m, X in [(m, f.reshape(-1, f.shape[-1])) for m, f in pix.items()] + list(patch.items()):
+                rows.setdefault(m, []).append(X[np.isfinite(X).all(axis=1)])
+        rows = {m: np.concatenate(Xs) for m, Xs in rows.items()}
+        per_class = max(2 * c.min_samples_per_class, 20)
+        trained = {}
+        for k in range(2, len(self.classes) + 1):
+            scratch.buffer = TrainingBuffer(len(self.classes), c.modes, c.samples_per_class)
+            for mode, X in rows.items():
+                if mode in c.modes and X.shape[0]:
+                    for y in range(k):  # each class its own offset: separable, so every SVM trains
+                        pick = rng.integers(0, X.shape[0], per_class)
+                        scratch.buffer.learn_many(mode, X[pick] + y + rng.normal(0.0, 0.1, (per_class, X.shape[1])), y)
+            scratch._retrain()
+            trained[k] = {m: int(len(scratch.model.mode_classes_[m])) for m in scratch.model.trained_modes_}
+            for frame in frames:
+                scratch._frame(frame)
+        return {"cpu_s": time.process_time() - t0, "classes_per_mode": trained}
+
     # -- vibration -> labels -----------------------------------------------------------------
 
     def _vibration(self, chunk: VibrationChunk) -> None:
@@ -351,6 +396,17 @@ class TerrainAgent:
             return self.config.modes, None
         return self.model.trained_modes_, self.model.feature_params_
 
+    def _features(self, image, fp) -> tuple[dict, dict]:
+        """The frame's per-pixel features {mode: (H, W, d)} and per-patch features {mode: (n, d)}."""
+        modes, feature_params = self._feature_modes()
+        pix = pixel_features(image, [m for m in modes if m in PIXEL_MODES], feature_params)
+        patch = {}
+        if "geometry" in modes:
+            patch["geometry"] = fp.geometry
+        if "patch_texture" in modes:
+            patch["patch_texture"] = patch_texture_features(image, fp.patch_index, fp.n_patches, feature_params, pix)
+        return pix, patch
+
     def _frame(self, frame: StereoFrame) -> FramePrediction:
         c = self.config
         clock = time.process_time
@@ -358,15 +414,7 @@ class TerrainAgent:
         T = np.array(self.pose.T_world_body())
         fp = frame_patches(frame.depth_m, self.camera, T, c.cell_m, self._rays, c.jump_m, c.outlier_rows, centroids=True)
         t1 = clock()
-        modes, feature_params = self._feature_modes()
-        pixel_modes = [m for m in modes if m in PIXEL_MODES]
-        image = frame.colour_rgb
-        pix = pixel_features(image, pixel_modes, feature_params)
-        patch = {}
-        if "geometry" in modes:
-            patch["geometry"] = fp.geometry
-        if "patch_texture" in modes:
-            patch["patch_texture"] = patch_texture_features(image, fp.patch_index, fp.n_patches, feature_params, pix)
+        pix, patch = self._features(frame.colour_rgb, fp)
         t2 = clock()
         retrained = False
         if self.learning:
@@ -486,3 +534,21 @@ class TerrainAgent:
         if "slip" in state:  # checkpoints from before the slip loop start with empty curves
             agent.slip = AgentSlip.from_state(state["slip"])
         return agent
+
+
+def _synthetic_frames(camera: CameraModel, T_world_body: np.ndarray, rng) -> list[StereoFrame]:
+    """Two stereo frames of random colours (the warm-up's input): a wall 2 m ahead filling the
+    image, and flat ground 1 m or more below the camera in the lower half of the image only, so that
+    both ways of classifying a frame's pixels run (all of them, or only the patches' ones)."""
+    T = T_world_camera(T_world_body, camera)
+    rays = camera.rays_camera()
+    down = rays @ T[:3, :3].T  # world directions, z up
+    ground_z = min(0.0, T[2, 3] - 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (ground_z - T[2, 3]) / down[..., 2]
+    ground = np.where((down[..., 2] < 0) & (t < 20.0), t, np.nan).astype(np.float32)  # rays have z = 1: t is z-depth
+    ground[: camera.height_px // 2] = np.nan  # at most half the image in patches
+    wall = np.full(ground.shape, 2.0, dtype=np.float32)
+    shape = (camera.height_px, camera.width_px, 3)
+    return [StereoFrame(t=float(i), index=i, colour_rgb=rng.integers(0, 256, shape, dtype=np.uint8), depth_m=d)
+            for i, d in enumerate((wall, ground))]

@@ -22,11 +22,18 @@ bounded stores: patch memory bytes and patches, training-buffer samples, slip sa
 vibration windows and cells.
 
 The children use glibc's default malloc (no ``MALLOC_*`` settings, no ``replay.allocator``), as
-a library user's loop has it. Each child compiles its numba kernels into an empty cache of its
-own (``numba_cache`` "cold"): numba's compiler leaves memory resident in the process that
-compiled, so a child that found the kernels compiled by the child before it would look smaller
-for that alone (docs/agent.md, Memory). The simulator alone is no longer measured separately:
-its process is the simulator alone, over the whole length.
+a library user's loop has it. Numba's compiler leaves tens of MB resident in the process that
+compiled, so which process compiles what must be the same at both lengths (docs/agent.md,
+Memory): by default (``numba_cache`` "warm") one cache per role (simulator, agent) is filled by
+an unmeasured run of the shortest length first, and every measured child loads its kernels from
+it; the agent calls :meth:`~agent.terrain_agent.TerrainAgent.warm_up` before the stream, as a
+rover would before it drives, so that the kernels of every class count are ready (a traverse
+that first labels its third terrain after 200 m would otherwise compile them then, and only the
+longer run would carry that). Each agent reports how many kernels were compiled during its
+stream (``kernels_compiled_during_stream``: new entries in its cache; 0 is the point). "cold"
+gives every child an empty cache of its own (all compile); "shared" uses numba's usual place.
+The simulator alone is not measured separately: its process is the simulator alone, over the
+whole length.
 
 The supervisor is a ``VibrationClassifier`` trained first, in the parent, on a separate short
 simulated traverse (another seed and terrain order) at the same vibration rate, with the
@@ -52,15 +59,16 @@ DESCRIPTION = ("peak RSS of a learning agent fed a 100 m and a 1 km traverse str
                "over a pipe, no log written (quick: 0.5 m / 1 m, tiny images)")
 
 SAMPLES = 8  # growth samples along each stream
-# numba_cache "cold": every child compiles its kernels into its own empty cache (NUMBA_CACHE_DIR),
-# so no measured process finds them compiled by one run before it; "warm": one empty cache for the
-# run, filled by an unmeasured warm-up run of the shortest length, so every measured child loads
-# its kernels (any it compiles anew counts against it); "shared": numba's usual place, the
-# modules' __pycache__, warm or not as earlier runs left it
+# numba_cache "cold": every child compiles its kernels into its own empty cache (NUMBA_CACHE_DIR);
+# "warm": one empty cache per role for the run, filled by an unmeasured warm-up run of the shortest
+# length, so every measured child loads its kernels (any it compiles anew counts against it);
+# "shared": numba's usual place, the modules' __pycache__, warm or not as earlier runs left it
+# warm_up: the agent calls TerrainAgent.warm_up() before the stream, as a rover would before it
+# drives (every class count's kernels ready: none compiled or loaded mid-traverse)
 FULL = {"lengths_m": (100.0, 1000.0), "image_size": (64, 48), "vibration_fs_hz": 8000.0, "path": "straight",
-        "supervisor_m": 12.0, "numba_cache": "cold"}
+        "supervisor_m": 12.0, "numba_cache": "warm", "warm_up": True}
 QUICK = {"lengths_m": (0.5, 1.0), "image_size": (32, 24), "vibration_fs_hz": 8000.0, "path": "straight",
-         "supervisor_m": 1.0, "numba_cache": "shared"}  # quick: fast (compiling in every child takes ~10 s)
+         "supervisor_m": 1.0, "numba_cache": "shared", "warm_up": True}  # quick: fast (compiling in every child takes ~10 s)
 
 _COMMON = r"""
 import json, os, resource, sys, time
@@ -85,6 +93,12 @@ def huge_pages_mb():  # transparent huge pages mapped now (they make resident wh
     with open("/proc/self/smaps_rollup") as f:
         d = {k: int(v.split()[0]) / 1024.0 for k, v in (ln.split(":", 1) for ln in f if ":" in ln and " kB" in ln)}
     return {"anon_huge_mb": round(d.get("AnonHugePages", 0.0), 1), "file_huge_mb": round(d.get("FilePmdMapped", 0.0), 1)}
+
+def compiled_kernels():  # compiled specialisations in numba's cache (NUMBA_CACHE_DIR); None when not set
+    root = os.environ.get("NUMBA_CACHE_DIR")
+    if not root:
+        return None
+    return sum(1 for d, _, files in os.walk(root) for f in files if f.endswith(".nbc"))
 
 def row(frames):
     return {"frame": frames, "rss_mb": round(rss_now_mb(), 1), "peak_rss_mb": round(peak_mb(), 1), **kinds_mb()}
@@ -128,7 +142,7 @@ with open(result_path, "w") as f:
 
 # the product: reads the events from stdin into a learning agent; prints its figures as JSON
 _AGENT = _COMMON + r"""
-model, samples = sys.argv[1], int(sys.argv[2])
+model, samples, warm_up = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "1"
 t0, c0 = time.perf_counter(), time.process_time()
 from agent.config import AgentConfig
 from agent.events import StereoFrame
@@ -141,6 +155,8 @@ reader = EventReader(sys.stdin.buffer, "the simulator process's pipe")
 hd = reader.header
 agent = TerrainAgent(RoverGeometry.from_dict(hd["rover"]), CameraModel.from_dict(hd["camera"]), hd["terrain_names"],
                      VibrationClassifier.load(model), AgentConfig())
+warm_up_cpu_s = round(agent.warm_up()["cpu_s"], 2) if warm_up else None  # every class count's kernels, before the stream
+compiled_before = compiled_kernels()
 rss_start = peak_mb()
 every = max(1, int(hd["n_frames"]) // samples)
 trace, frames, accepted, mem_max = [], 0, 0, 0
@@ -160,7 +176,8 @@ for e in reader:
             sample()
 sample()
 trace[-1].update(huge_pages_mb())
-out = {"rss_after_start_mb": round(rss_start, 1), "frames": frames, "events": reader.n_events,
+out = {"rss_after_start_mb": round(rss_start, 1), "warm_up_cpu_s": warm_up_cpu_s,
+       "kernels_compiled_during_stream": None if compiled_before is None else compiled_kernels() - compiled_before, "frames": frames, "events": reader.n_events,
        "peak_rss_mb": peak_mb(), "ru_maxrss_mb": ru_maxrss_mb(), "wall_s": round(time.perf_counter() - t0, 1),
        "cpu_s": round(time.process_time() - c0, 1), "trace": trace,
        "retrains": agent.n_retrains, "accepted_patches": accepted,
@@ -190,8 +207,8 @@ def _last_line(path: Path) -> str:
 
 def _child_env(numba_cache: str, cache_dir: Path) -> dict:
     """The children's environment: the parent's, with numba's cache at ``cache_dir`` for "cold"
-    (an empty cache of the child's own: it compiles) and "warm" (one cache for every child of
-    the run, filled by a warm-up run first: every measured child loads its kernels). Numba's
+    (an empty cache of the child's own: it compiles) and "warm" (one cache per role for the
+    run, filled by a warm-up run first: every measured child loads its kernels). Numba's
     compiler keeps ~100 MB resident in the process that compiles, so a child that finds its
     kernels compiled by an earlier child would look ~100 MB smaller than one that compiles."""
     if numba_cache not in ("cold", "warm", "shared"):
@@ -208,14 +225,14 @@ def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path, tag: 
     w, h = cfg["image_size"]
     tag = tag or f"{length_m:g}m"
     sim_result, sim_err, agent_err = tmp / f"simulator_{tag}.json", tmp / f"simulator_{tag}.err", tmp / f"agent_{tag}.err"
-    env = {who: _child_env(cfg["numba_cache"], tmp / ("numba_cache" if cfg["numba_cache"] == "warm" else
+    env = {who: _child_env(cfg["numba_cache"], tmp / (f"numba_cache_{who}" if cfg["numba_cache"] == "warm" else
                                                       f"numba_cache_{who}_{tag}")) for who in ("simulator", "agent")}
     with open(sim_err, "w") as se, open(agent_err, "w") as ae:
         sim = subprocess.Popen([sys.executable, "-c", _SIMULATOR, str(length_m), str(w), str(h),
                                 str(cfg["vibration_fs_hz"]), cfg["path"], str(seed), str(SAMPLES), str(sim_result)],
                                stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=se, env=env["simulator"])
         try:
-            agent = subprocess.Popen([sys.executable, "-c", _AGENT, str(model), str(SAMPLES)],
+            agent = subprocess.Popen([sys.executable, "-c", _AGENT, str(model), str(SAMPLES), str(int(cfg["warm_up"]))],
                                      stdin=sim.stdout, stdout=subprocess.PIPE, stderr=ae, text=True, env=env["agent"])
         finally:
             sim.stdout.close()  # the agent holds the read end now: it sees the end if the simulator dies
@@ -231,7 +248,8 @@ def measure(length_m: float, cfg: dict, seed: int, model: Path, tmp: Path, tag: 
 def run(quick: bool, seed: int) -> dict:
     cfg = QUICK if quick else FULL
     res = {"image_size": "x".join(map(str, cfg["image_size"])), "vibration_fs_hz": cfg["vibration_fs_hz"],
-           "path": cfg["path"], "layout": "simulator process | pipe | agent process", "numba_cache": cfg["numba_cache"]}
+           "path": cfg["path"], "layout": "simulator process | pipe | agent process", "numba_cache": cfg["numba_cache"],
+           "agent_warm_up": bool(cfg["warm_up"])}
     with tempfile.TemporaryDirectory(prefix="tortoise-agent-memory-") as tmp:
         model = train_supervisor(Path(tmp), cfg["vibration_fs_hz"], cfg["supervisor_m"], seed)
         res["parent_ru_maxrss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
@@ -256,6 +274,8 @@ def run(quick: bool, seed: int) -> dict:
                 res[f"huge_pages_mb_end_{k}"] = r["trace"][-1]["anon_huge_mb"] + r["trace"][-1]["file_huge_mb"]
             res[f"rss_after_build_mb_simulator_{key}"] = s["rss_after_build_mb"]
             res[f"rss_after_start_mb_agent_{key}"] = a["rss_after_start_mb"]
+            res[f"warm_up_cpu_s_agent_{key}"] = a["warm_up_cpu_s"]
+            res[f"kernels_compiled_during_stream_agent_{key}"] = a["kernels_compiled_during_stream"]
             k = f"agent_{key}"
             res[f"retrains_{k}"] = a["retrains"]
             res[f"accepted_patches_{k}"] = a["accepted_patches"]

@@ -96,3 +96,26 @@ def test_inputs_are_checked(traverse):
         AgentConfig(supervisor_threshold=1.5)
     with pytest.raises(ValueError, match="unknown setting"):
         AgentConfig.from_dict({"cap": 3})
+
+
+def test_warm_up_trains_every_class_count_and_changes_nothing(traverse):
+    log, sup, events = traverse
+    warm, plain = _agent(log, sup), _agent(log, sup)
+    before = warm.get_state()
+    report = warm.warm_up()
+    k = len(log.terrain_names)
+    modes = set(warm.config.modes)
+    assert sorted(report["classes_per_mode"]) == list(range(2, k + 1))
+    for n, per_mode in report["classes_per_mode"].items():  # every mode's SVM saw n classes
+        assert set(per_mode) == modes and set(per_mode.values()) == {n}
+    assert warm.n_frames == 0 and warm.model is None and len(warm.buffer) == 0 and warm.memory.n_patches == 0
+    assert warm.get_state()["rng"] == before["rng"]
+    for e in events:
+        pw, pp = warm.observe(e), plain.observe(e)
+        assert (pw is None) == (pp is None)
+        if pw is not None:
+            assert pw.has_model == pp.has_model
+            np.testing.assert_array_equal(pw.proba, pp.proba)
+    assert warm.n_retrains == plain.n_retrains >= 1
+    fixed = TerrainAgent(log.rover, log.camera, log.terrain_names, visual_model=plain.model, learning=False)
+    assert fixed.warm_up()["classes_per_mode"] == {}
