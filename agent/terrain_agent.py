@@ -26,6 +26,7 @@ Table I), without the supervisor.
 A live rover feeds the same object (``docs/agent.md``)::
 
     agent = TerrainAgent(rover, camera, ["sand", "rock", "grass"], supervisor, AgentConfig())
+    agent.warm_up()                         # every class count's kernels, before driving
     for event in rover_events():            # agent.events dataclasses, in time order
         pred = agent.observe(event)
         if pred is not None and pred.has_model:
