@@ -255,8 +255,9 @@ class TerrainAgent:
         compile (or load from numba's cache) the three-class kernels then: seconds of stall,
         longer than a frame period, and, when compiling, tens of MB the compiler keeps. This
         runs a throwaway agent with the same settings over two synthetic frames (random colours,
-        ``seed``), training it with 2, 3, ..., K classes and classifying the frames each time. This agent's state, outputs and random numbers are
-        untouched: a warmed-up agent gives the same bytes as one that is not.
+        ``seed``), training it with 2, 3, ..., K classes and classifying the frames each time.
+        This agent's state, outputs and random numbers are untouched: a warmed-up agent gives
+        the same bytes as one that is not.
 
         Returns ``{"cpu_s": ..., "classes_per_mode": {k: {mode: classes its SVM was trained
         on}}}`` for k = 2..K (empty for a non-learning agent: a fixed model has one class count,
@@ -539,8 +540,8 @@ class TerrainAgent:
 
 def _synthetic_frames(camera: CameraModel, T_world_body: np.ndarray, rng) -> list[StereoFrame]:
     """Two stereo frames of random colours (the warm-up's input): a wall 2 m ahead filling the
-    image, and flat ground 1 m or more below the camera in the lower half of the image only, so that
-    both ways of classifying a frame's pixels run (all of them, or only the patches' ones)."""
+    image, and flat ground 1 m or more below the camera in the lower half of the image only,
+    so that both ways of classifying a frame's pixels run (all of them, or only the patches')."""
     T = T_world_camera(T_world_body, camera)
     rays = camera.rays_camera()
     down = rays @ T[:3, :3].T  # world directions, z up
