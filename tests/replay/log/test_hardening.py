@@ -241,6 +241,28 @@ def test_a_labels_csv_with_a_terrain_the_data_do_not_have_is_refused(prepared, l
     _refused(result, "labels.csv: line 3: terrain 'gravel' is not one of the data's terrain names ['sand', 'rock', 'grass']")
 
 
+def _wait_until_catching(pid: int, signum: int, timeout_s: float = 120.0) -> None:
+    """Wait until process ``pid`` catches ``signum`` (Linux: ``SigCgt`` in ``/proc/PID/status``),
+    or has ended; a signal sent earlier would hit the interpreter's start-up, before ``tortoise``
+    could catch it (a loaded machine can take seconds to get there)."""
+    import time
+
+    status = f"/proc/{pid}/status"
+    if not os.path.exists(status):
+        pytest.skip("needs /proc to see when the command's signal handlers are installed")
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        try:
+            with open(status) as f:
+                mask = next(int(ln.split()[1], 16) for ln in f if ln.startswith("SigCgt:"))
+        except (OSError, StopIteration):
+            return  # ended
+        if mask >> (int(signum) - 1) & 1:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} did not install a {signum!r} handler within {timeout_s} s")
+
+
 @pytest.mark.slow
 def test_interrupted_predict_outputs_are_old_or_new_never_a_mix(prepared, tmp_path):
     """``visual predict --out DIR`` and ``vibration predict --out CSV`` killed at any moment (SIGINT,
@@ -260,13 +282,20 @@ def test_interrupted_predict_outputs_are_old_or_new_never_a_mix(prepared, tmp_pa
     visual = tortoise + ["visual", "predict", "--model", str(prepared["visual_model"]), "--images", str(images), "--out", str(out)]
     vibration = tortoise + ["vibration", "predict", str(prepared["base"]), "--model", str(prepared["vibration_model"]),
                             "--out", str(csv_out)]
-    assert subprocess.run(visual, capture_output=True).returncode == 0
-    assert subprocess.run(vibration, capture_output=True).returncode == 0
+    wall_s = {}
+    for name, argv in (("visual", visual), ("vibration", vibration)):
+        t0 = time.monotonic()
+        assert subprocess.run(argv, capture_output=True).returncode == 0
+        wall_s[name] = time.monotonic() - t0
     complete = sorted(p.name for p in out.iterdir())
     rows = csv_out.read_text()
     (out / "img0.png").write_bytes(b"old")  # mark the old set, to tell it from a new one
-    for argv, sig, delay in ((visual, signal.SIGKILL, 2.5), (vibration, signal.SIGTERM, 2.5)):
+    for argv, sig, delay in ((visual, signal.SIGKILL, wall_s["visual"] / 2), (vibration, signal.SIGTERM, wall_s["vibration"] / 2)):
+        # half way through the command's own run (as long as the first one took), after its start-up:
+        # a signal sent sooner hits the interpreter before tortoise can catch it, and one sent
+        # later may land in the interpreter's exit, after Python has put the default handlers back
         p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        _wait_until_catching(p.pid, signal.SIGTERM)
         time.sleep(delay)
         p.send_signal(sig)
         _, err = p.communicate()
