@@ -80,6 +80,44 @@ def _use_cached_csr_copy() -> None:
 
     if getattr(libsvm_svm, "jit_enabled", False) and hasattr(libsvm_svm, "csr_to_problem_jit"):
         libsvm_svm.csr_to_problem_jit = _csr_rows_into_problem
+def _libsvm_problem(y: np.ndarray, X: sparse.csr_matrix):
+    """LIBSVM's ``svm_problem`` for labels ``y`` (n,) and the rows of ``X``, the same structure
+    ``libsvm.svm.svm_problem(y, X)`` builds, without making a ctypes array type of length n.
+
+    ctypes keeps every array and pointer type it makes for the life of the process (about 6 kB
+    for each new length), so an online learner that retrains on ever-new training-set sizes
+    would keep a little more memory for every size it meets (docs/agent.md, Memory). Here ``y``
+    and the row pointers live in numpy arrays held by the problem; the nodes are LIBSVM's own
+    (``libsvm.svm.csr_to_problem``)."""
+    from libsvm import svm as libsvm_svm
+
+    prob = libsvm_svm.svm_problem.__new__(libsvm_svm.svm_problem)
+    prob.l = X.shape[0]
+    libsvm_svm.csr_to_problem(X, prob, False)  # prob.x_space (the nodes), prob.rowptr
+    prob.n = X.shape[1]
+    prob.y_values = np.ascontiguousarray(y, dtype=np.float64)
+    prob.y = prob.y_values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+    node = ctypes.sizeof(libsvm_svm.svm_node)
+    prob.row_addresses = (prob.rowptr[:-1] * node + prob.x_space.ctypes.data).astype(np.uint64)
+    prob.x = ctypes.cast(prob.row_addresses.ctypes.data, ctypes.POINTER(ctypes.POINTER(libsvm_svm.svm_node)))
+    return prob
+
+
+def _doubles(pointer, n: int) -> np.ndarray:
+    """A copy of the ``n`` doubles at a ctypes pointer (no ctypes type made for the length)."""
+    return np.frombuffer(ctypes.string_at(pointer, 8 * int(n)), dtype=np.float64).copy()
+
+
+def _sv_indices(model, n_sv: int) -> np.ndarray:
+    """The model's support vectors as 0-based rows of its training problem (LIBSVM's
+    ``svm_get_sv_indices``, into a numpy buffer rather than a ctypes array of length n_sv)."""
+    from libsvm import svm as libsvm_svm
+
+    out = np.zeros(n_sv, dtype=np.int32)
+    libsvm_svm.libsvm.svm_get_sv_indices(model, out.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+    return out.astype(np.int64) - 1
+
+
 _STATE_VERSION = 1
 _MIN_PROB = 1e-7  # LIBSVM's min_prob in svm_predict_probability
 _KERNEL_CODES = {"linear": 0, "poly": 1, "rbf": 2}
@@ -412,7 +450,7 @@ class LibsvmClassifier(ParamsMixin):
             f"-m {float(self.cache_size_mb)!r} -b {int(bool(self.probability))} -q"
         )
         param = svmutil.svm_parameter(options)
-        prob = svmutil.svm_problem(y_sorted, sparse.csr_matrix(Xs_sorted))
+        prob = _libsvm_problem(y_sorted, sparse.csr_matrix(Xs_sorted))
         seed = self.random_state
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
@@ -426,7 +464,7 @@ class LibsvmClassifier(ParamsMixin):
             raise RuntimeError(f"LibsvmClassifier: unexpected LIBSVM label order {labels.tolist()}")
         n_sv = model.l
         n_pairs = k * (k - 1) // 2
-        sv_indices = np.array(model.get_sv_indices(), dtype=np.int64) - 1
+        sv_indices = _sv_indices(model, n_sv)
         self.classes_ = classes
         self.n_features_in_ = X.shape[1]
         self.mean_ = mean
@@ -435,11 +473,11 @@ class LibsvmClassifier(ParamsMixin):
         self.support_ = order[sv_indices]  # rows of the caller's X
         self.support_vectors_ = Xs_sorted[sv_indices]
         self.n_support_ = np.array([model.nSV[c] for c in range(k)], dtype=np.int64)
-        self.dual_coef_ = np.array([np.ctypeslib.as_array(model.sv_coef[c], shape=(n_sv,)) for c in range(k - 1)])
-        self.intercept_ = np.ctypeslib.as_array(model.rho, shape=(n_pairs,)).copy()
+        self.dual_coef_ = np.array([_doubles(model.sv_coef[c], n_sv) for c in range(k - 1)])
+        self.intercept_ = _doubles(model.rho, n_pairs)
         if self.probability:
-            self.probA_ = np.ctypeslib.as_array(model.probA, shape=(n_pairs,)).copy()
-            self.probB_ = np.ctypeslib.as_array(model.probB, shape=(n_pairs,)).copy()
+            self.probA_ = _doubles(model.probA, n_pairs)
+            self.probB_ = _doubles(model.probB, n_pairs)
         else:
             self.probA_ = self.probB_ = None
         self.seed_ = seed

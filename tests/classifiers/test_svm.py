@@ -184,3 +184,55 @@ def test_libsvm_problem_from_the_cached_csr_copy_equals_libsvm_s_own_copy():
     used = ours.x_space["index"] >= 0  # (a row's terminator node has index -1 and no value)
     np.testing.assert_array_equal(ours.x_space["value"][used], theirs.x_space["value"][used])
     np.testing.assert_array_equal(ours.rowptr, theirs.rowptr)
+
+
+def test_our_libsvm_problem_trains_the_same_model_as_libsvm_s_own():
+    import ctypes
+
+    import libsvm.svm as libsvm_svm
+    from libsvm import svmutil
+    from scipy import sparse
+
+    from classifiers.svm import _doubles, _libsvm_problem, _sv_indices
+
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(90, 5))
+    X[X < -1.0] = 0.0
+    y = (np.arange(90) % 3).astype(np.float64)
+    models = []
+    for build in (libsvm_svm.svm_problem, _libsvm_problem):
+        prob = build(y, sparse.csr_matrix(X))
+        assert (prob.l, prob.n) == (90, 5)
+        assert [prob.y[i] for i in range(90)] == y.tolist()
+        row = [(prob.x[7][j].index, prob.x[7][j].value) for j in range(6)]
+        assert row[:sum(X[7] != 0)] == [(j + 1, X[7, j]) for j in range(5) if X[7, j] != 0]
+        ctypes.CDLL(None).srand(3)
+        model = svmutil.svm_train(prob, svmutil.svm_parameter("-s 0 -t 1 -d 2 -c 1 -b 1 -q"))
+        models.append((model, prob))
+    (theirs, _), (ours, _) = models
+    n_sv, n_pairs = theirs.l, 3
+    assert ours.l == n_sv and list(ours.get_sv_indices()) == list(theirs.get_sv_indices())
+    np.testing.assert_array_equal(_sv_indices(ours, n_sv), np.array(theirs.get_sv_indices()) - 1)
+    for c in range(2):
+        np.testing.assert_array_equal(_doubles(ours.sv_coef[c], n_sv), np.ctypeslib.as_array(theirs.sv_coef[c], (n_sv,)))
+    for field in ("rho", "probA", "probB"):
+        np.testing.assert_array_equal(_doubles(getattr(ours, field), n_pairs),
+                                      np.ctypeslib.as_array(getattr(theirs, field), (n_pairs,)))
+
+
+def test_training_on_ever_new_sizes_makes_no_ctypes_types():
+    """ctypes keeps every array type it makes for the process's life (~6 kB each): an online
+    learner retraining on ever-new training-set sizes must not make one per size."""
+    import ctypes
+    import gc
+
+    def n_array_types():
+        gc.collect()
+        return sum(1 for o in gc.get_objects() if isinstance(o, type) and issubclass(o, (ctypes.Array, ctypes._Pointer)))
+
+    X, y = blobs(3, n_per=80)
+    LibsvmClassifier(random_state=0).fit(X[:100], y[:100])  # the sizes-independent types, once
+    before = n_array_types()
+    for n in range(101, 131):
+        LibsvmClassifier(random_state=0).fit(X[:n], y[:n])
+    assert n_array_types() == before
