@@ -282,8 +282,8 @@ class TerrainAgent:
         trained = {}
         for k in range(2, len(self.classes) + 1):
             scratch.buffer = TrainingBuffer(len(self.classes), c.modes, c.samples_per_class)
-            for mode, X in rows.items():
-                if mode in c.modes and X.shape[0]:
+            for mode, X in rows.items():  # the agent's modes (``_features`` gives no others)
+                if X.shape[0]:
                     for y in range(k):  # each class its own offset: separable, so every SVM trains
                         pick = rng.integers(0, X.shape[0], per_class)
                         scratch.buffer.learn_many(mode, X[pick] + y + rng.normal(0.0, 0.1, (per_class, X.shape[1])), y)

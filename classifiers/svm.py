@@ -80,6 +80,8 @@ def _use_cached_csr_copy() -> None:
 
     if getattr(libsvm_svm, "jit_enabled", False) and hasattr(libsvm_svm, "csr_to_problem_jit"):
         libsvm_svm.csr_to_problem_jit = _csr_rows_into_problem
+
+
 def _libsvm_problem(y: np.ndarray, X: sparse.csr_matrix):
     """LIBSVM's ``svm_problem`` for labels ``y`` (n,) and the rows of ``X``, the same structure
     ``libsvm.svm.svm_problem(y, X)`` builds, without making a ctypes array type of length n.
@@ -105,7 +107,7 @@ def _libsvm_problem(y: np.ndarray, X: sparse.csr_matrix):
 
 def _doubles(pointer, n: int) -> np.ndarray:
     """A copy of the ``n`` doubles at a ctypes pointer (no ctypes type made for the length)."""
-    return np.frombuffer(ctypes.string_at(pointer, 8 * int(n)), dtype=np.float64).copy()
+    return np.frombuffer(ctypes.string_at(pointer, ctypes.sizeof(ctypes.c_double) * int(n)), dtype=np.float64).copy()
 
 
 def _sv_indices(model, n_sv: int) -> np.ndarray:
