@@ -24,6 +24,7 @@ from agent.events import HeadingRate, PositionFix, SensorEvent, StereoFrame, Til
 from classifiers.atomic_files import set_aside
 from replay.log.manifest import LogFormatError, path_inside_log, read_manifest
 from replay.log.png import imread_quietly, png_info
+from replay.log.png_decode import decode_png
 from replay.log.writer import (
     DEPTH_FRAME_COLUMNS, FIX_COLUMNS, GROUND_TRUTH_COLUMNS, STEREO_FRAME_COLUMNS, telemetry_columns,
 )
@@ -425,7 +426,20 @@ class TraverseLog:
             )
         return image
 
+    def _plain_png(self, rel: str, fmt: str) -> np.ndarray | None:
+        """The image at ``rel`` if it is a plain ``fmt`` PNG of the camera's size, decoded by
+        :mod:`replay.log.png_decode` (a third of OpenCV's time); None for any other file, which
+        :meth:`_read_png` then reads with OpenCV, whose verdict on a bad file stands."""
+        try:
+            data = (self.path / rel).read_bytes()
+        except OSError:
+            return None
+        return decode_png(data, fmt, (self.camera.height_px, self.camera.width_px))
+
     def _colour(self, rel: str, what: str) -> np.ndarray:
+        rgb = self._plain_png(rel, "rgb8")
+        if rgb is not None:
+            return rgb
         bgr = self._read_png(rel, cv2.IMREAD_COLOR, what)
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
@@ -441,7 +455,9 @@ class TraverseLog:
                 colour, right, self.camera.fx_px, self.camera.baseline_m, self.manifest.get("stereo")
             )
         else:
-            raw = self._read_png(rec.depth, cv2.IMREAD_UNCHANGED, "depth image")
+            raw = self._plain_png(rec.depth, "gray16")
+            if raw is None:
+                raw = self._read_png(rec.depth, cv2.IMREAD_UNCHANGED, "depth image")
             if raw.dtype != np.uint16 or raw.ndim != 2:
                 raise LogFormatError(
                     f"{self.path / rec.depth}: depth must be a single-channel 16-bit PNG in millimetres; "
@@ -457,7 +473,9 @@ class TraverseLog:
         rec = self._record(index)
         if not rec.labels:
             return None
-        lab = self._read_png(rec.labels, cv2.IMREAD_UNCHANGED, "label image")
+        lab = self._plain_png(rec.labels, "gray8")
+        if lab is None:
+            lab = self._read_png(rec.labels, cv2.IMREAD_UNCHANGED, "label image")
         if lab.ndim != 2 or lab.dtype != np.uint8:
             raise LogFormatError(f"{self.path / rec.labels}: labels must be a single-channel 8-bit PNG; got {lab.dtype} {lab.shape}")
         bad = (lab != 255) & (lab >= len(self.terrain_names))
