@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from classifiers.fast_exp import exp_in_place
 from classifiers.jit import jit
 from classifiers.svm import LibsvmClassifier, class_pairs
 
@@ -560,15 +561,15 @@ class PixelSVM:
         r = np.empty_like(e) if k > 3 else None
         out = np.empty((k, chunk))
         pair_i, pair_j = _pair_arrays(k)
+        bits = np.empty(self.n_pairs_ * chunk, dtype=np.int64)  # exp_in_place's scratch
         for start in range(0, n, chunk):
             m = min(chunk, n - start)
             if m < chunk:  # the last chunk: buffers of its own size (contiguous, as the others)
                 e, out = np.empty((self.n_pairs_, m)), np.empty((k, m))
                 r = np.empty_like(e) if k > 3 else None
-            # Platt's A f + B in the same product, then numpy's vectorised exp
+            # Platt's A f + B in the same product, then its exp (compiled: numpy's is scalar on AVX2)
             self._forms(X, True, e, start)
-            with np.errstate(over="ignore"):  # overflow -> r = 0 -> clipped, as LIBSVM's branch gives
-                np.exp(e, out=e)
+            exp_in_place(e.reshape(-1), bits)
             if k == 3:
                 _couple3(e, True, out)
             elif k == 2:

@@ -357,40 +357,68 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
     stopped = False
     n_this_run = 0
     it = iter(events)
-    t0 = clock()  # one clock read per stage boundary: a pose event is two (reading, pose)
-    while True:
-        event = next(it, None)
-        t1 = clock()
-        timing["reading"] += t1 - t0
-        if event is None:
+    # The log is read a block at a time (the events up to and including the next frame), and
+    # the clock is read only where the stage changes: reading it at every one of ~80 pose
+    # events a second cost more than a percent of a replay.
+    t0 = clock()
+    while not stopped:
+        block = []
+        for event in it:
+            block.append(event)
+            if isinstance(event, StereoFrame):
+                break
+        t = clock()
+        timing["reading"] += t - t0
+        t0 = t
+        if not block:
             break
-        pred = agent.observe(event)
-        if pred is None:
-            if isinstance(event, WheelEncoders):
-                x_m, y_m = agent.pose.position_xy_m()
-                rec.track.append([float(event.t), x_m, y_m])
-            if agent.learning:
-                for lab in agent.pop_labels():
-                    rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
-            t0 = clock()
-            timing["vibration" if isinstance(event, VibrationChunk) else "pose"] += t0 - t1
-            continue
-        t2 = clock()
-        timing["frames"] += t2 - t1
-        for lab in agent.pop_labels():
-            rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
-        _record_frame(work, pred, log, rec, agent, settings, truth, k)
-        n_this_run += 1
-        if bar is not None:
-            bar.update(1)
-        done = len(rec.frames)
-        if checkpoint_every and done % checkpoint_every == 0:
-            _checkpoint(work, agent, rec, pred, identity)
-        t0 = clock()
-        timing["writing"] += t0 - t2
-        if stop_after_frames is not None and n_this_run >= stop_after_frames:
-            stopped = True
-            break
+        stage = None  # the stage charged since t0
+        for event in block:
+            is_frame = isinstance(event, StereoFrame)
+            if not is_frame:
+                s = "vibration" if isinstance(event, VibrationChunk) else "pose"
+                if s != stage:
+                    t = clock()
+                    if stage is not None:
+                        timing[stage] += t - t0
+                    t0, stage = t, s
+            elif stage is not None:
+                t = clock()
+                timing[stage] += t - t0
+                t0, stage = t, None
+            pred = agent.observe(event)
+            if pred is None:
+                if stage is None:  # a frame the agent made nothing of: the run loop's own work, as pose
+                    stage = "pose"
+                if isinstance(event, WheelEncoders):
+                    x_m, y_m = agent.pose.position_xy_m()
+                    rec.track.append([float(event.t), x_m, y_m])
+                if agent.learning:
+                    for lab in agent.pop_labels():
+                        rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
+                continue
+            t = clock()
+            timing["frames"] += t - t0
+            t0 = t
+            for lab in agent.pop_labels():
+                rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
+            _record_frame(work, pred, log, rec, agent, settings, truth, k)
+            n_this_run += 1
+            if bar is not None:
+                bar.update(1)
+            done = len(rec.frames)
+            if checkpoint_every and done % checkpoint_every == 0:
+                _checkpoint(work, agent, rec, pred, identity)
+            t = clock()
+            timing["writing"] += t - t0
+            t0 = t
+            if stop_after_frames is not None and n_this_run >= stop_after_frames:
+                stopped = True
+                break
+        if stage is not None:
+            t = clock()
+            timing[stage] += t - t0
+            t0 = t
     if bar is not None:
         bar.close()
     if stopped:
