@@ -6,9 +6,11 @@ patches arrived (at most once per frame) and classifying every patch of every fr
 writing the run folder. The figure is the real-time factor: the log's duration over the
 replay's CPU time (one core: OpenCV, BLAS and LIBSVM single-threaded), with the split by stage.
 
-Side by side in the same process, the straightforward patch memory it replaces: a Python dict
-of per-patch lists of observations, stored patch by patch (``_DictMemory``), timed on the same
-frames' store calls.
+Side by side in the same process, two straightforward implementations on the same frames: the
+patch memory it replaces, a Python dict of per-patch lists of observations stored patch by patch
+(``_DictMemory``), timed on the frames' store calls; and OpenCV's PNG reader (``cv2.imread``, then
+BGR to RGB) against the log reader's own decoder (:func:`replay.log.png_decode.decode_png`) on the
+frames' colour and depth files, the bytes already in memory for both (medians per frame).
 
 Full mode simulates a 35 m traverse (``tortoise simulate --length-m 35``, 640x480) into a
 temporary folder first (not timed); quick mode a 3 m one at 160x120.
@@ -119,6 +121,7 @@ def run(quick: bool, seed: int) -> dict:
         for i, t, fp, pix in frames:
             slow_mem.store(cell_keys(fp.cells), fp.range_m, fp.patch_index, pix, fp.geometry)
         slow_store = (time.process_time() - c0) / len(frames)
+        png = _png_side_by_side(log, list(log.frames)[:: max(1, len(log.frames) // n_sub)][:n_sub])
     n = summary["frames"]
     return {
         "traverse": f"{length:g} m, {size[0]}x{size[1]}, {n} frames, {log.duration_s:.0f} s of driving",
@@ -136,4 +139,31 @@ def run(quick: bool, seed: int) -> dict:
         "memory_store_ms": 1000 * fast_store,
         "baseline_dict_memory_store_ms": 1000 * slow_store,
         "memory_store_speedup_x": slow_store / fast_store,
+        **png,
     }
+
+
+def _png_side_by_side(log, records) -> dict:
+    """Per-frame medians of decoding a frame's colour and depth PNGs: the log reader's decoder
+    against ``cv2.imdecode`` (+ BGR to RGB for colour), the file bytes read beforehand for both."""
+    import cv2
+
+    from replay.log.png_decode import decode_png
+
+    shape = (log.camera.height_px, log.camera.width_px)
+    files = [((log.path / r.colour).read_bytes(), (log.path / r.depth).read_bytes()) for r in records if r.depth]
+    fast, slow = [], []
+    for colour, depth in files:
+        c0 = time.process_time()
+        a = decode_png(colour, "rgb8", shape), decode_png(depth, "gray16", shape)
+        fast.append(time.process_time() - c0)
+        c0 = time.process_time()
+        bgr = cv2.imdecode(np.frombuffer(colour, np.uint8), cv2.IMREAD_COLOR)
+        b = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), cv2.imdecode(np.frombuffer(depth, np.uint8), cv2.IMREAD_UNCHANGED)
+        slow.append(time.process_time() - c0)
+        if a[0] is None or not (np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])):
+            raise RuntimeError("the log reader's PNG decoder and OpenCV disagree on a bench frame")
+    if not files:
+        return {}
+    f, s = float(np.median(fast)), float(np.median(slow))
+    return {"png_decode_ms": 1000 * f, "baseline_opencv_png_decode_ms": 1000 * s, "png_decode_speedup_x": s / f}
