@@ -428,7 +428,7 @@ class TraverseLog:
 
     def _plain_png(self, rel: str, fmt: str) -> np.ndarray | None:
         """The image at ``rel`` if it is a plain ``fmt`` PNG of the camera's size, decoded by
-        :mod:`replay.log.png_decode` (a third of OpenCV's time); None for any other file, which
+        :mod:`replay.log.png_decode` (about half of OpenCV's time); None for any other file, which
         :meth:`_read_png` then reads with OpenCV, whose verdict on a bad file stands."""
         try:
             data = (self.path / rel).read_bytes()
