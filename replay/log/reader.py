@@ -414,9 +414,19 @@ class TraverseLog:
         except KeyError:
             raise KeyError(f"{self.path}: no frame with index {index}") from None
 
-    def _read_png(self, rel: str, flags, what: str) -> np.ndarray:
+    def _read_png(self, rel: str, fmt: str, what: str) -> np.ndarray:
+        """The image at ``rel``, expected as ``fmt`` (``rgb8``, ``gray16`` or ``gray8``; colour in
+        RGB order). A plain PNG of that format and the camera's size is decoded by
+        :mod:`replay.log.png_decode` (about half of OpenCV's time); any other file is read by
+        OpenCV, whose verdict on a bad file stands (the caller checks channels and depth)."""
         path = self.path / rel
-        image, messages = imread_quietly(path, flags)
+        try:
+            image = decode_png(path.read_bytes(), fmt, (self.camera.height_px, self.camera.width_px))
+        except OSError:
+            image = None
+        if image is not None:
+            return image
+        image, messages = imread_quietly(path, cv2.IMREAD_COLOR if fmt == "rgb8" else cv2.IMREAD_UNCHANGED)
         if image is None:
             raise LogFormatError(f"{path}: not a readable PNG ({what}; truncated or corrupt{': ' + messages if messages else ''})")
         want = (self.camera.height_px, self.camera.width_px)
@@ -424,40 +434,21 @@ class TraverseLog:
             raise LogFormatError(
                 f"{path}: {what} is {image.shape[1]}x{image.shape[0]}; the manifest camera is {want[1]}x{want[0]}"
             )
-        return image
-
-    def _plain_png(self, rel: str, fmt: str) -> np.ndarray | None:
-        """The image at ``rel`` if it is a plain ``fmt`` PNG of the camera's size, decoded by
-        :mod:`replay.log.png_decode` (about half of OpenCV's time); None for any other file, which
-        :meth:`_read_png` then reads with OpenCV, whose verdict on a bad file stands."""
-        try:
-            data = (self.path / rel).read_bytes()
-        except OSError:
-            return None
-        return decode_png(data, fmt, (self.camera.height_px, self.camera.width_px))
-
-    def _colour(self, rel: str, what: str) -> np.ndarray:
-        rgb = self._plain_png(rel, "rgb8")
-        if rgb is not None:
-            return rgb
-        bgr = self._read_png(rel, cv2.IMREAD_COLOR, what)
-        return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        return cv2.cvtColor(image, cv2.COLOR_BGR2RGB) if fmt == "rgb8" else image
 
     def frame(self, index: int) -> StereoFrame:
         """The stereo frame with this index: colour and z-depth in metres (NaN = no range)."""
         rec = self._record(index)
-        colour = self._colour(rec.colour, "colour image")
+        colour = self._read_png(rec.colour, "rgb8", "colour image")
         if self.is_stereo:
             from agent.stereo import depth_from_rectified_pair
 
-            right = self._colour(rec.right, "right image")
+            right = self._read_png(rec.right, "rgb8", "right image")
             depth = depth_from_rectified_pair(
                 colour, right, self.camera.fx_px, self.camera.baseline_m, self.manifest.get("stereo")
             )
         else:
-            raw = self._plain_png(rec.depth, "gray16")
-            if raw is None:
-                raw = self._read_png(rec.depth, cv2.IMREAD_UNCHANGED, "depth image")
+            raw = self._read_png(rec.depth, "gray16", "depth image")
             if raw.dtype != np.uint16 or raw.ndim != 2:
                 raise LogFormatError(
                     f"{self.path / rec.depth}: depth must be a single-channel 16-bit PNG in millimetres; "
@@ -473,9 +464,7 @@ class TraverseLog:
         rec = self._record(index)
         if not rec.labels:
             return None
-        lab = self._plain_png(rec.labels, "gray8")
-        if lab is None:
-            lab = self._read_png(rec.labels, cv2.IMREAD_UNCHANGED, "label image")
+        lab = self._read_png(rec.labels, "gray8", "label image")
         if lab.ndim != 2 or lab.dtype != np.uint8:
             raise LogFormatError(f"{self.path / rec.labels}: labels must be a single-channel 8-bit PNG; got {lab.dtype} {lab.shape}")
         bad = (lab != 255) & (lab >= len(self.terrain_names))

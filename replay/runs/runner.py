@@ -263,6 +263,47 @@ def _summary(agent: TerrainAgent, rec: _Recorder, log) -> dict:
     return out
 
 
+class _StageClock:
+    """CPU seconds per stage of the run loop, the clock read only where the stage changes:
+    reading it at each of ~80 pose events a second cost more than a percent of a replay."""
+
+    def __init__(self, names):
+        self.cpu_s = {name: 0.0 for name in names}
+        self.stage = None
+        self._t0 = 0.0
+
+    def enter(self, stage: str | None) -> None:
+        """Charge the time since the last change to the current stage; ``stage`` (None: none) runs from now."""
+        if stage != self.stage:
+            t = time.process_time()
+            if self.stage is not None:
+                self.cpu_s[self.stage] += t - self._t0
+            self.stage, self._t0 = stage, t
+
+    def rename(self, stage: str) -> None:
+        """Charge what the current stage has run so far, and what follows, to ``stage`` instead."""
+        self.stage = stage
+
+    def stop(self) -> None:
+        self.enter(None)
+
+
+def _blocks(events, stages: _StageClock):
+    """The events in blocks up to and including each frame, each block read as stage
+    ``reading`` (the log is read a frame's events at a time)."""
+    it = iter(events)
+    while True:
+        stages.enter("reading")
+        block = []
+        for event in it:
+            block.append(event)
+            if isinstance(event, StereoFrame):
+                break
+        if not block:
+            return
+        yield block
+
+
 def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=None, overwrite: bool = False,
                checkpoint_every: int = 0, resume=None, progress: bool = False, stop_after_frames: int | None = None,
                log_stem: str | None = None) -> dict:
@@ -352,44 +393,18 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
 
         bar = tqdm(total=n_total, initial=len(rec.frames), desc="frames", unit="frame", file=sys.stderr, disable=None)
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    timing = {"reading": 0.0, "pose": 0.0, "vibration": 0.0, "frames": 0.0, "writing": 0.0}
-    clock = time.process_time
+    stages = _StageClock(("reading", "pose", "vibration", "frames", "writing"))
+    timing = stages.cpu_s
     stopped = False
     n_this_run = 0
-    it = iter(events)
-    # The log is read a block at a time (the events up to and including the next frame), and
-    # the clock is read only where the stage changes: reading it at every one of ~80 pose
-    # events a second cost more than a percent of a replay.
-    t0 = clock()
-    while not stopped:
-        block = []
-        for event in it:
-            block.append(event)
-            if isinstance(event, StereoFrame):
-                break
-        t = clock()
-        timing["reading"] += t - t0
-        t0 = t
-        if not block:
-            break
-        stage = None  # the stage charged since t0
+    for block in _blocks(events, stages):
         for event in block:
             is_frame = isinstance(event, StereoFrame)
-            if not is_frame:
-                s = "vibration" if isinstance(event, VibrationChunk) else "pose"
-                if s != stage:
-                    t = clock()
-                    if stage is not None:
-                        timing[stage] += t - t0
-                    t0, stage = t, s
-            elif stage is not None:
-                t = clock()
-                timing[stage] += t - t0
-                t0, stage = t, None
+            stages.enter("frames" if is_frame else "vibration" if isinstance(event, VibrationChunk) else "pose")
             pred = agent.observe(event)
             if pred is None:
-                if stage is None:  # a frame the agent made nothing of: the run loop's own work, as pose
-                    stage = "pose"
+                if is_frame:  # a frame the agent made nothing of: the run loop's own work, as pose
+                    stages.rename("pose")
                 if isinstance(event, WheelEncoders):
                     x_m, y_m = agent.pose.position_xy_m()
                     rec.track.append([float(event.t), x_m, y_m])
@@ -397,9 +412,7 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
                     for lab in agent.pop_labels():
                         rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
                 continue
-            t = clock()
-            timing["frames"] += t - t0
-            t0 = t
+            stages.enter("writing")
             for lab in agent.pop_labels():
                 rec.labels.append(_label_row(lab, gt, rec.modes, terrain_map, agent.config.cell_m))
             _record_frame(work, pred, log, rec, agent, settings, truth, k)
@@ -409,16 +422,12 @@ def replay_log(log, supervisor, settings: ReplaySettings, out, *, visual_model=N
             done = len(rec.frames)
             if checkpoint_every and done % checkpoint_every == 0:
                 _checkpoint(work, agent, rec, pred, identity)
-            t = clock()
-            timing["writing"] += t - t0
-            t0 = t
             if stop_after_frames is not None and n_this_run >= stop_after_frames:
                 stopped = True
                 break
-        if stage is not None:
-            t = clock()
-            timing[stage] += t - t0
-            t0 = t
+        if stopped:
+            break
+    stages.stop()
     if bar is not None:
         bar.close()
     if stopped:
