@@ -18,9 +18,9 @@ import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PngInfo", "png_info", "imread_quietly", "COLOUR_TYPES"]
+__all__ = ["PngInfo", "png_info", "imread_quietly", "COLOUR_TYPES", "PNG_SIGNATURE"]
 
-_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 COLOUR_TYPES = {0: "gray", 2: "RGB", 3: "palette", 4: "gray + alpha", 6: "RGBA"}
 _CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
 
@@ -46,7 +46,7 @@ def png_info(path) -> PngInfo:
     path = Path(path)
     with open(path, "rb") as f:
         head = f.read(33)
-    if len(head) < 8 or head[:8] != _SIGNATURE:
+    if len(head) < 8 or head[:8] != PNG_SIGNATURE:
         raise ValueError(f"{path}: not a PNG file (no PNG signature)")
     if len(head) < 33 or head[12:16] != b"IHDR":
         raise ValueError(f"{path}: not a readable PNG (truncated before its IHDR header)")

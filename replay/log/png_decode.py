@@ -23,10 +23,10 @@ import deflate
 import numpy as np
 
 from classifiers.jit import jit
+from replay.log.png import PNG_SIGNATURE
 
 __all__ = ["decode_png", "unfilter_rows", "unfilter_rows_reference", "FORMATS"]
 
-_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 # the formats decoded here: name -> (PNG bit depth, PNG colour type, channels)
 FORMATS = {"rgb8": (8, 2, 3), "gray8": (8, 0, 1), "gray16": (16, 0, 1)}
 # chunks that carry no pixels and change nothing OpenCV returns; any other chunk (tRNS, gAMA,
@@ -120,7 +120,7 @@ def decode_png(data: bytes, fmt: str, shape: tuple[int, int]) -> np.ndarray | No
     :data:`FORMATS`) of ``shape`` (height, width): RGB order for ``rgb8``, native-endian
     uint16 for ``gray16``; None for anything else, to be read by OpenCV instead."""
     depth_bits, colour_type, channels = FORMATS[fmt]
-    if data[:8] != _SIGNATURE:
+    if data[:8] != PNG_SIGNATURE:
         return None
     view = memoryview(data)
     pos, n = 8, len(data)
