@@ -131,6 +131,22 @@ def test_refuses_to_overwrite_and_bad_checkpoint(full_run, inputs, tmp_path, cap
     assert _digest(full_run) == before
 
 
+def test_a_checkpoint_of_another_tortoise_version_is_refused_in_one_line(full_run, inputs, tmp_path, capsys,
+                                                                        monkeypatch):
+    import agent.checkpoint
+
+    before = _digest(full_run)
+    ck = sorted((full_run / "checkpoints").iterdir())[3]
+    monkeypatch.setattr(agent.checkpoint, "library_version", lambda: "99.0")  # this Tortoise is another version
+    out = tmp_path / "x"
+    assert main(_args(inputs, out, "--resume", str(ck))) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("tortoise: error: ") and err.count("\n") == 1
+    assert f"{ck}: written by tortoise-terrain " in err and "this is 99.0" in err
+    assert not out.exists() and not partial_path(out).exists()
+    assert _digest(full_run) == before
+
+
 def test_bad_inputs_are_one_line_errors(inputs, tmp_path, capsys):
     out = tmp_path / "out"
     # a log without vibration
