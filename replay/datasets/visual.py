@@ -88,11 +88,11 @@ def _imread(path, what: str) -> np.ndarray:
     """``cv2.imread(path, IMREAD_UNCHANGED)`` with one-line errors: a PNG whose header claims more
     than :data:`MAX_IMAGE_PIXELS` (a decompression bomb) is refused from its header, and
     libpng's own stderr messages go into the error instead of the terminal."""
-    from replay.log.png import imread_quietly, png_info
+    from replay.log.png import PNG_SIGNATURE, imread_quietly, png_info
 
     path = Path(path)
     with open(path, "rb") as f:
-        is_png = f.read(8) == b"\x89PNG\r\n\x1a\n"
+        is_png = f.read(8) == PNG_SIGNATURE
     if is_png:
         info = png_info(path)
         if info.width_px * info.height_px > MAX_IMAGE_PIXELS:

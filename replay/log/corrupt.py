@@ -27,6 +27,8 @@ import cv2
 import numpy as np
 import soundfile as sf
 
+from replay.log.png import PNG_SIGNATURE
+
 __all__ = ["Corruption", "corrupt", "write_base_log", "PARTS", "FILE_KINDS", "MANIFEST_RULES"]
 
 # What a corruption touches; commands are judged only on the parts they read.
@@ -576,7 +578,7 @@ def bomb_png(width: int, height: int) -> bytes:
     """A tiny PNG whose header claims ``width`` x ``height`` 8-bit gray pixels (a decompression bomb)."""
     ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
     idat = zlib.compress(b"\x00" * 1024)
-    return b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", idat) + _png_chunk(b"IEND", b"")
+    return PNG_SIGNATURE + _png_chunk(b"IHDR", ihdr) + _png_chunk(b"IDAT", idat) + _png_chunk(b"IEND", b"")
 
 
 def _frame_file(log: Path, column: str, rng) -> Path:

@@ -82,14 +82,16 @@ def _close_sinks() -> None:
     _SINKS.clear()
 
 
-def imread_quietly(path, flags) -> tuple[object, str]:
-    """``cv2.imread`` with libpng's own messages ("libpng error: ...", written by C code straight
-    to file descriptor 2) caught instead of printed; returns (image or None, those messages).
+def imread_quietly(source, flags) -> tuple[object, str]:
+    """``cv2.imread`` of a path, or ``cv2.imdecode`` of a file's contents already read (bytes),
+    with libpng's own messages ("libpng error: ...", written by C code straight to file
+    descriptor 2) caught instead of printed; returns (image or None, those messages).
 
     A corrupt PNG then gives the command's one-line error, with libpng's reason in it, and
     nothing else on the terminal.
     """
     import cv2
+    import numpy as np
 
     try:
         fd = sys.stderr.fileno() if sys.stderr is not None else 2
@@ -102,7 +104,10 @@ def imread_quietly(path, flags) -> tuple[object, str]:
     try:
         os.dup2(sink.fileno(), fd)
         try:
-            image = cv2.imread(str(path), flags)
+            if isinstance(source, (bytes, bytearray, memoryview)):
+                image = cv2.imdecode(np.frombuffer(source, np.uint8), flags)
+            else:
+                image = cv2.imread(str(source), flags)
         except cv2.error as exc:
             image, reason = None, str(exc).strip().splitlines()[-1]
         else:

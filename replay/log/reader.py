@@ -421,12 +421,13 @@ class TraverseLog:
         OpenCV, whose verdict on a bad file stands (the caller checks channels and depth)."""
         path = self.path / rel
         try:
-            image = decode_png(path.read_bytes(), fmt, (self.camera.height_px, self.camera.width_px))
-        except OSError:
-            image = None
+            data = path.read_bytes()
+        except OSError as exc:  # checked when the log was opened: gone or unreadable since
+            raise LogFormatError(f"{path}: cannot be read ({what}: {exc.strerror or exc})") from None
+        image = decode_png(data, fmt, (self.camera.height_px, self.camera.width_px))
         if image is not None:
             return image
-        image, messages = imread_quietly(path, cv2.IMREAD_COLOR if fmt == "rgb8" else cv2.IMREAD_UNCHANGED)
+        image, messages = imread_quietly(data, cv2.IMREAD_COLOR if fmt == "rgb8" else cv2.IMREAD_UNCHANGED)
         if image is None:
             raise LogFormatError(f"{path}: not a readable PNG ({what}; truncated or corrupt{': ' + messages if messages else ''})")
         want = (self.camera.height_px, self.camera.width_px)

@@ -308,3 +308,12 @@ def test_a_reader_points_at_a_log_an_interrupted_replace_set_aside(tmp_path):
     with pytest.raises(FileExistsError, match="already exists"):  # the next write puts it back first
         check_destination(log, overwrite=False)
     assert TraverseLog.open(log).frames and not aside.exists()
+
+
+def test_a_frame_file_gone_since_the_log_was_opened_is_one_clear_error(log_and_data):
+    path, _ = log_and_data
+    log = TraverseLog.open(path)
+    first = next(iter(log.frames))
+    (path / first.colour).unlink()
+    with pytest.raises(LogFormatError, match=rf"{first.colour}: cannot be read \(colour image: No such file"):
+        log.frame(first.index)
